@@ -1,0 +1,392 @@
+//! `robot-agent`: the Cartomatic agent that runs on each robot, and its tools.
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand};
+use robot_agent::eval::{best_iou_per_object, mosd_object_id};
+use robot_agent::geometry::Extrinsic;
+use robot_agent::io::read_cloud;
+use robot_agent::{
+    FloorMode, FrameResult, Perception, PerceptionConfig, PointCloud, SegmentationMode,
+};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Cartomatic robot agent: RGB-D perception, classification and publishing for one robot.
+#[derive(Debug, Parser)]
+#[command(name = "robot-agent", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Segment one point-cloud file (PCD or PLY) and print its objects and floor plane.
+    Inspect(InspectArgs),
+    /// Score segmentation against per-point labels (mOSD scheme): best IoU per labelled object.
+    EvalSeg(EvalSegArgs),
+    /// Time the whole perception pipeline per frame (file loading excluded).
+    Bench(BenchArgs),
+}
+
+/// Perception options shared by the commands.
+#[derive(Debug, Args)]
+struct PerceptionArgs {
+    /// TOML file of perception parameters (`[floor]`, `[segmentation]`, `[segmentation.edge]`);
+    /// the flags below override it.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Camera pose in base_link as x,y,z,roll,pitch,yaw (m, rad; camera body frame, x forward,
+    /// positive pitch looks down). With it, floor removal is calibrated (height < 2.5 cm); without
+    /// it, the floor is the dominant support plane found by RANSAC.
+    #[arg(long, value_name = "X,Y,Z,ROLL,PITCH,YAW", allow_hyphen_values = true)]
+    extrinsic: Option<Extrinsic>,
+    /// Largest gap (m) between two points of one object.
+    #[arg(long, value_name = "M")]
+    gap: Option<f64>,
+    /// Smallest object kept (points).
+    #[arg(long, value_name = "N")]
+    min_points: Option<usize>,
+    /// Largest object kept (points).
+    #[arg(long, value_name = "N")]
+    max_points: Option<usize>,
+    /// Segmentation algorithm: connectivity (thesis §2.1) or edge-aware (also splits at concave
+    /// creases).
+    #[arg(long, value_name = "MODE")]
+    segmentation: Option<SegmentationMode>,
+    /// Keep the floor (no floor removal).
+    #[arg(long, conflicts_with = "extrinsic")]
+    no_floor: bool,
+}
+
+impl PerceptionArgs {
+    fn config(&self) -> Result<PerceptionConfig> {
+        let mut c = match &self.config {
+            Some(path) => {
+                let text = std::fs::read_to_string(path)
+                    .with_context(|| format!("cannot read {}", path.display()))?;
+                toml::from_str::<PerceptionConfig>(&text)
+                    .with_context(|| format!("invalid config {}", path.display()))?
+            }
+            None => PerceptionConfig::default(),
+        };
+        if let Some(g) = self.gap {
+            if !(g > 0.0 && g.is_finite()) {
+                bail!("--gap must be a positive number of metres, got {g}");
+            }
+            c.segmentation.gap_m = g;
+        }
+        if let Some(n) = self.min_points {
+            c.segmentation.min_points = n;
+        }
+        if let Some(n) = self.max_points {
+            c.segmentation.max_points = n;
+        }
+        if let Some(m) = self.segmentation {
+            c.segmentation.mode = m;
+        }
+        Ok(c)
+    }
+
+    fn floor_mode(&self) -> FloorMode {
+        match (&self.extrinsic, self.no_floor) {
+            (_, true) => FloorMode::Disabled,
+            (Some(e), false) => FloorMode::Calibrated(e.robot_from_camera()),
+            (None, false) => FloorMode::Auto,
+        }
+    }
+}
+
+#[derive(Debug, Args)]
+struct InspectArgs {
+    /// Point-cloud file: PCD (ascii, binary, binary_compressed) or PLY.
+    file: PathBuf,
+    #[command(flatten)]
+    perception: PerceptionArgs,
+    /// Print one JSON document {"floor": {...}, "objects": [...]} instead of a table.
+    #[arg(long)]
+    json: bool,
+    /// With --json, include each object's point indices (0-based, in the file's point order).
+    #[arg(long, requires = "json")]
+    with_indices: bool,
+    /// Write a PNG of the organized image with each object in its own colour.
+    #[arg(long, value_name = "OUT.png")]
+    preview: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+struct EvalSegArgs {
+    /// Labelled PCD files (a `label` field; mOSD scheme: object id = label / 10 for labels ≥ 20).
+    #[arg(required = true)]
+    files: Vec<PathBuf>,
+    #[command(flatten)]
+    perception: PerceptionArgs,
+    /// IoU at which an object counts as recovered.
+    #[arg(long, default_value_t = 0.7)]
+    iou: f64,
+    /// Print one JSON document instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Args)]
+struct BenchArgs {
+    /// Point-cloud files, each timed separately.
+    #[arg(required = true)]
+    files: Vec<PathBuf>,
+    #[command(flatten)]
+    perception: PerceptionArgs,
+    /// Timed runs per file (after 3 warm-up runs).
+    #[arg(long, default_value_t = 50)]
+    iterations: usize,
+    /// Print one JSON document instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+fn main() -> std::process::ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Inspect(a) => inspect(a),
+        Command::EvalSeg(a) => eval_seg(a),
+        Command::Bench(a) => bench(a),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn load(path: &Path) -> Result<PointCloud> {
+    read_cloud(path).with_context(|| format!("cannot load {}", path.display()))
+}
+
+fn inspect(a: InspectArgs) -> Result<()> {
+    let cloud = load(&a.file)?;
+    let mut perception = Perception::new(a.perception.config()?);
+    let mut frame = perception.process(&cloud, &a.perception.floor_mode());
+    if let Some(out) = &a.preview {
+        let file = std::fs::File::create(out)
+            .with_context(|| format!("cannot create {}", out.display()))?;
+        let indices: Vec<Vec<u32>> = frame.objects.iter().map(|o| o.indices.clone()).collect();
+        robot_agent::preview::write_png(
+            std::io::BufWriter::new(file),
+            &cloud,
+            perception.kept(),
+            &indices,
+            perception.config.floor.max_range_m,
+        )
+        .with_context(|| format!("cannot write preview {}", out.display()))?;
+    }
+    if !a.with_indices {
+        for o in &mut frame.objects {
+            o.indices.clear();
+        }
+    }
+    let mut stdout = std::io::stdout().lock();
+    if a.json {
+        let doc = serde_json::json!({
+            "file": a.file.display().to_string(),
+            "points": cloud.len(),
+            "finite_points": cloud.finite_count(),
+            "width": cloud.width,
+            "height": cloud.height,
+            "floor": frame.floor,
+            "objects": frame.objects,
+        });
+        serde_json::to_writer_pretty(&mut stdout, &doc)?;
+        writeln!(stdout)?;
+    } else {
+        print_table(&mut stdout, &a.file, &cloud, &frame)?;
+    }
+    Ok(())
+}
+
+fn print_table(
+    out: &mut impl Write,
+    file: &Path,
+    cloud: &PointCloud,
+    frame: &FrameResult,
+) -> Result<()> {
+    writeln!(
+        out,
+        "{}: {}×{} ({} points, {} finite)",
+        file.display(),
+        cloud.width,
+        cloud.height,
+        cloud.len(),
+        cloud.finite_count()
+    )?;
+    let f = &frame.floor;
+    match (&f.plane, f.camera_height_m, f.camera_tilt_rad) {
+        (Some(p), Some(h), Some(t)) => writeln!(
+            out,
+            "floor ({}): normal [{:.3}, {:.3}, {:.3}] d {:.3}  camera height {:.3} m  tilt {:.1}°  removed {}  kept {}",
+            f.mode,
+            p.normal[0],
+            p.normal[1],
+            p.normal[2],
+            p.d,
+            h,
+            t.to_degrees(),
+            f.removed,
+            f.kept
+        )?,
+        _ => writeln!(out, "floor ({}): none found; kept {}", f.mode, f.kept)?,
+    }
+    writeln!(
+        out,
+        "{:>3} {:>7}  {:>22}  {:>17}  {:>17}  {:>20}  {:>20}",
+        "#", "points", "centroid (m)", "size (m)", "spread (m)", "hsv mean", "hsv variance"
+    )?;
+    for (k, o) in frame.objects.iter().enumerate() {
+        let g = &o.features;
+        writeln!(
+            out,
+            "{:>3} {:>7}  {:>6.3} {:>7.3} {:>7.3}  {:>5.3} {:>5.3} {:>5.3}  {:>5.3} {:>5.3} {:>5.3}  {:>6.3} {:>6.3} {:>6.3}  {:>6.4} {:>6.4} {:>6.4}",
+            k,
+            o.point_count,
+            o.centroid[0],
+            o.centroid[1],
+            o.centroid[2],
+            g.size[0],
+            g.size[1],
+            g.size[2],
+            g.std_dev[0],
+            g.std_dev[1],
+            g.std_dev[2],
+            g.hsv_mean[0],
+            g.hsv_mean[1],
+            g.hsv_mean[2],
+            g.hsv_var[0],
+            g.hsv_var[1],
+            g.hsv_var[2]
+        )?;
+    }
+    writeln!(out, "{} objects", frame.objects.len())?;
+    Ok(())
+}
+
+fn eval_seg(a: EvalSegArgs) -> Result<()> {
+    let config = a.perception.config()?;
+    let mode = a.perception.floor_mode();
+    let mut perception = Perception::new(config.clone());
+    let mut files = Vec::new();
+    let (mut total, mut recovered) = (0usize, 0usize);
+    for path in &a.files {
+        let cloud = load(path)?;
+        let Some(labels) = &cloud.labels else {
+            bail!("{} has no label field to evaluate against", path.display());
+        };
+        let frame = perception.process(&cloud, &mode);
+        let segments: Vec<Vec<u32>> = frame.objects.into_iter().map(|o| o.indices).collect();
+        let scores = best_iou_per_object(labels, &segments, mosd_object_id);
+        let rec = scores.iter().filter(|s| s.best_iou >= a.iou).count();
+        total += scores.len();
+        recovered += rec;
+        files.push(serde_json::json!({
+            "file": path.display().to_string(),
+            "objects": scores.len(),
+            "recovered": rec,
+            "segments": segments.len(),
+            "best_iou": scores.iter().map(|s| (s.best_iou * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
+        }));
+    }
+    let mut stdout = std::io::stdout().lock();
+    if a.json {
+        let doc = serde_json::json!({
+            "segmentation": config.segmentation.mode,
+            "gap_m": config.segmentation.gap_m,
+            "iou": a.iou,
+            "files": files,
+            "total_objects": total,
+            "recovered": recovered,
+        });
+        serde_json::to_writer_pretty(&mut stdout, &doc)?;
+        writeln!(stdout)?;
+    } else {
+        for f in &files {
+            writeln!(
+                stdout,
+                "{:<50} {:>2}/{:<2} segments {:>3}  best IoU {}",
+                f["file"].as_str().unwrap_or_default(),
+                f["recovered"],
+                f["objects"],
+                f["segments"],
+                f["best_iou"]
+            )?;
+        }
+        writeln!(
+            stdout,
+            "recovered {recovered} of {total} objects at IoU ≥ {}",
+            a.iou
+        )?;
+    }
+    Ok(())
+}
+
+fn bench(a: BenchArgs) -> Result<()> {
+    if a.iterations == 0 {
+        bail!("--iterations must be at least 1");
+    }
+    let config = a.perception.config()?;
+    let mode = a.perception.floor_mode();
+    let mut perception = Perception::new(config);
+    let mut files = Vec::new();
+    for path in &a.files {
+        let cloud = load(path)?;
+        let mut objects = 0;
+        for _ in 0..3 {
+            objects = perception.process(&cloud, &mode).objects.len();
+        }
+        let mut ms: Vec<f64> = (0..a.iterations)
+            .map(|_| {
+                let t = Instant::now();
+                let frame = perception.process(&cloud, &mode);
+                std::hint::black_box(&frame);
+                t.elapsed().as_secs_f64() * 1e3
+            })
+            .collect();
+        ms.sort_by(f64::total_cmp);
+        let q = |f: f64| ms[((ms.len() - 1) as f64 * f).round() as usize];
+        files.push(serde_json::json!({
+            "file": path.display().to_string(),
+            "points": cloud.len(),
+            "median_ms": q(0.5),
+            "p90_ms": q(0.9),
+            "objects": objects,
+        }));
+    }
+    let mut stdout = std::io::stdout().lock();
+    if a.json {
+        serde_json::to_writer_pretty(
+            &mut stdout,
+            &serde_json::json!({"tool": "cartomatic", "files": files}),
+        )?;
+        writeln!(stdout)?;
+    } else {
+        for f in &files {
+            writeln!(
+                stdout,
+                "{:<60} {:>7} points  median {:>7.3} ms  p90 {:>7.3} ms  {} objects",
+                f["file"].as_str().unwrap_or_default(),
+                f["points"],
+                f["median_ms"].as_f64().unwrap_or_default(),
+                f["p90_ms"].as_f64().unwrap_or_default(),
+                f["objects"]
+            )?;
+        }
+    }
+    Ok(())
+}

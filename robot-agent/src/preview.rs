@@ -1,0 +1,101 @@
+//! A picture of a segmented organized frame: each object in its own colour over a dimmed grey
+//! copy of the camera image, floor in dark blue, points beyond range darker grey, missing pixels
+//! black. For `inspect --preview`.
+
+use crate::cloud::PointCloud;
+use std::io::Write;
+
+/// Error writing a preview.
+#[derive(Debug, thiserror::Error)]
+pub enum PreviewError {
+    /// Only depth-image-shaped clouds have a picture.
+    #[error("a preview needs an organized cloud (height > 1), this one is {width}×{height}")]
+    Unorganized {
+        /// Cloud width.
+        width: usize,
+        /// Cloud height.
+        height: usize,
+    },
+    /// PNG encoding failed.
+    #[error("PNG encoding: {0}")]
+    Png(#[from] png::EncodingError),
+}
+
+/// A distinct, saturated colour for object `k` (golden-angle hue steps).
+pub fn object_colour(k: usize) -> [u8; 3] {
+    let h = (k as f64 * 137.507_764).rem_euclid(360.0) / 60.0;
+    let x = 1.0 - (h.rem_euclid(2.0) - 1.0).abs();
+    let (r, g, b) = match h as u32 {
+        0 => (1.0, x, 0.0),
+        1 => (x, 1.0, 0.0),
+        2 => (0.0, 1.0, x),
+        3 => (0.0, x, 1.0),
+        4 => (x, 0.0, 1.0),
+        _ => (1.0, 0.0, x),
+    };
+    [r, g, b].map(|c: f64| (55.0 + 200.0 * c) as u8)
+}
+
+/// RGB pixels of the preview: `objects` are index lists, `kept` marks the non-floor points;
+/// points farther than `max_range_m` (0: no limit) were dropped for range, not as floor, and are
+/// drawn dark grey.
+pub fn render(
+    cloud: &PointCloud,
+    kept: &[bool],
+    objects: &[Vec<u32>],
+    max_range_m: f64,
+) -> Result<Vec<u8>, PreviewError> {
+    let r2 = if max_range_m > 0.0 {
+        (max_range_m * max_range_m) as f32
+    } else {
+        f32::INFINITY
+    };
+    if !cloud.is_organized() {
+        return Err(PreviewError::Unorganized {
+            width: cloud.width,
+            height: cloud.height,
+        });
+    }
+    let mut px = vec![0u8; cloud.len() * 3];
+    for (i, (p, c)) in cloud.xyz.iter().zip(&cloud.rgb).enumerate() {
+        if !crate::cloud::is_finite(p) {
+            continue;
+        }
+        let grey = ((c[0] as u32 * 3 + c[1] as u32 * 6 + c[2] as u32) / 10 * 2 / 5) as u8;
+        let out = if kept.get(i).copied().unwrap_or(true) {
+            [grey; 3]
+        } else if p[0] * p[0] + p[1] * p[1] + p[2] * p[2] > r2 {
+            [grey / 3; 3]
+        } else {
+            [grey / 2, grey / 2, 90]
+        };
+        px[i * 3..i * 3 + 3].copy_from_slice(&out);
+    }
+    for (k, obj) in objects.iter().enumerate() {
+        let colour = object_colour(k);
+        for &i in obj {
+            if let Some(slot) = px.get_mut(i as usize * 3..i as usize * 3 + 3) {
+                slot.copy_from_slice(&colour);
+            }
+        }
+    }
+    Ok(px)
+}
+
+/// Writes the preview as an 8-bit RGB PNG.
+pub fn write_png(
+    out: impl Write,
+    cloud: &PointCloud,
+    kept: &[bool],
+    objects: &[Vec<u32>],
+    max_range_m: f64,
+) -> Result<(), PreviewError> {
+    let px = render(cloud, kept, objects, max_range_m)?;
+    let mut enc = png::Encoder::new(out, cloud.width as u32, cloud.height as u32);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    let mut w = enc.write_header()?;
+    w.write_image_data(&px)?;
+    w.finish()?;
+    Ok(())
+}
