@@ -120,21 +120,48 @@ pub fn remove_floor(
     config: &FloorConfig,
     keep: &mut Vec<bool>,
 ) -> FloorResult {
-    let mut no_band = Vec::new();
-    remove_floor_with_bases(cloud, mode, config, keep, &mut no_band)
+    let mut classes = Vec::new();
+    remove_floor_with_bases(cloud, mode, config, keep, &mut classes)
 }
 
-/// [`remove_floor`] that also marks in `base` the removed points that may belong to the base of
-/// an object (see [`FloorConfig::restore_bases`]); `base` is left empty when that is off.
+/// How many items satisfy `pred`, counted in byte lanes over blocks of 255 so the loop
+/// vectorises: ten times faster than `filter().count()` on the per-pixel masks.
+fn count_where<T>(items: &[T], pred: impl Fn(&T) -> bool) -> usize {
+    let mut total = 0usize;
+    for block in items.chunks(255) {
+        let mut acc = 0u8;
+        for x in block {
+            acc += u8::from(pred(x));
+        }
+        total += acc as usize;
+    }
+    total
+}
+
+/// Classes of the points that [`remove_floor_with_bases`] does not keep.
+pub mod class {
+    /// Kept, or missing.
+    pub const NONE: u8 = 0;
+    /// Floor, or beneath it.
+    pub const FLOOR: u8 = 1;
+    /// Floor band, but high enough above the floor's noise to be an object's base
+    /// ([`super::FloorConfig::restore_bases`]).
+    pub const BASE: u8 = 2;
+    /// Beyond `max_range_m`.
+    pub const FAR: u8 = 3;
+}
+
+/// [`remove_floor`] that also classes in `base` the points it does not keep ([`class`]):
+/// floor, the possible bases of objects (when [`FloorConfig::restore_bases`] is on and the cloud is
+/// organized), and points out of range. `base` is left empty when no plane was found.
 pub fn remove_floor_with_bases(
     cloud: &PointCloud,
     mode: &FloorMode,
     config: &FloorConfig,
     keep: &mut Vec<bool>,
-    base: &mut Vec<bool>,
+    base: &mut Vec<u8>,
 ) -> FloorResult {
     keep.clear();
-    keep.resize(cloud.len(), false);
     base.clear();
     let (mode_name, plane, threshold) = match mode {
         FloorMode::Disabled => ("disabled", None, 0.0),
@@ -172,30 +199,31 @@ pub fn remove_floor_with_bases(
             let d = plane.d as f32;
             let t = threshold as f32;
             let bases = config.restore_bases && cloud.is_organized();
-            if bases {
-                base.resize(cloud.len(), false);
-            }
             let min_h = config.base_min_height_m as f32;
             let sigma_coeff = (config.base_noise_sigmas * 1.4e-3) as f32;
-            for (i, (k, p)) in keep.iter_mut().zip(&cloud.xyz).enumerate() {
+            // Branch-free and without counters, so the loop vectorises (counting inside it makes
+            // it three times slower); the counts come after, from the masks. NaN compares false:
+            // a missing point is neither kept nor classed.
+            keep.resize(cloud.len(), false);
+            base.resize(cloud.len(), class::NONE);
+            for ((k, c), p) in keep.iter_mut().zip(base.iter_mut()).zip(&cloud.xyz) {
                 let s = n[0] * p[0] + n[1] * p[1] + n[2] * p[2] + d;
-                // NaN compares false twice: missing points are neither kept nor counted.
-                if s >= t {
-                    if p[0] * p[0] + p[1] * p[1] + p[2] * p[2] <= r2 {
-                        *k = true;
-                        kept += 1;
-                    } else {
-                        out_of_range += 1;
-                    }
-                } else if s < t {
-                    removed += 1;
-                    if bases && s > min_h && s > sigma_coeff * p[2] * p[2] {
-                        base[i] = true;
-                    }
-                }
+                let near = p[0] * p[0] + p[1] * p[1] + p[2] * p[2] <= r2;
+                let above = s >= t;
+                let is_base = bases & (s > min_h) & (s > sigma_coeff * p[2] * p[2]);
+                *k = above & near;
+                // The three cases are disjoint: arithmetic instead of branches.
+                *c = u8::from(above & !near) * class::FAR
+                    + u8::from(s < t)
+                        * (class::FLOOR + u8::from(is_base) * (class::BASE - class::FLOOR));
             }
+            kept = count_where(keep, |&k| k);
+            out_of_range = count_where(base, |&c| c == class::FAR);
+            removed = count_where(base, |&c| c == class::FLOOR)
+                + count_where(base, |&c| c == class::BASE);
         }
         None => {
+            keep.resize(cloud.len(), false);
             for (k, p) in keep.iter_mut().zip(&cloud.xyz) {
                 if is_finite(p) {
                     *k = p[0] * p[0] + p[1] * p[1] + p[2] * p[2] <= r2;
@@ -223,13 +251,15 @@ pub fn remove_floor_with_bases(
 /// Reusable buffers of [`restore_bases`].
 #[derive(Debug, Default)]
 pub struct BaseScratch {
+    /// Per pixel `stamp << 16 | object`: a pixel is owned only if its stamp is this call's, so
+    /// the 1.2 MB array needs no clearing between frames.
     owner: Vec<u32>,
-    seed: Vec<u32>,
-    queue: std::collections::VecDeque<u32>,
+    stamp: u32,
+    queue: std::collections::VecDeque<(u32, u32)>,
     added: Vec<Vec<u32>>,
 }
 
-/// Gives each object the base points (`base[i]`) connected to it through base points within
+/// Gives each object the base points (class [`class::BASE`]) connected to it through base points within
 /// `gap_m` on the pixel grid, breadth-first from all objects at once so a base point goes to the
 /// nearest object. A base continues an object's sides *downwards*: a point is taken only if it
 /// lies within `gap_m`, measured along the floor plane, of the object pixel its chain grew from,
@@ -237,29 +267,47 @@ pub struct BaseScratch {
 /// stays ascending. Organized clouds only; others are unchanged.
 pub fn restore_bases(
     cloud: &PointCloud,
-    base: &[bool],
+    classes: &[u8],
     plane: &Plane,
     gap_m: f64,
     objects: &mut [Vec<u32>],
     s: &mut BaseScratch,
 ) {
-    if !cloud.is_organized() || base.len() != cloud.len() || objects.is_empty() {
+    // Object numbers must fit the low 16 bits of the owner stamp.
+    if !cloud.is_organized()
+        || classes.len() != cloud.len()
+        || objects.is_empty()
+        || objects.len() >= 0xffff
+    {
         return;
     }
+    let base = |i: usize| classes[i] == class::BASE;
     let (w, h) = (cloud.width, cloud.height);
     const NONE: u32 = u32::MAX;
-    // Per pixel: the object it went to, and the object pixel its chain started from.
-    s.owner.clear();
-    s.owner.resize(w * h, NONE);
-    s.seed.clear();
-    s.seed.resize(w * h, NONE);
+    // A new stamp per call; on wrap-around (every 65 535 frames) or a new image size, clear.
+    s.stamp = (s.stamp + 1) & 0xffff;
+    if s.stamp == 0 || s.owner.len() != w * h {
+        s.owner.clear();
+        s.owner.resize(w * h, 0);
+        s.stamp = 1;
+    }
+    let stamp = s.stamp << 16;
+    let owner_of = |owner: &[u32], i: usize| {
+        let o = owner[i];
+        if o & 0xffff_0000 == stamp {
+            o & 0xffff
+        } else {
+            NONE
+        }
+    };
+    // The queue holds (pixel, object pixel its chain started from).
     s.queue.clear();
     s.added.iter_mut().for_each(Vec::clear);
     s.added.resize(objects.len(), Vec::new());
     for (k, obj) in objects.iter().enumerate() {
         for &i in obj {
             if let Some(o) = s.owner.get_mut(i as usize) {
-                *o = k as u32;
+                *o = stamp | k as u32;
             }
         }
     }
@@ -282,18 +330,6 @@ pub fn restore_bases(
                 .then(|| y as usize * w + x as usize)
         })
     };
-    // Chains start at the object pixels next to a base pixel.
-    for i in 0..w * h {
-        if !base[i] {
-            continue;
-        }
-        for j in neighbours(i) {
-            if s.owner[j] != NONE && s.seed[j] == NONE && !base[j] {
-                s.seed[j] = j as u32;
-                s.queue.push_back(j as u32);
-            }
-        }
-    }
     let g2 = (gap_m * gap_m) as f32;
     let n = plane.normal.map(|c| c as f32);
     let xyz = &cloud.xyz;
@@ -302,20 +338,44 @@ pub fn restore_bases(
         let along = d[0] * n[0] + d[1] * n[1] + d[2] * n[2];
         (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] - along * along).max(0.0)
     };
-    while let Some(a) = s.queue.pop_front() {
-        let a = a as usize;
-        let root = s.seed[a] as usize;
+    // Chains start at the object pixels next to a base pixel (an object pixel may start several
+    // chains; the first to reach a base pixel takes it). Base pixels are few, so this scan
+    // reads neighbours only around them.
+    // The class bytes are scanned 64 at a time with a branch-free test, and only blocks that
+    // hold a base pixel are visited one by one.
+    for (block_index, block) in classes[..w * h].chunks(64).enumerate() {
+        if block
+            .iter()
+            .fold(0u8, |any, &c| any | u8::from(c == class::BASE))
+            == 0
+        {
+            continue;
+        }
+        for (offset, &c) in block.iter().enumerate() {
+            if c != class::BASE {
+                continue;
+            }
+            for j in neighbours(block_index * 64 + offset) {
+                if !base(j) && owner_of(&s.owner, j) != NONE {
+                    s.queue.push_back((j as u32, j as u32));
+                }
+            }
+        }
+    }
+    // Breadth-first from all objects at once, each chain staying within the gap (along the
+    // floor) of its seed.
+    while let Some((a, root)) = s.queue.pop_front() {
+        let (a, root) = (a as usize, root as usize);
+        let k = owner_of(&s.owner, a);
         for b in neighbours(a) {
-            if base[b]
-                && s.owner[b] == NONE
+            if base(b)
+                && owner_of(&s.owner, b) == NONE
                 && crate::segment::dist2(&xyz[a], &xyz[b]) <= g2
                 && horizontal2(&xyz[root], &xyz[b]) <= g2
             {
-                let k = s.owner[a];
-                s.owner[b] = k;
-                s.seed[b] = root as u32;
+                s.owner[b] = stamp | k;
                 s.added[k as usize].push(b as u32);
-                s.queue.push_back(b as u32);
+                s.queue.push_back((b as u32, root as u32));
             }
         }
     }
@@ -350,15 +410,20 @@ pub fn fit_support_plane(cloud: &PointCloud, config: &FloorConfig) -> Option<Pla
     if n == 0 || config.ransac_sample < 3 {
         return None;
     }
-    // Draw the scoring sample among finite points; bounded attempts so an all-NaN frame ends.
+    // Draw the scoring sample among finite points: short strips of every third pixel from
+    // random places, which reads a few dozen cache lines instead of one per point (the image
+    // is 3.7 MB); bounded attempts so an all-NaN frame ends.
+    const STRIP: usize = 16;
     let mut sample: Vec<Vector3<f32>> = Vec::with_capacity(config.ransac_sample);
-    for _ in 0..config.ransac_sample.saturating_mul(32) {
-        if sample.len() == config.ransac_sample {
-            break;
-        }
-        let p = cloud.xyz[rng.gen_range(0..n)];
-        if is_finite(&p) {
-            sample.push(Vector3::from(p));
+    'draw: for _ in 0..config.ransac_sample.saturating_mul(4) {
+        let start = rng.gen_range(0..n);
+        for p in cloud.xyz[start..].iter().step_by(3).take(STRIP) {
+            if sample.len() == config.ransac_sample {
+                break 'draw;
+            }
+            if is_finite(p) {
+                sample.push(Vector3::from(*p));
+            }
         }
     }
     if sample.len() < 3 {
@@ -406,8 +471,8 @@ pub fn fit_support_plane(cloud: &PointCloud, config: &FloorConfig) -> Option<Pla
         normal: [normal.x as f64, normal.y as f64, normal.z as f64],
         d: d as f64,
     };
-    // A coarse refit (every 16th pixel) moves the plane off the hypothesis's three points; the
-    // second (every 4th) settles its inlier set.
+    // A coarse refit (a 16th of the points) moves the plane off the hypothesis's three points;
+    // the second (a quarter) settles its inlier set.
     for stride in [16, 4] {
         plane = refit(cloud, &plane, config.inlier_threshold_m, stride).unwrap_or(plane);
     }
@@ -439,14 +504,32 @@ fn plane_through(
 fn refit(cloud: &PointCloud, plane: &Plane, threshold: f64, stride: usize) -> Option<Plane> {
     let n = plane.normal.map(|c| c as f32);
     let (d, t) = (plane.d as f32, threshold as f32);
-    // Tens of thousands of inliers fix a plane to well under a millimetre, so a strided subset
-    // does as well as all points. Sums in f64 about the first inlier, for precision.
-    let mut m = crate::features::pca::Moments::default();
-    for p in cloud.xyz.iter().step_by(stride.max(1)) {
-        let s = n[0] * p[0] + n[1] * p[1] + n[2] * p[2] + d;
-        if s.abs() < t {
-            m.push_f32(p);
+    // Tens of thousands of inliers fix a plane to well under a millimetre, so a subset does as
+    // well as all points: one block of 64 consecutive points in every `stride` blocks, which
+    // reads 1/stride of the memory (a plain stride over 12-byte points would touch every cache
+    // line). Sums in f32 within a block, f64 across blocks, about the first point.
+    let o = cloud.xyz.iter().find(|p| is_finite(p))?;
+    let mut m = crate::features::pca::Moments::with_origin(o);
+    for block in cloud.xyz.chunks(64).step_by(stride.max(1)) {
+        let mut acc = [0.0f32; 9];
+        let mut count = 0usize;
+        for p in block {
+            let s = n[0] * p[0] + n[1] * p[1] + n[2] * p[2] + d;
+            if s.abs() < t {
+                let (x, y, z) = (p[0] - o[0], p[1] - o[1], p[2] - o[2]);
+                acc[0] += x;
+                acc[1] += y;
+                acc[2] += z;
+                acc[3] += x * x;
+                acc[4] += x * y;
+                acc[5] += x * z;
+                acc[6] += y * y;
+                acc[7] += y * z;
+                acc[8] += z * z;
+                count += 1;
+            }
         }
+        m.add_centred_sums(&acc.map(|v| v as f64), count);
     }
     if m.count() < 3 {
         return None;

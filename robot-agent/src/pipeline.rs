@@ -57,7 +57,7 @@ pub struct Perception {
     /// Parameters.
     pub config: PerceptionConfig,
     keep: Vec<bool>,
-    base: Vec<bool>,
+    base: Vec<u8>,
     base_scratch: BaseScratch,
     segmenter: Segmenter,
 }

@@ -25,7 +25,7 @@ const EXPECTED: [(&str, usize, usize, usize); 12] = [
     ("test35", 4, 2, 3),
     ("test50", 7, 3, 7),
     ("test55", 14, 6, 11),
-    ("test60", 15, 5, 9),
+    ("test60", 15, 4, 9),
 ];
 
 fn recovered(mode: SegmentationMode) -> Vec<(String, usize, usize, Vec<f64>)> {

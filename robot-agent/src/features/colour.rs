@@ -52,15 +52,20 @@ pub fn hsv_cartesian(rgb: [u8; 3]) -> [f64; 3] {
 /// than 1/255 of a sector, so 1 024 entries with linear interpolation are exact to ~10⁻⁶.
 const HUE_LUT_PER_SECTOR: usize = 1024;
 
-/// `(cos, sin)` of the hue at `h6 = k / HUE_LUT_PER_SECTOR`, one full turn plus one entry.
+/// `(cos, sin)` of the hue at `h6 = k / HUE_LUT_PER_SECTOR`, one full turn plus one entry, and
+/// the reciprocals `1/k` of the 8-bit values (so the conversion needs no division).
 #[derive(Debug)]
-pub struct HueTable(Vec<(f32, f32)>);
+pub struct HueTable(Vec<(f32, f32)>, [f32; 256]);
 
 impl HueTable {
     /// The table, built on first use.
     pub fn get() -> &'static HueTable {
         static LUT: std::sync::OnceLock<HueTable> = std::sync::OnceLock::new();
         LUT.get_or_init(|| {
+            let mut recip = [0.0f32; 256];
+            for (k, r) in recip.iter_mut().enumerate().skip(1) {
+                *r = 1.0 / k as f32;
+            }
             HueTable(
                 (0..=6 * HUE_LUT_PER_SECTOR)
                     .map(|k| {
@@ -68,6 +73,7 @@ impl HueTable {
                         (h.cos() as f32, h.sin() as f32)
                     })
                     .collect(),
+                recip,
             )
         })
     }
@@ -77,22 +83,23 @@ impl HueTable {
     /// [`hsv_cartesian`] to about 10⁻⁶.
     #[inline]
     pub fn hsv_cartesian(&self, rgb: [u8; 3]) -> [f32; 3] {
+        let max8 = rgb[0].max(rgb[1]).max(rgb[2]);
+        let min8 = rgb[0].min(rgb[1]).min(rgb[2]);
         let [r, g, b] = rgb.map(|c| c as f32);
-        let max = r.max(g).max(b);
-        let min = r.min(g).min(b);
-        let delta = max - min;
-        if delta <= 0.0 {
-            return [0.0, 0.0, max / 255.0];
+        let (max, delta) = (max8 as f32, (max8 - min8) as f32);
+        if max8 == min8 {
+            return [0.0, 0.0, max * (1.0 / 255.0)];
         }
-        let h6 = if max == r {
-            let h = (g - b) / delta;
+        let inv_delta = self.1[(max8 - min8) as usize];
+        let h6 = if max8 == rgb[0] {
+            let h = (g - b) * inv_delta;
             if h < 0.0 { h + 6.0 } else { h }
-        } else if max == g {
-            (b - r) / delta + 2.0
+        } else if max8 == rgb[1] {
+            (b - r) * inv_delta + 2.0
         } else {
-            (r - g) / delta + 4.0
+            (r - g) * inv_delta + 4.0
         };
-        let s = delta / max;
+        let s = delta * self.1[max8 as usize];
         let x = h6 * HUE_LUT_PER_SECTOR as f32;
         let lut = &self.0;
         let k = (x as usize).min(lut.len().saturating_sub(2));

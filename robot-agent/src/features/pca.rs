@@ -34,6 +34,24 @@ pub struct Moments {
 }
 
 impl Moments {
+    /// Empty sums about a fixed origin (a point of the set, for precision): the hot loops of
+    /// the feature extraction then need no first-point check.
+    pub fn with_origin(p: &[f32; 3]) -> Self {
+        Self {
+            origin: Some([p[0] as f64, p[1] as f64, p[2] as f64]),
+            ..Self::default()
+        }
+    }
+
+    /// Adds `count` points given by their sums about the origin (set by [`Self::with_origin`]):
+    /// Σx, Σy, Σz, Σxx, Σxy, Σxz, Σyy, Σyz, Σzz.
+    pub fn add_centred_sums(&mut self, sums: &[f64; 9], count: usize) {
+        for k in 0..9 {
+            self.s[k] += sums[k];
+        }
+        self.count += count;
+    }
+
     /// Adds one point.
     #[inline]
     pub fn push(&mut self, p: Vector3<f64>) {
