@@ -311,25 +311,7 @@ pub fn restore_bases(
             }
         }
     }
-    let neighbours = |i: usize| {
-        let (u, v) = ((i % w) as isize, (i / w) as isize);
-        [
-            (-1isize, -1isize),
-            (0, -1),
-            (1, -1),
-            (-1, 0),
-            (1, 0),
-            (-1, 1),
-            (0, 1),
-            (1, 1),
-        ]
-        .into_iter()
-        .filter_map(move |(du, dv)| {
-            let (x, y) = (u + du, v + dv);
-            (x >= 0 && y >= 0 && x < w as isize && y < h as isize)
-                .then(|| y as usize * w + x as usize)
-        })
-    };
+    let neighbours = |i: usize| crate::segment::neighbours8(i, w, h);
     let g2 = (gap_m * gap_m) as f32;
     let n = plane.normal.map(|c| c as f32);
     let xyz = &cloud.xyz;
@@ -338,11 +320,9 @@ pub fn restore_bases(
         let along = d[0] * n[0] + d[1] * n[1] + d[2] * n[2];
         (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] - along * along).max(0.0)
     };
-    // Chains start at the object pixels next to a base pixel (an object pixel may start several
-    // chains; the first to reach a base pixel takes it). Base pixels are few, so this scan
-    // reads neighbours only around them.
-    // The class bytes are scanned 64 at a time with a branch-free test, and only blocks that
-    // hold a base pixel are visited one by one.
+    // First ring: each base pixel next to an object pixel within the gap joins the nearest such
+    // pixel's object, and that pixel seeds its chain. The class bytes are scanned 64 at a time
+    // with a branch-free test, and only blocks that hold a base pixel are visited one by one.
     for (block_index, block) in classes[..w * h].chunks(64).enumerate() {
         if block
             .iter()
@@ -355,10 +335,22 @@ pub fn restore_bases(
             if c != class::BASE {
                 continue;
             }
-            for j in neighbours(block_index * 64 + offset) {
-                if !base(j) && owner_of(&s.owner, j) != NONE {
-                    s.queue.push_back((j as u32, j as u32));
+            let i = block_index * 64 + offset;
+            let mut nearest: Option<(f32, usize)> = None;
+            for j in neighbours(i) {
+                if base(j) || owner_of(&s.owner, j) == NONE {
+                    continue;
                 }
+                let d2 = crate::segment::dist2(&xyz[i], &xyz[j]);
+                if d2 <= g2 && nearest.is_none_or(|(best, _)| d2 < best) {
+                    nearest = Some((d2, j));
+                }
+            }
+            if let Some((_, j)) = nearest {
+                let k = owner_of(&s.owner, j);
+                s.owner[i] = stamp | k;
+                s.added[k as usize].push(i as u32);
+                s.queue.push_back((i as u32, j as u32));
             }
         }
     }
@@ -511,25 +503,11 @@ fn refit(cloud: &PointCloud, plane: &Plane, threshold: f64, stride: usize) -> Op
     let o = cloud.xyz.iter().find(|p| is_finite(p))?;
     let mut m = crate::features::pca::Moments::with_origin(o);
     for block in cloud.xyz.chunks(64).step_by(stride.max(1)) {
-        let mut acc = [0.0f32; 9];
-        let mut count = 0usize;
-        for p in block {
-            let s = n[0] * p[0] + n[1] * p[1] + n[2] * p[2] + d;
-            if s.abs() < t {
-                let (x, y, z) = (p[0] - o[0], p[1] - o[1], p[2] - o[2]);
-                acc[0] += x;
-                acc[1] += y;
-                acc[2] += z;
-                acc[3] += x * x;
-                acc[4] += x * y;
-                acc[5] += x * z;
-                acc[6] += y * y;
-                acc[7] += y * z;
-                acc[8] += z * z;
-                count += 1;
-            }
-        }
-        m.add_centred_sums(&acc.map(|v| v as f64), count);
+        m.add_block_f32(
+            block
+                .iter()
+                .filter(|p| (n[0] * p[0] + n[1] * p[1] + n[2] * p[2] + d).abs() < t),
+        );
     }
     if m.count() < 3 {
         return None;

@@ -73,53 +73,35 @@ pub struct ObjectFeatures {
 pub fn extract(cloud: &PointCloud, indices: &[u32]) -> Option<ObjectFeatures> {
     let (xyz, rgb) = (&cloud.xyz[..], &cloud.rgb[..]);
     let n = xyz.len().min(rgb.len());
-    // One pass for the position and colour moments, one for the bounding box. The sums run in
-    // f32 over blocks of 256 points (about the first point, so values stay small) and are carried
-    // in f64 between blocks: as precise as f64 throughout for these magnitudes, and the inner
-    // loop keeps its fifteen accumulators in registers.
+    // Moments over blocks of 256 points (position about the first point, then colour), then one
+    // more pass for the bounding box.
     let first = indices.iter().find(|&&i| (i as usize) < n)?;
     let o = xyz[*first as usize];
     let mut m = Moments::with_origin(&o);
     let mut colour = ColourMoments::default();
     let lut = colour::HueTable::get();
     for block in indices.chunks(256) {
-        let mut acc = [0.0f32; 15];
+        // The block's points are in cache for the colour loop.
+        m.add_block_f32(
+            block
+                .iter()
+                .filter(|&&i| (i as usize) < n)
+                .map(|&i| &xyz[i as usize]),
+        );
+        let mut sum = [0.0f32; 3];
+        let mut sq = [0.0f32; 3];
         let mut count = 0usize;
         for &i in block {
-            let i = i as usize;
-            if i >= n {
-                continue;
+            if let Some(&c) = rgb.get(i as usize).filter(|_| (i as usize) < n) {
+                let c = lut.hsv_cartesian(c);
+                for k in 0..3 {
+                    sum[k] += c[k];
+                    sq[k] += c[k] * c[k];
+                }
+                count += 1;
             }
-            let p = &xyz[i];
-            let (x, y, z) = (p[0] - o[0], p[1] - o[1], p[2] - o[2]);
-            let c = lut.hsv_cartesian(rgb[i]);
-            acc[0] += x;
-            acc[1] += y;
-            acc[2] += z;
-            acc[3] += x * x;
-            acc[4] += x * y;
-            acc[5] += x * z;
-            acc[6] += y * y;
-            acc[7] += y * z;
-            acc[8] += z * z;
-            acc[9] += c[0];
-            acc[10] += c[1];
-            acc[11] += c[2];
-            acc[12] += c[0] * c[0];
-            acc[13] += c[1] * c[1];
-            acc[14] += c[2] * c[2];
-            count += 1;
         }
-        let mut sums = [0.0f64; 9];
-        for k in 0..9 {
-            sums[k] = acc[k] as f64;
-        }
-        m.add_centred_sums(&sums, count);
-        colour.add_sums(
-            &[acc[9], acc[10], acc[11]],
-            &[acc[12], acc[13], acc[14]],
-            count,
-        );
+        colour.add_sums(&sum, &sq, count);
     }
     let pca = m.pca()?;
     let size = bounding_box_size(&pca, indices.iter().filter_map(|&i| xyz.get(i as usize)));

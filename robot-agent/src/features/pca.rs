@@ -52,6 +52,34 @@ impl Moments {
         self.count += count;
     }
 
+    /// Adds a block of points (a few hundred at most) about the origin set by
+    /// [`Self::with_origin`]: the sums run in `f32` within the block, in registers, and are
+    /// carried in `f64` between blocks, which for metre-scale coordinates is as precise as `f64`
+    /// throughout and several times faster.
+    #[inline]
+    pub fn add_block_f32<'a>(&mut self, points: impl Iterator<Item = &'a [f32; 3]>) {
+        let o = self.origin.unwrap_or_default().map(|v| v as f32);
+        let mut acc = [0.0f32; 9];
+        let mut count = 0usize;
+        for p in points {
+            let (x, y, z) = (p[0] - o[0], p[1] - o[1], p[2] - o[2]);
+            acc[0] += x;
+            acc[1] += y;
+            acc[2] += z;
+            acc[3] += x * x;
+            acc[4] += x * y;
+            acc[5] += x * z;
+            acc[6] += y * y;
+            acc[7] += y * z;
+            acc[8] += z * z;
+            count += 1;
+        }
+        if self.origin.is_none() {
+            self.origin = Some([0.0; 3]);
+        }
+        self.add_centred_sums(&acc.map(|v| v as f64), count);
+    }
+
     /// Adds one point.
     #[inline]
     pub fn push(&mut self, p: Vector3<f64>) {

@@ -17,7 +17,7 @@
 //! 4. crease pixels join the component of the nearest non-crease pixel (breadth-first from all
 //!    components at once, over links within the gap), so no point is lost to the band.
 
-use super::{SegmentationConfig, UnionFind, dist2};
+use super::{SegmentationConfig, UnionFind, dist2, neighbours8 as neighbours};
 use crate::cloud::PointCloud;
 use std::collections::VecDeque;
 
@@ -265,26 +265,6 @@ fn merge_fragments(
             uf.union(r as u32, target);
         }
     }
-}
-
-/// The 8-neighbours of pixel `i` inside the image.
-#[inline]
-fn neighbours(i: usize, w: usize, h: usize) -> impl Iterator<Item = usize> {
-    let (u, v) = ((i % w) as isize, (i / w) as isize);
-    const OFFSETS: [(isize, isize); 8] = [
-        (-1, -1),
-        (0, -1),
-        (1, -1),
-        (-1, 0),
-        (1, 0),
-        (-1, 1),
-        (0, 1),
-        (1, 1),
-    ];
-    OFFSETS.into_iter().filter_map(move |(du, dv)| {
-        let (x, y) = (u + du, v + dv);
-        (x >= 0 && y >= 0 && x < w as isize && y < h as isize).then(|| y as usize * w + x as usize)
-    })
 }
 
 /// Unit normals towards the camera from central differences `r` pixels away; a difference that

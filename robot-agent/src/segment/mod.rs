@@ -178,3 +178,23 @@ pub fn dist2(a: &[f32; 3], b: &[f32; 3]) -> f32 {
     let dz = a[2] - b[2];
     dx * dx + dy * dy + dz * dz
 }
+
+/// The 8-neighbours of pixel `i` of a `w × h` image that lie inside it.
+#[inline]
+pub fn neighbours8(i: usize, w: usize, h: usize) -> impl Iterator<Item = usize> {
+    let (u, v) = ((i % w) as isize, (i / w) as isize);
+    const OFFSETS: [(isize, isize); 8] = [
+        (-1, -1),
+        (0, -1),
+        (1, -1),
+        (-1, 0),
+        (1, 0),
+        (-1, 1),
+        (0, 1),
+        (1, 1),
+    ];
+    OFFSETS.into_iter().filter_map(move |(du, dv)| {
+        let (x, y) = (u + du, v + dv);
+        (x >= 0 && y >= 0 && x < w as isize && y < h as isize).then(|| y as usize * w + x as usize)
+    })
+}
