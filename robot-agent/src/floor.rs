@@ -124,6 +124,38 @@ pub fn remove_floor(
     remove_floor_with_bases(cloud, mode, config, keep, &mut classes)
 }
 
+/// The per-point pass of floor removal: `keep` for points at or above `t` from the plane
+/// `n·p + d` and within range, and a [`class`] for the others. Branch-free so it vectorises;
+/// compiled also for AVX2 and AVX-512, chosen at run time.
+#[multiversion::multiversion(targets(
+    "x86_64+avx512f+avx512bw+avx512vl+avx2+avx+fma",
+    "x86_64+avx2+avx+fma",
+))]
+#[allow(unsafe_code)]
+fn classify_points(
+    xyz: &[[f32; 3]],
+    plane: [f32; 4],
+    t: f32,
+    r2: f32,
+    bases: bool,
+    min_h: f32,
+    sigma_coeff: f32,
+    keep: &mut [bool],
+    base: &mut [u8],
+) {
+    let [nx, ny, nz, d] = plane;
+    for ((k, c), p) in keep.iter_mut().zip(base.iter_mut()).zip(xyz) {
+        let s = nx * p[0] + ny * p[1] + nz * p[2] + d;
+        let near = p[0] * p[0] + p[1] * p[1] + p[2] * p[2] <= r2;
+        let above = s >= t;
+        let is_base = bases & (s > min_h) & (s > sigma_coeff * p[2] * p[2]);
+        *k = above & near;
+        // The three cases are disjoint: arithmetic instead of branches.
+        *c = u8::from(above & !near) * class::FAR
+            + u8::from(s < t) * (class::FLOOR + u8::from(is_base) * (class::BASE - class::FLOOR));
+    }
+}
+
 /// How many items satisfy `pred`, counted in byte lanes over blocks of 255 so the loop
 /// vectorises: ten times faster than `filter().count()` on the per-pixel masks.
 fn count_where<T>(items: &[T], pred: impl Fn(&T) -> bool) -> usize {
@@ -206,17 +238,17 @@ pub fn remove_floor_with_bases(
             // a missing point is neither kept nor classed.
             keep.resize(cloud.len(), false);
             base.resize(cloud.len(), class::NONE);
-            for ((k, c), p) in keep.iter_mut().zip(base.iter_mut()).zip(&cloud.xyz) {
-                let s = n[0] * p[0] + n[1] * p[1] + n[2] * p[2] + d;
-                let near = p[0] * p[0] + p[1] * p[1] + p[2] * p[2] <= r2;
-                let above = s >= t;
-                let is_base = bases & (s > min_h) & (s > sigma_coeff * p[2] * p[2]);
-                *k = above & near;
-                // The three cases are disjoint: arithmetic instead of branches.
-                *c = u8::from(above & !near) * class::FAR
-                    + u8::from(s < t)
-                        * (class::FLOOR + u8::from(is_base) * (class::BASE - class::FLOOR));
-            }
+            classify_points(
+                &cloud.xyz,
+                [n[0], n[1], n[2], d],
+                t,
+                r2,
+                bases,
+                min_h,
+                sigma_coeff,
+                keep,
+                base,
+            );
             kept = count_where(keep, |&k| k);
             out_of_range = count_where(base, |&c| c == class::FAR);
             removed = count_where(base, |&c| c == class::FLOOR)

@@ -8,7 +8,7 @@ use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use robot_agent::PointCloud;
-use robot_agent::features::colour::{hsv_cartesian, hsv_cartesian_fast, rgb_to_hsv};
+use robot_agent::features::colour::{hsv_cartesian, hsv_cartesian_block, rgb_to_hsv};
 use robot_agent::features::extract;
 
 /// A random box-and-blob object: points on a box surface of the given extents plus a ball.
@@ -90,7 +90,8 @@ proptest! {
         let angular = ha + (std::f64::consts::TAU - hb);
         prop_assert!(d <= angular + 1e-9, "distance {d} for angular gap {angular}");
         prop_assert!((hb - ha) > 5.0, "angular values are far apart");
-        let (fa, fb) = (hsv_cartesian_fast(a), hsv_cartesian_fast(b));
-        prop_assert!((fa[1] + fb[1]).abs() < 1e-5, "fast form is mirror-symmetric too");
+        let mut fast = Vec::new();
+        hsv_cartesian_block(&[a, b], &mut fast);
+        prop_assert!((fast[0][1] + fast[1][1]).abs() < 1e-5, "the vectorised form is mirror-symmetric too");
     }
 }

@@ -48,78 +48,59 @@ pub fn hsv_cartesian(rgb: [u8; 3]) -> [f64; 3] {
     [s * cos, s * sin, v]
 }
 
-/// Entries per unit of the hexcone hue `h6 ∈ [0, 6)`: 8-bit colours give hue steps no finer
-/// than 1/255 of a sector, so 1 024 entries with linear interpolation are exact to ~10⁻⁶.
-const HUE_LUT_PER_SECTOR: usize = 1024;
-
-/// `(cos, sin)` of the hue at `h6 = k / HUE_LUT_PER_SECTOR`, one full turn plus one entry, and
-/// the reciprocals `1/k` of the 8-bit values (so the conversion needs no division).
-#[derive(Debug)]
-pub struct HueTable(Vec<(f32, f32)>, [f32; 256]);
-
-impl HueTable {
-    /// The table, built on first use.
-    pub fn get() -> &'static HueTable {
-        static LUT: std::sync::OnceLock<HueTable> = std::sync::OnceLock::new();
-        LUT.get_or_init(|| {
-            let mut recip = [0.0f32; 256];
-            for (k, r) in recip.iter_mut().enumerate().skip(1) {
-                *r = 1.0 / k as f32;
-            }
-            HueTable(
-                (0..=6 * HUE_LUT_PER_SECTOR)
-                    .map(|k| {
-                        let h = k as f64 / (6 * HUE_LUT_PER_SECTOR) as f64 * TAU;
-                        (h.cos() as f32, h.sin() as f32)
-                    })
-                    .collect(),
-                recip,
-            )
-        })
-    }
-
-    /// [`hsv_cartesian`] in `f32` with the hue's cosine and sine from the table: the feature
-    /// loop runs for every point of every object, and `sin_cos` would dominate it. Agrees with
-    /// [`hsv_cartesian`] to about 10⁻⁶.
-    #[inline]
-    pub fn hsv_cartesian(&self, rgb: [u8; 3]) -> [f32; 3] {
-        let max8 = rgb[0].max(rgb[1]).max(rgb[2]);
-        let min8 = rgb[0].min(rgb[1]).min(rgb[2]);
-        let [r, g, b] = rgb.map(|c| c as f32);
-        let (max, delta) = (max8 as f32, (max8 - min8) as f32);
-        if max8 == min8 {
-            return [0.0, 0.0, max * (1.0 / 255.0)];
-        }
-        let inv_delta = self.1[(max8 - min8) as usize];
-        let h6 = if max8 == rgb[0] {
-            let h = (g - b) * inv_delta;
-            if h < 0.0 { h + 6.0 } else { h }
-        } else if max8 == rgb[1] {
-            (b - r) * inv_delta + 2.0
-        } else {
-            (r - g) * inv_delta + 4.0
-        };
-        let s = delta * self.1[max8 as usize];
-        let x = h6 * HUE_LUT_PER_SECTOR as f32;
-        let lut = &self.0;
-        let k = (x as usize).min(lut.len().saturating_sub(2));
-        let f = x - k as f32;
-        let ((c0, s0), (c1, s1)) = match (lut.get(k), lut.get(k + 1)) {
-            (Some(a), Some(b)) => (*a, *b),
-            _ => return [0.0, 0.0, max / 255.0],
-        };
-        [
-            s * (c0 + f * (c1 - c0)),
-            s * (s0 + f * (s1 - s0)),
-            max / 255.0,
-        ]
-    }
+/// Sine of `u ∈ [-π/2, π/2]` (Taylor to u⁹; error < 4·10⁻⁶).
+#[inline(always)]
+fn sin_poly(u: f32) -> f32 {
+    let u2 = u * u;
+    u * (1.0
+        + u2 * (-1.0 / 6.0 + u2 * (1.0 / 120.0 + u2 * (-1.0 / 5040.0 + u2 * (1.0 / 362_880.0)))))
 }
 
-/// [`HueTable::hsv_cartesian`] with the shared table.
-#[inline]
-pub fn hsv_cartesian_fast(rgb: [u8; 3]) -> [f32; 3] {
-    HueTable::get().hsv_cartesian(rgb)
+/// Cosine of `u ∈ [-π/2, π/2]` (Taylor to u¹⁰; error < 5·10⁻⁷).
+#[inline(always)]
+fn cos_poly(u: f32) -> f32 {
+    let u2 = u * u;
+    1.0 + u2
+        * (-0.5
+            + u2 * (1.0 / 24.0
+                + u2 * (-1.0 / 720.0 + u2 * (1.0 / 40_320.0 + u2 * (-1.0 / 3_628_800.0)))))
+}
+
+/// [`hsv_cartesian`] for a block of colours, written into `out` (one `[x, y, v]` per colour),
+/// with no branch and no table: the sector of the hue is chosen by selects and its cosine and
+/// sine come from polynomials, so the loop vectorises. This is the feature extraction's inner
+/// loop; it agrees with [`hsv_cartesian`] to about 10⁻⁵.
+pub fn hsv_cartesian_block(colours: &[[u8; 3]], out: &mut Vec<[f32; 3]>) {
+    use std::f32::consts::FRAC_PI_2;
+    out.clear();
+    out.extend(colours.iter().map(|c| {
+        let [r, g, b] = c.map(|x| x as f32);
+        let max = r.max(g).max(b);
+        let min = r.min(g).min(b);
+        let delta = max - min;
+        let inv_delta = if delta > 0.0 { 1.0 / delta } else { 0.0 };
+        let h_r = (g - b) * inv_delta;
+        let h_r = if h_r < 0.0 { h_r + 6.0 } else { h_r };
+        let h_g = (b - r) * inv_delta + 2.0;
+        let h_b = (r - g) * inv_delta + 4.0;
+        let h6 = if max == r {
+            h_r
+        } else if max == g {
+            h_g
+        } else {
+            h_b
+        };
+        // θ = h6·π/3 ∈ [0, 2π); with u = θ/2 − π/2 ∈ [−π/2, π/2):
+        // cos θ = 1 − 2·cos²u and sin θ = −2·sin u·cos u.
+        let u = h6 * (std::f32::consts::PI / 6.0) - FRAC_PI_2;
+        let (su, cu) = (sin_poly(u), cos_poly(u));
+        let s = if max > 0.0 { delta / max } else { 0.0 };
+        [
+            s * (1.0 - 2.0 * cu * cu),
+            s * (-2.0 * su * cu),
+            max * (1.0 / 255.0),
+        ]
+    }));
 }
 
 /// YCbCr (BT.601, full range) in [0, 1].
@@ -202,17 +183,22 @@ mod tests {
     }
 
     #[test]
-    fn fast_hsv_agrees_with_exact_on_all_hues() {
-        let mut worst = 0.0f64;
-        for r in (0..=255).step_by(5) {
+    fn block_hsv_agrees_with_exact_on_all_hues() {
+        let mut colours = Vec::new();
+        for r in (0..=255).step_by(3) {
             for g in (0..=255).step_by(5) {
-                for b in (0..=255).step_by(5) {
-                    let c = [r as u8, g as u8, b as u8];
-                    let (e, f) = (hsv_cartesian(c), hsv_cartesian_fast(c));
-                    for k in 0..3 {
-                        worst = worst.max((e[k] - f[k] as f64).abs());
-                    }
+                for b in (0..=255).step_by(7) {
+                    colours.push([r as u8, g as u8, b as u8]);
                 }
+            }
+        }
+        let mut out = Vec::new();
+        hsv_cartesian_block(&colours, &mut out);
+        let mut worst = 0.0f64;
+        for (c, f) in colours.iter().zip(&out) {
+            let e = hsv_cartesian(*c);
+            for k in 0..3 {
+                worst = worst.max((e[k] - f[k] as f64).abs());
             }
         }
         assert!(worst < 1e-5, "worst difference {worst}");

@@ -70,6 +70,14 @@ pub struct ObjectFeatures {
 
 /// Features of the points `indices` of `cloud`; `None` for an empty or degenerate set.
 /// Indices outside the cloud are skipped.
+///
+/// Compiled also for AVX2/FMA and AVX-512 and chosen at run time (`multiversion`): the colour
+/// and moment loops vectorise twice as wide there, and a build stays portable to any x86-64.
+#[multiversion::multiversion(targets(
+    "x86_64+avx512f+avx512bw+avx512vl+avx2+avx+fma",
+    "x86_64+avx2+avx+fma",
+))]
+#[allow(unsafe_code)]
 pub fn extract(cloud: &PointCloud, indices: &[u32]) -> Option<ObjectFeatures> {
     let (xyz, rgb) = (&cloud.xyz[..], &cloud.rgb[..]);
     let n = xyz.len().min(rgb.len());
@@ -79,29 +87,33 @@ pub fn extract(cloud: &PointCloud, indices: &[u32]) -> Option<ObjectFeatures> {
     let o = xyz[*first as usize];
     let mut m = Moments::with_origin(&o);
     let mut colour = ColourMoments::default();
-    let lut = colour::HueTable::get();
+    let mut block_colours: Vec<[u8; 3]> = Vec::with_capacity(256);
+    let mut block_hsv: Vec<[f32; 3]> = Vec::with_capacity(256);
     for block in indices.chunks(256) {
-        // The block's points are in cache for the colour loop.
         m.add_block_f32(
             block
                 .iter()
                 .filter(|&&i| (i as usize) < n)
                 .map(|&i| &xyz[i as usize]),
         );
+        // Gather the block's colours, convert them in one vectorised pass, then sum.
+        block_colours.clear();
+        block_colours.extend(
+            block
+                .iter()
+                .filter(|&&i| (i as usize) < n)
+                .map(|&i| rgb[i as usize]),
+        );
+        colour::hsv_cartesian_block(&block_colours, &mut block_hsv);
         let mut sum = [0.0f32; 3];
         let mut sq = [0.0f32; 3];
-        let mut count = 0usize;
-        for &i in block {
-            if let Some(&c) = rgb.get(i as usize).filter(|_| (i as usize) < n) {
-                let c = lut.hsv_cartesian(c);
-                for k in 0..3 {
-                    sum[k] += c[k];
-                    sq[k] += c[k] * c[k];
-                }
-                count += 1;
+        for c in &block_hsv {
+            for k in 0..3 {
+                sum[k] += c[k];
+                sq[k] += c[k] * c[k];
             }
         }
-        colour.add_sums(&sum, &sq, count);
+        colour.add_sums(&sum, &sq, block_hsv.len());
     }
     let pca = m.pca()?;
     let size = bounding_box_size(&pca, indices.iter().filter_map(|&i| xyz.get(i as usize)));
@@ -187,10 +199,12 @@ pub fn bounding_box_size<'a>(pca: &Pca, points: impl Iterator<Item = &'a [f32; 3
 
 /// Mean and per-axis variance (population) of the HSV-cartesian colours.
 pub fn colour_moments(colours: impl Iterator<Item = [u8; 3]>) -> Option<([f64; 3], [f64; 3])> {
-    let lut = colour::HueTable::get();
+    let colours: Vec<[u8; 3]> = colours.collect();
+    let mut hsv = Vec::with_capacity(colours.len());
+    colour::hsv_cartesian_block(&colours, &mut hsv);
     let mut m = ColourMoments::default();
-    for c in colours {
-        m.push(lut.hsv_cartesian(c));
+    for c in hsv {
+        m.push(c);
     }
     m.mean_var()
 }
