@@ -97,3 +97,36 @@ fn calibrated_mode_with_the_auto_mode_extrinsic_agrees() {
     assert_eq!(big(&auto), 3);
     assert!((calibrated.floor.camera_height_m.unwrap() - plane.d).abs() < 1e-9);
 }
+
+#[test]
+fn organized_and_voxel_paths_agree_on_a_real_frame() {
+    // One definition, two paths: the same points segmented on the pixel grid and, with the
+    // grid forgotten, by the exact radius definition.
+    use robot_agent::floor::remove_floor;
+    use robot_agent::segment::Segmenter;
+    let cloud = common::load("scenes/milk_cartoon_all_small_clorox.pcd");
+    let config = PerceptionConfig::default();
+    let mut keep = Vec::new();
+    remove_floor(&cloud, &FloorMode::Auto, &config.floor, &mut keep);
+    let grid = Segmenter::default().segment(&cloud, &keep, &config.segmentation);
+    let mut flat = cloud.clone();
+    flat.width = flat.len();
+    flat.height = 1;
+    let voxel = Segmenter::default().segment(&flat, &keep, &config.segmentation);
+    // Every large grid object is (almost) one voxel object: the radius definition can only join
+    // more, through pairs that are close in space but not adjacent in the image.
+    for g in grid.iter().filter(|g| g.len() > 5000) {
+        let best = voxel
+            .iter()
+            .map(|v| {
+                let inter = g.iter().filter(|i| v.binary_search(i).is_ok()).count();
+                inter as f64 / (g.len() + v.len() - inter) as f64
+            })
+            .fold(0.0, f64::max);
+        assert!(
+            best > 0.9,
+            "grid object of {} points: best voxel IoU {best}",
+            g.len()
+        );
+    }
+}
