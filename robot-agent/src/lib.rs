@@ -26,6 +26,7 @@ pub mod io;
 pub mod pipeline;
 pub mod preview;
 pub mod segment;
+pub mod sim;
 
 pub use cloud::PointCloud;
 pub use floor::{FloorConfig, FloorMode, FloorResult};

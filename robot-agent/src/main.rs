@@ -28,6 +28,57 @@ enum Command {
     EvalSeg(EvalSegArgs),
     /// Time the whole perception pipeline per frame (file loading excluded).
     Bench(BenchArgs),
+    /// Write one simulated RGB-D frame (camera frame, ground-truth object id as `label`).
+    SimFrame(SimFrameArgs),
+    /// Print the simulated arena's ground truth as JSON (objects and walls).
+    SimTruth(SimTruthArgs),
+}
+
+/// Options that pick a simulated arena.
+#[derive(Debug, Args)]
+struct SimArgs {
+    /// Arena seed: the same seed gives the same arena, robots and frames.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Number of objects (spread over the ten classes in turn).
+    #[arg(long, default_value_t = 30)]
+    objects: usize,
+    /// Number of robots.
+    #[arg(long, default_value_t = 7)]
+    robots: usize,
+}
+
+impl SimArgs {
+    fn simulation(&self) -> robot_agent::sim::Simulation {
+        let mut c = robot_agent::sim::SimConfig::default();
+        c.arena.objects = self.objects;
+        c.robots = self.robots.max(1);
+        robot_agent::sim::Simulation::new(self.seed, &c)
+    }
+}
+
+#[derive(Debug, Args)]
+struct SimFrameArgs {
+    #[command(flatten)]
+    sim: SimArgs,
+    /// Robot whose camera renders the frame (r1 … rN).
+    #[arg(long, default_value = "r1")]
+    robot: String,
+    /// Simulation time (s).
+    #[arg(long, default_value_t = 0.0)]
+    time: f32,
+    /// Output PCD (binary, with a `label` field).
+    #[arg(long, value_name = "FILE.pcd")]
+    out: PathBuf,
+    /// Also write a PNG: colour on the left, ground-truth ids on the right.
+    #[arg(long, value_name = "FILE.png")]
+    preview: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+struct SimTruthArgs {
+    #[command(flatten)]
+    sim: SimArgs,
 }
 
 /// Perception options shared by the commands.
@@ -158,6 +209,8 @@ fn main() -> std::process::ExitCode {
         Command::Inspect(a) => inspect(a),
         Command::EvalSeg(a) => eval_seg(a),
         Command::Bench(a) => bench(a),
+        Command::SimFrame(a) => sim_frame(a),
+        Command::SimTruth(a) => sim_truth(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
@@ -388,5 +441,55 @@ fn bench(a: BenchArgs) -> Result<()> {
             )?;
         }
     }
+    Ok(())
+}
+
+fn sim_frame(a: SimFrameArgs) -> Result<()> {
+    let sim = a.sim.simulation();
+    let Some(r) = sim.robot_index(&a.robot) else {
+        bail!(
+            "unknown robot {:?}: this arena has r1 … r{}",
+            a.robot,
+            sim.robots.len()
+        );
+    };
+    if !a.time.is_finite() || a.time < 0.0 {
+        bail!(
+            "--time must be a non-negative number of seconds, got {}",
+            a.time
+        );
+    }
+    let frame = sim.frame(r, a.time);
+    robot_agent::io::write_pcd(&a.out, &frame.cloud)
+        .with_context(|| format!("cannot write {}", a.out.display()))?;
+    if let Some(out) = &a.preview {
+        let file = std::fs::File::create(out)
+            .with_context(|| format!("cannot create {}", out.display()))?;
+        robot_agent::preview::write_labels_png(std::io::BufWriter::new(file), &frame.cloud)
+            .with_context(|| format!("cannot write preview {}", out.display()))?;
+    }
+    let p = frame.true_pose;
+    let q = frame.reported_pose;
+    eprintln!(
+        "{} at t={} s: true pose ({:.3}, {:.3}, {:.1}°), reported ({:.3}, {:.3}, {:.1}°); {} finite points -> {}",
+        a.robot,
+        a.time,
+        p.x,
+        p.y,
+        p.yaw.to_degrees(),
+        q.x,
+        q.y,
+        q.yaw.to_degrees(),
+        frame.cloud.finite_count(),
+        a.out.display()
+    );
+    Ok(())
+}
+
+fn sim_truth(a: SimTruthArgs) -> Result<()> {
+    let sim = a.sim.simulation();
+    let mut stdout = std::io::stdout().lock();
+    serde_json::to_writer_pretty(&mut stdout, &sim.arena.ground_truth())?;
+    writeln!(stdout)?;
     Ok(())
 }

@@ -99,3 +99,47 @@ pub fn write_png(
     w.finish()?;
     Ok(())
 }
+
+/// Writes a labelled organized frame as a PNG twice as wide: the colour image on the left, and on
+/// the right each label (ground-truth object id) in its own colour, label 0 dark grey, missing
+/// pixels black.
+pub fn write_labels_png(out: impl Write, cloud: &PointCloud) -> Result<(), PreviewError> {
+    if !cloud.is_organized() {
+        return Err(PreviewError::Unorganized {
+            width: cloud.width,
+            height: cloud.height,
+        });
+    }
+    let (w, h) = (cloud.width, cloud.height);
+    let mut px = vec![0u8; w * 2 * h * 3];
+    for v in 0..h {
+        for u in 0..w {
+            let i = v * w + u;
+            let finite = crate::cloud::is_finite(&cloud.xyz[i]);
+            let left = (v * 2 * w + u) * 3;
+            let right = (v * 2 * w + w + u) * 3;
+            if finite {
+                px[left..left + 3].copy_from_slice(&cloud.rgb[i]);
+                let label = cloud
+                    .labels
+                    .as_ref()
+                    .and_then(|l| l.get(i))
+                    .copied()
+                    .unwrap_or(0);
+                let c = if label == 0 {
+                    [60, 60, 60]
+                } else {
+                    object_colour(label as usize)
+                };
+                px[right..right + 3].copy_from_slice(&c);
+            }
+        }
+    }
+    let mut enc = png::Encoder::new(out, (2 * w) as u32, h as u32);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    let mut writer = enc.write_header()?;
+    writer.write_image_data(&px)?;
+    writer.finish()?;
+    Ok(())
+}

@@ -1,0 +1,340 @@
+//! Ray-castable primitives of the simulated arena: oriented boxes, vertical cylinders (and discs,
+//! their flat case) and spheres, each with a colour and the ground-truth id of its owner.
+//!
+//! All maths in `f32` in the `map` frame (z up): a 640×480 frame casts 307 200 rays, and the
+//! renderer's budget is a few tens of nanoseconds per ray.
+
+use nalgebra::{Matrix3, Point3, Vector3};
+
+/// Geometry of a primitive, in `map` coordinates.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Shape {
+    /// Box with centre, half extents along its own axes, and rotation (columns are its axes).
+    Box {
+        /// Centre.
+        centre: Point3<f32>,
+        /// Half extents along the box axes.
+        half: Vector3<f32>,
+        /// Box axes as columns (map-from-box rotation).
+        axes: Matrix3<f32>,
+    },
+    /// Cylinder with a vertical axis (a disc when flat), from `z0` to `z1`.
+    Cylinder {
+        /// Axis position in the floor plane.
+        centre_xy: [f32; 2],
+        /// Radius.
+        radius: f32,
+        /// Bottom height.
+        z0: f32,
+        /// Top height.
+        z1: f32,
+    },
+    /// Cylinder with an arbitrary axis from `a` to `b` (legs, poles, spokes, fan heads).
+    Capsule {
+        /// One end of the axis.
+        a: Point3<f32>,
+        /// The other end.
+        b: Point3<f32>,
+        /// Radius.
+        radius: f32,
+    },
+    /// Sphere.
+    Sphere {
+        /// Centre.
+        centre: Point3<f32>,
+        /// Radius.
+        radius: f32,
+    },
+}
+
+/// A primitive with its surface colour and owner (0 for walls and floor).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Primitive {
+    /// Geometry.
+    pub shape: Shape,
+    /// Base colour.
+    pub rgb: [u8; 3],
+    /// Ground-truth object id, 0 for the arena itself.
+    pub object: u32,
+    /// Amplitude (0-255 scale) of the procedural texture on the colour.
+    pub texture: f32,
+}
+
+/// A ray hit: distance along the (unit) ray and the outward surface normal.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hit {
+    /// Distance along the ray (m).
+    pub t: f32,
+    /// Unit outward normal at the hit.
+    pub normal: Vector3<f32>,
+}
+
+impl Shape {
+    /// Nearest hit with `t` in `(t_min, t_max)` of the ray `o + t·d` (`d` unit length).
+    #[inline]
+    pub fn intersect(
+        &self,
+        o: &Point3<f32>,
+        d: &Vector3<f32>,
+        t_min: f32,
+        t_max: f32,
+    ) -> Option<Hit> {
+        match self {
+            Shape::Box { centre, half, axes } => {
+                // Slab test in the box frame.
+                let rel = o - centre;
+                let lo = axes.transpose() * rel;
+                let ld = axes.transpose() * d;
+                let (mut t0, mut t1) = (t_min, t_max);
+                let mut axis = 0usize;
+                let mut sign = 1.0f32;
+                for k in 0..3 {
+                    if ld[k].abs() < 1e-12 {
+                        if lo[k].abs() > half[k] {
+                            return None;
+                        }
+                        continue;
+                    }
+                    let inv = 1.0 / ld[k];
+                    let mut ta = (-half[k] - lo[k]) * inv;
+                    let mut tb = (half[k] - lo[k]) * inv;
+                    let mut s = -1.0;
+                    if ta > tb {
+                        std::mem::swap(&mut ta, &mut tb);
+                        s = 1.0;
+                    }
+                    if ta > t0 {
+                        t0 = ta;
+                        axis = k;
+                        sign = s;
+                    }
+                    t1 = t1.min(tb);
+                    if t0 > t1 {
+                        return None;
+                    }
+                }
+                if t0 <= t_min {
+                    return None;
+                }
+                let mut n = Vector3::zeros();
+                n[axis] = sign;
+                Some(Hit {
+                    t: t0,
+                    normal: axes * n,
+                })
+            }
+            Shape::Cylinder {
+                centre_xy,
+                radius,
+                z0,
+                z1,
+            } => {
+                let (ox, oy) = (o.x - centre_xy[0], o.y - centre_xy[1]);
+                let mut best: Option<Hit> = None;
+                // Side.
+                let a = d.x * d.x + d.y * d.y;
+                if a > 1e-12 {
+                    let b = ox * d.x + oy * d.y;
+                    let c = ox * ox + oy * oy - radius * radius;
+                    let disc = b * b - a * c;
+                    if disc >= 0.0 {
+                        let t = (-b - disc.sqrt()) / a;
+                        let z = o.z + t * d.z;
+                        if t > t_min && t < t_max && z >= *z0 && z <= *z1 {
+                            let n = Vector3::new(ox + t * d.x, oy + t * d.y, 0.0) / *radius;
+                            best = Some(Hit { t, normal: n });
+                        }
+                    }
+                }
+                // Caps.
+                if d.z.abs() > 1e-12 {
+                    for (zc, nz) in [(*z1, 1.0f32), (*z0, -1.0)] {
+                        let t = (zc - o.z) / d.z;
+                        if t > t_min && t < best.map_or(t_max, |h| h.t) {
+                            let (x, y) = (ox + t * d.x, oy + t * d.y);
+                            if x * x + y * y <= radius * radius {
+                                best = Some(Hit {
+                                    t,
+                                    normal: Vector3::new(0.0, 0.0, nz),
+                                });
+                            }
+                        }
+                    }
+                }
+                best
+            }
+            Shape::Capsule { a, b, radius } => intersect_rod(o, d, a, b, *radius, t_min, t_max),
+            Shape::Sphere { centre, radius } => {
+                let oc = o - centre;
+                let b = oc.dot(d);
+                let c = oc.norm_squared() - radius * radius;
+                let disc = b * b - c;
+                if disc < 0.0 {
+                    return None;
+                }
+                let sq = disc.sqrt();
+                let t = if -b - sq > t_min { -b - sq } else { -b + sq };
+                if t <= t_min || t >= t_max {
+                    return None;
+                }
+                Some(Hit {
+                    t,
+                    normal: (oc + d * t) / *radius,
+                })
+            }
+        }
+    }
+
+    /// A bounding sphere (centre, radius) for culling and screen binning.
+    pub fn bounding_sphere(&self) -> (Point3<f32>, f32) {
+        match self {
+            Shape::Box { centre, half, .. } => (*centre, half.norm()),
+            Shape::Cylinder {
+                centre_xy,
+                radius,
+                z0,
+                z1,
+            } => {
+                let h = (z1 - z0) * 0.5;
+                (
+                    Point3::new(centre_xy[0], centre_xy[1], (z0 + z1) * 0.5),
+                    (h * h + radius * radius).sqrt(),
+                )
+            }
+            Shape::Capsule { a, b, radius } => {
+                (nalgebra::center(a, b), (b - a).norm() * 0.5 + radius)
+            }
+            Shape::Sphere { centre, radius } => (*centre, *radius),
+        }
+    }
+
+    /// Axis-aligned footprint in the floor plane: `[min_x, min_y, max_x, max_y]`.
+    pub fn footprint(&self) -> [f32; 4] {
+        let (c, r) = self.bounding_sphere();
+        [c.x - r, c.y - r, c.x + r, c.y + r]
+    }
+}
+
+/// Finite open cylinder (a rod) between `a` and `b`, with flat end caps.
+fn intersect_rod(
+    o: &Point3<f32>,
+    d: &Vector3<f32>,
+    a: &Point3<f32>,
+    b: &Point3<f32>,
+    r: f32,
+    t_min: f32,
+    t_max: f32,
+) -> Option<Hit> {
+    let axis = b - a;
+    let len = axis.norm();
+    if len <= 0.0 {
+        return None;
+    }
+    let u = axis / len;
+    let oa = o - a;
+    // Components perpendicular to the axis.
+    let dp = d - u * d.dot(&u);
+    let op = oa - u * oa.dot(&u);
+    let qa = dp.norm_squared();
+    let mut best: Option<Hit> = None;
+    if qa > 1e-12 {
+        let qb = op.dot(&dp);
+        let qc = op.norm_squared() - r * r;
+        let disc = qb * qb - qa * qc;
+        if disc >= 0.0 {
+            let t = (-qb - disc.sqrt()) / qa;
+            if t > t_min && t < t_max {
+                let s = (oa + d * t).dot(&u);
+                if (0.0..=len).contains(&s) {
+                    let n = (op + dp * t) / r;
+                    best = Some(Hit { t, normal: n });
+                }
+            }
+        }
+    }
+    let du = d.dot(&u);
+    if du.abs() > 1e-12 {
+        for (s_cap, sign) in [(0.0f32, -1.0f32), (len, 1.0)] {
+            let t = (s_cap - oa.dot(&u)) / du;
+            if t > t_min && t < best.map_or(t_max, |h| h.t) {
+                let p = oa + d * t - u * s_cap;
+                if p.norm_squared() <= r * r {
+                    best = Some(Hit {
+                        t,
+                        normal: u * sign,
+                    });
+                }
+            }
+        }
+    }
+    best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ray(o: [f32; 3], d: [f32; 3]) -> (Point3<f32>, Vector3<f32>) {
+        (Point3::from(o), Vector3::from(d).normalize())
+    }
+
+    #[test]
+    fn box_hit_distance_and_normal() {
+        let s = Shape::Box {
+            centre: Point3::new(2.0, 0.0, 0.5),
+            half: Vector3::new(0.5, 0.5, 0.5),
+            axes: Matrix3::identity(),
+        };
+        let (o, d) = ray([0.0, 0.0, 0.5], [1.0, 0.0, 0.0]);
+        let h = s
+            .intersect(&o, &d, 0.0, 10.0)
+            .unwrap_or_else(|| panic!("miss"));
+        assert!((h.t - 1.5).abs() < 1e-6);
+        assert_eq!(h.normal, Vector3::new(-1.0, 0.0, 0.0));
+        let (o, d) = ray([0.0, 2.0, 0.5], [1.0, 0.0, 0.0]);
+        assert!(s.intersect(&o, &d, 0.0, 10.0).is_none());
+    }
+
+    #[test]
+    fn cylinder_side_and_cap() {
+        let s = Shape::Cylinder {
+            centre_xy: [2.0, 0.0],
+            radius: 0.2,
+            z0: 0.0,
+            z1: 0.4,
+        };
+        let (o, d) = ray([0.0, 0.0, 0.2], [1.0, 0.0, 0.0]);
+        let h = s
+            .intersect(&o, &d, 0.0, 10.0)
+            .unwrap_or_else(|| panic!("miss"));
+        assert!((h.t - 1.8).abs() < 1e-6 && (h.normal.x + 1.0).abs() < 1e-6);
+        let (o, d) = ray([2.0, 0.0, 1.0], [0.0, 0.0, -1.0]);
+        let h = s
+            .intersect(&o, &d, 0.0, 10.0)
+            .unwrap_or_else(|| panic!("miss"));
+        assert!((h.t - 0.6).abs() < 1e-6 && h.normal.z > 0.99);
+    }
+
+    #[test]
+    fn rod_and_sphere() {
+        let rod = Shape::Capsule {
+            a: Point3::new(1.0, -1.0, 0.3),
+            b: Point3::new(1.0, 1.0, 0.3),
+            radius: 0.05,
+        };
+        let (o, d) = ray([0.0, 0.0, 0.3], [1.0, 0.0, 0.0]);
+        let h = rod
+            .intersect(&o, &d, 0.0, 10.0)
+            .unwrap_or_else(|| panic!("miss"));
+        assert!((h.t - 0.95).abs() < 1e-5);
+        let ball = Shape::Sphere {
+            centre: Point3::new(3.0, 0.0, 0.3),
+            radius: 0.5,
+        };
+        let h = ball
+            .intersect(&o, &d, 0.0, 10.0)
+            .unwrap_or_else(|| panic!("miss"));
+        assert!((h.t - 2.5).abs() < 1e-5);
+        assert!(ball.intersect(&o, &d, 0.0, 2.0).is_none());
+    }
+}
