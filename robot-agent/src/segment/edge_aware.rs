@@ -17,7 +17,7 @@
 //! 4. crease pixels join the component of the nearest non-crease pixel (breadth-first from all
 //!    components at once, over links within the gap), so no point is lost to the band.
 
-use super::{SegmentationConfig, UnionFind, dist2, neighbours8 as neighbours};
+use super::{SegmentationConfig, UnionFind, dist2, gap2, neighbours8 as neighbours};
 use crate::cloud::PointCloud;
 use std::collections::VecDeque;
 
@@ -74,7 +74,8 @@ pub fn link(
     uf.reset(n);
     let xyz = &cloud.xyz;
     let g = config.gap_m as f32;
-    let g2 = g * g;
+    let coeff = config.gap_range_coeff as f32;
+    let linked = |a: &[f32; 3], b: &[f32; 3]| dist2(a, b) <= gap2(a, b, g, coeff);
     let e = &config.edge;
 
     estimate_normals(cloud, keep, e.normal_radius_px.max(1), g, &mut s.normals);
@@ -140,7 +141,7 @@ pub fn link(
 
     // 3. Connectivity among non-crease pixels.
     let linkable = |a: usize, b: usize, crease: &[bool]| {
-        keep[b] && !crease[b] && !crease[a] && dist2(&xyz[a], &xyz[b]) <= g2
+        keep[b] && !crease[b] && !crease[a] && linked(&xyz[a], &xyz[b])
     };
     for v in 0..h {
         for u in 0..w {
@@ -178,7 +179,7 @@ pub fn link(
     while let Some(a) = s.queue.pop_front() {
         let a = a as usize;
         for b in neighbours(a, w, h) {
-            if keep[b] && !s.assigned[b] && dist2(&xyz[a], &xyz[b]) <= g2 {
+            if keep[b] && !s.assigned[b] && linked(&xyz[a], &xyz[b]) {
                 s.assigned[b] = true;
                 uf.union(a as u32, b as u32);
                 s.queue.push_back(b as u32);
@@ -189,7 +190,7 @@ pub fn link(
     for i in 0..n {
         if keep[i] && !s.assigned[i] {
             for j in neighbours(i, w, h) {
-                if keep[j] && !s.assigned[j] && dist2(&xyz[i], &xyz[j]) <= g2 {
+                if keep[j] && !s.assigned[j] && linked(&xyz[i], &xyz[j]) {
                     uf.union(i as u32, j as u32);
                 }
             }
@@ -202,7 +203,8 @@ pub fn link(
         merge_fragments(
             cloud,
             keep,
-            g2,
+            g,
+            coeff,
             config.min_points,
             uf,
             &mut s.sizes,
@@ -216,7 +218,8 @@ pub fn link(
 fn merge_fragments(
     cloud: &PointCloud,
     keep: &[bool],
-    g2: f32,
+    gap: f32,
+    coeff: f32,
     min_points: usize,
     uf: &mut UnionFind,
     sizes: &mut Vec<u32>,
@@ -244,7 +247,7 @@ fn merge_fragments(
             continue;
         }
         for j in neighbours(i, w, h) {
-            if !keep[j] || dist2(&xyz[i], &xyz[j]) > g2 {
+            if !keep[j] || dist2(&xyz[i], &xyz[j]) > gap2(&xyz[i], &xyz[j], gap, coeff) {
                 continue;
             }
             let rj = uf.find(j as u32);

@@ -59,6 +59,12 @@ pub struct SegmentationConfig {
     /// recognition (§2.1); 2 cm bridges Kinect depth noise within about 2.5 m and still separates
     /// objects a hand's width apart.
     pub gap_m: f64,
+    /// Organized clouds: beyond the range where it exceeds `gap_m`, the gap grows as
+    /// `gap_range_coeff · z²` (m, z the larger depth of the pair): a depth camera's noise and
+    /// disparity steps grow with the square of range (Kinect: a step of 2.9·10⁻³·z² m), and a fixed
+    /// gap would cut every surface beyond 2.5 m into stripes. The default, 1.5 steps, changes
+    /// nothing within 2 m. 0 keeps the thesis's fixed gap.
+    pub gap_range_coeff: f64,
     /// Smaller components are dropped (noise, fragments).
     pub min_points: usize,
     /// Larger components are dropped (walls, furniture filling the view).
@@ -72,6 +78,7 @@ impl Default for SegmentationConfig {
         Self {
             mode: SegmentationMode::Connectivity,
             gap_m: 0.02,
+            gap_range_coeff: 0.0045,
             min_points: 100,
             max_points: 200_000,
             edge: edge_aware::EdgeAwareConfig::default(),
@@ -168,6 +175,14 @@ fn collect_components(
     }
     lists.retain(|l| !l.is_empty());
     lists
+}
+
+/// The squared gap for a pair of points: `max(gap_m, coeff · z²)²`, z the larger depth.
+#[inline]
+pub fn gap2(a: &[f32; 3], b: &[f32; 3], gap_m: f32, coeff: f32) -> f32 {
+    let z = a[2].max(b[2]);
+    let g = gap_m.max(coeff * z * z);
+    g * g
 }
 
 /// Squared Euclidean distance.

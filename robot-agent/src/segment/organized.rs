@@ -7,7 +7,7 @@
 //! thousand runs instead of every pixel, and once two runs are joined their remaining pixel
 //! pairs need no test: the pass costs about one distance per pixel.
 
-use super::{SegmentationConfig, UnionFind, dist2};
+use super::{SegmentationConfig, UnionFind, dist2, gap2};
 use crate::cloud::PointCloud;
 
 /// A horizontal span `[start, end)` of linked kept pixels in one row.
@@ -39,7 +39,7 @@ pub fn segment(
     if w == 0 || keep.len() < w * h || cloud.xyz.len() < w * h {
         return Vec::new();
     }
-    let g2 = (config.gap_m * config.gap_m) as f32;
+    let (gap, coeff) = (config.gap_m as f32, config.gap_range_coeff as f32);
     let xyz = &cloud.xyz;
 
     // Runs, row by row.
@@ -56,7 +56,10 @@ pub fn segment(
                 continue;
             }
             let start = u;
-            while u + 1 < w && k[u + 1] && dist2(&p[u], &p[u + 1]) <= g2 {
+            while u + 1 < w
+                && k[u + 1]
+                && dist2(&p[u], &p[u + 1]) <= gap2(&p[u], &p[u + 1], gap, coeff)
+            {
                 u += 1;
             }
             s.runs.push(Run {
@@ -84,7 +87,9 @@ pub fn segment(
             let mut b = b0;
             while b < b_hi && s.runs[b].start <= ra.end {
                 let rb = s.runs[b];
-                if s.uf.find(a as u32) != s.uf.find(b as u32) && runs_linked(xyz, w, &ra, &rb, g2) {
+                if s.uf.find(a as u32) != s.uf.find(b as u32)
+                    && runs_linked(xyz, w, &ra, &rb, gap, coeff)
+                {
                     s.uf.union(a as u32, b as u32);
                 }
                 b += 1;
@@ -130,7 +135,7 @@ pub fn segment(
 
 /// True when some pixel of `a` (row v) is within the gap of an 8-neighbour in `b` (row v + 1).
 #[inline]
-fn runs_linked(xyz: &[[f32; 3]], w: usize, a: &Run, b: &Run, g2: f32) -> bool {
+fn runs_linked(xyz: &[[f32; 3]], w: usize, a: &Run, b: &Run, gap: f32, coeff: f32) -> bool {
     let (ra, rb) = (a.row as usize * w, b.row as usize * w);
     let lo = a.start.max(b.start.saturating_sub(1)) as usize;
     let hi = a.end.min(b.end + 1) as usize;
@@ -139,7 +144,8 @@ fn runs_linked(xyz: &[[f32; 3]], w: usize, a: &Run, b: &Run, g2: f32) -> bool {
         let x0 = u.saturating_sub(1).max(b.start as usize);
         let x1 = (u + 2).min(b.end as usize);
         for x in x0..x1 {
-            if dist2(p, &xyz[rb + x]) <= g2 {
+            let q = &xyz[rb + x];
+            if dist2(p, q) <= gap2(p, q, gap, coeff) {
                 return true;
             }
         }

@@ -242,9 +242,18 @@ pub fn build(rng: &mut impl Rng, id: u32, class: usize, xy: [f32; 2], yaw: f32) 
             let pot = jitter_colour(rng, [165, 85, 50]);
             let (r_pot, h_pot) = (0.12 * k(rng), 0.25 * k(rng));
             parts.push((Local::Cyl([0.0, 0.0], r_pot, 0.0, h_pot), pot, 8.0));
+            // A stem, and leaves clustered along it so that they overlap one another and the
+            // stem: one plant, with an irregular outline.
             let leaves = rng.gen_range(9..16);
-            let crown = 0.25 * k(rng);
-            let mut top = h_pot;
+            let crown = 0.22 * k(rng);
+            let stem_top = h_pot + 0.35 * k(rng);
+            let stem = jitter_colour(rng, [70, 90, 40]);
+            parts.push((
+                Local::Rod([0.0, 0.0, h_pot - 0.02], [0.0, 0.0, stem_top], 0.02),
+                stem,
+                6.0,
+            ));
+            let mut top = stem_top;
             let mut reach = r_pot;
             for _ in 0..leaves {
                 let leaf = jitter_colour(rng, [50, 125, 45]);
@@ -252,9 +261,9 @@ pub fn build(rng: &mut impl Rng, id: u32, class: usize, xy: [f32; 2], yaw: f32) 
                     rng.gen_range(0.0..std::f32::consts::TAU),
                     rng.gen_range(0.0..1.0f32),
                 );
-                let rho = crown * 0.7 * e.sqrt();
-                let z = h_pot + rng.gen_range(0.08..0.45) * k(rng);
-                let r = rng.gen_range(0.05..0.11);
+                let r = rng.gen_range(0.06..0.11);
+                let rho = (crown * 0.6 * e.sqrt()).min(r * 0.9);
+                let z = rng.gen_range(h_pot + 0.06..stem_top);
                 parts.push((
                     Local::Ball([rho * a.cos(), rho * a.sin(), z], r),
                     leaf,

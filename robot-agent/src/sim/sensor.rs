@@ -227,7 +227,11 @@ impl Renderer {
                 let drop_r: f32 = rng.r#gen();
                 let drop_e: f32 = rng.r#gen();
                 let noise: f32 = rng.sample(StandardNormal);
-                let cn: [f32; 3] = [rng.sample(StandardNormal), rng.sample(StandardNormal), rng.sample(StandardNormal)];
+                let cn: [f32; 3] = [
+                    rng.sample(StandardNormal),
+                    rng.sample(StandardNormal),
+                    rng.sample(StandardNormal),
+                ];
                 if !z.is_finite() || drop_r < config.random_dropout {
                     continue;
                 }
@@ -238,8 +242,10 @@ impl Renderer {
                         if x < 0 || y < 0 || x >= w as isize || y >= h as isize {
                             return false;
                         }
+                        // A Kinect loses the far side of a depth edge (the projector's
+                        // shadow), not the near one.
                         let zn = self.depth[y as usize * w + x as usize];
-                        !zn.is_finite() || (zn - z).abs() > 0.04 * z
+                        zn.is_finite() && z - zn > 0.04 * z
                     });
                 if edge && drop_e < config.edge_dropout {
                     continue;
