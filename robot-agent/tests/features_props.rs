@@ -51,12 +51,21 @@ fn features_of(points: &[Vector3<f64>]) -> robot_agent::features::GlobalFeatures
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 64, rng_algorithm: proptest::test_runner::RngAlgorithm::ChaCha, ..ProptestConfig::default() })]
+    // Deterministic: a fixed seed, and no regression files written.
+    #![proptest_config(ProptestConfig {
+        cases: 64,
+        rng_algorithm: proptest::test_runner::RngAlgorithm::ChaCha,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(2),
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn size_and_spread_are_invariant_under_rigid_motion(
         seed in 0u64..1000,
-        ex in 0.1f64..1.0, ey in 0.1f64..1.0, ez in 0.05f64..0.5,
+        // Distinct extents: with two near-equal spreads the principal axes, and so the PCA box,
+        // are not defined (any rotation in that plane is as principal as another).
+        ex in 0.6f64..1.0, ey in 0.25f64..0.45, ez in 0.05f64..0.15,
         roll in -3.1f64..3.1, pitch in -1.5f64..1.5, yaw in -3.1f64..3.1,
         tx in -5.0f64..5.0, ty in -5.0f64..5.0, tz in 0.5f64..5.0,
     ) {
