@@ -15,7 +15,6 @@ use crate::cloud::PointCloud;
 use nalgebra::{Isometry3, Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rand_distr::StandardNormal;
 
 /// Sensor parameters.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -70,7 +69,7 @@ impl Default for SensorConfig {
     }
 }
 
-const TILE: usize = 32;
+const TILE: usize = 16;
 const KINECT_FB: f32 = 580.0 * 0.075;
 
 /// One primitive binned for a frame: its index and the distance below which it cannot be hit.
@@ -99,184 +98,266 @@ impl Renderer {
         config: &SensorConfig,
         seed: u64,
     ) -> PointCloud {
-        let (w, h) = (config.width, config.height);
-        let (cx, cy) = ((w as f32 - 1.0) / 2.0, (h as f32 - 1.0) / 2.0);
-        let camera_from_map = map_from_camera.inverse();
-        let origin = Point3::from(map_from_camera.translation.vector);
-        let rot = map_from_camera.rotation.to_rotation_matrix();
-        let far = config.max_range_m * 1.6;
+        render_frame(self, arena, map_from_camera, config, seed)
+    }
+}
 
-        // Bin primitives into tiles by their projected bounding spheres.
-        let (tw, th) = (w.div_ceil(TILE), h.div_ceil(TILE));
-        self.tiles.resize_with(tw * th, Vec::new);
-        self.tiles.iter_mut().for_each(Vec::clear);
-        for (index, p) in arena.primitives.iter().enumerate() {
-            let (c, r) = p.shape.bounding_sphere();
-            let cc = camera_from_map * c;
-            let dist = cc.coords.norm();
-            if cc.z + r < 0.05 || dist - r > far {
-                continue;
-            }
-            let (u0, u1, v0, v1) = if cc.z - r <= 0.05 || dist <= r {
-                (0.0, w as f32, 0.0, h as f32)
-            } else {
-                // Conservative: the sphere's image lies within the projected centre ± f·r/(z−r).
-                let z = cc.z - r;
-                let (su, sv) = (config.fx * r / z, config.fy * r / z);
-                let (u, v) = (config.fx * cc.x / cc.z + cx, config.fy * cc.y / cc.z + cy);
-                let (su, sv) = (
-                    su + (config.fx * cc.x / cc.z - config.fx * cc.x / z).abs(),
-                    sv + (config.fy * cc.y / cc.z - config.fy * cc.y / z).abs(),
-                );
-                (u - su, u + su, v - sv, v + sv)
-            };
-            if u1 < 0.0 || v1 < 0.0 || u0 >= w as f32 || v0 >= h as f32 {
-                continue;
-            }
-            let (tu0, tu1) = (
-                (u0.max(0.0) as usize) / TILE,
-                ((u1.min(w as f32 - 1.0)) as usize) / TILE,
-            );
-            let (tv0, tv1) = (
-                (v0.max(0.0) as usize) / TILE,
-                ((v1.min(h as f32 - 1.0)) as usize) / TILE,
-            );
-            let near = (dist - r).max(0.0);
-            for tv in tv0..=tv1.min(th - 1) {
-                for tu in tu0..=tu1.min(tw - 1) {
-                    self.tiles[tv * tw + tu].push(Binned {
-                        index: index as u32,
-                        near,
-                    });
-                }
-            }
-        }
-        for t in &mut self.tiles {
-            t.sort_by(|a, b| a.near.total_cmp(&b.near).then(a.index.cmp(&b.index)));
-        }
+/// The body of [`Renderer::render`].
+fn render_frame(
+    r: &mut Renderer,
+    arena: &Arena,
+    map_from_camera: &Isometry3<f32>,
+    config: &SensorConfig,
+    seed: u64,
+) -> PointCloud {
+    let (w, h) = (config.width, config.height);
+    let (cx, cy) = ((w as f32 - 1.0) / 2.0, (h as f32 - 1.0) / 2.0);
+    let camera_from_map = map_from_camera.inverse();
+    let origin = Point3::from(map_from_camera.translation.vector);
+    let rot = map_from_camera.rotation.to_rotation_matrix();
+    let far = config.max_range_m * 1.6;
 
-        // Cast one ray per pixel.
-        let n = w * h;
-        self.depth.clear();
-        self.depth.resize(n, f32::NAN);
-        self.hit_rgb.clear();
-        self.hit_rgb.resize(n, [0.0; 3]);
-        self.labels.clear();
-        self.labels.resize(n, 0);
-        let cos_limit = config.grazing_limit_deg.to_radians().cos();
-        let light = Vector3::new(0.3f32, 0.2, 0.93).normalize();
-        for v in 0..h {
-            for u in 0..w {
-                let dc = Vector3::new(
-                    (u as f32 - cx) / config.fx,
-                    (v as f32 - cy) / config.fy,
-                    1.0,
-                );
-                let dc_norm = dc.norm();
-                let d = rot * (dc / dc_norm);
-                // Floor: the plane z = 0 of the map.
-                let mut best_t = far;
-                let mut best: Option<(Vector3<f32>, [u8; 3], u32, f32)> = None;
-                if d.z < -1e-6 {
-                    let t = -origin.z / d.z;
-                    if t > 0.0 && t < best_t {
-                        best_t = t;
-                        best = Some((Vector3::z(), [150, 130, 105], 0, 18.0));
-                    }
-                }
-                for b in &self.tiles[(v / TILE) * tw + u / TILE] {
-                    if b.near >= best_t {
-                        break;
-                    }
-                    let prim: &Primitive = &arena.primitives[b.index as usize];
-                    if let Some(hit) = prim.shape.intersect(&origin, &d, 1e-4, best_t) {
-                        best_t = hit.t;
-                        best = Some((hit.normal, prim.rgb, prim.object, prim.texture));
-                    }
-                }
-                let Some((normal, rgb, object, texture)) = best else {
-                    continue;
-                };
-                let z = best_t / dc_norm;
-                let cos_inc = -normal.dot(&d);
-                if z < config.min_range_m || z > config.max_range_m || cos_inc < cos_limit {
-                    continue;
-                }
-                let i = v * w + u;
-                self.depth[i] = z;
-                self.labels[i] = object;
-                let p = origin + d * best_t;
-                let shade = 0.55 + 0.45 * normal.dot(&light).max(0.0);
-                let tex = texture * (hash3(p) - 0.5);
-                self.hit_rgb[i] = rgb.map(|c| c as f32 * shade + tex);
-            }
+    // Bin primitives into tiles by their projected bounding spheres.
+    let (tw, th) = (w.div_ceil(TILE), h.div_ceil(TILE));
+    r.tiles.resize_with(tw * th, Vec::new);
+    r.tiles.iter_mut().for_each(Vec::clear);
+    let intrinsics = [config.fx, config.fy, cx, cy];
+    for (index, p) in arena.primitives.iter().enumerate() {
+        let Some((u0, u1, v0, v1, near)) = screen_bounds(&p.shape, &camera_from_map, intrinsics)
+        else {
+            continue;
+        };
+        if near > far || u1 < 0.0 || v1 < 0.0 || u0 >= w as f32 || v0 >= h as f32 {
+            continue;
         }
-
-        // Sensor faults and noise, in a fixed order from the frame's seed.
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let gain = 1.0 + rng.gen_range(-config.exposure_jitter..=config.exposure_jitter);
-        let mut xyz = vec![[f32::NAN; 3]; n];
-        let mut rgb_out = vec![[0u8; 3]; n];
-        let mut labels = vec![0u32; n];
-        for v in 0..h {
-            for u in 0..w {
-                let i = v * w + u;
-                let z = self.depth[i];
-                // Draw every random number for every pixel, so the stream does not depend on
-                // which pixels are missing.
-                let drop_r: f32 = rng.r#gen();
-                let drop_e: f32 = rng.r#gen();
-                let noise: f32 = rng.sample(StandardNormal);
-                let cn: [f32; 3] = [
-                    rng.sample(StandardNormal),
-                    rng.sample(StandardNormal),
-                    rng.sample(StandardNormal),
-                ];
-                if !z.is_finite() || drop_r < config.random_dropout {
-                    continue;
-                }
-                let edge = [(1isize, 0isize), (-1, 0), (0, 1), (0, -1)]
-                    .iter()
-                    .any(|&(du, dv)| {
-                        let (x, y) = (u as isize + du, v as isize + dv);
-                        if x < 0 || y < 0 || x >= w as isize || y >= h as isize {
-                            return false;
-                        }
-                        // A Kinect loses the far side of a depth edge (the projector's
-                        // shadow), not the near one.
-                        let zn = self.depth[y as usize * w + x as usize];
-                        zn.is_finite() && z - zn > 0.04 * z
-                    });
-                if edge && drop_e < config.edge_dropout {
-                    continue;
-                }
-                let zn = z + noise * config.depth_noise_coeff * z * z;
-                let zq = quantise(zn, config.disparity_step_px);
-                if zq.is_nan() || zq <= 0.0 {
-                    continue;
-                }
-                xyz[i] = [
-                    (u as f32 - cx) * zq / config.fx,
-                    (v as f32 - cy) * zq / config.fy,
-                    zq,
-                ];
-                let c = self.hit_rgb[i];
-                rgb_out[i] = [0, 1, 2].map(|k| {
-                    (c[k] * gain + cn[k] * config.colour_noise)
-                        .round()
-                        .clamp(0.0, 255.0) as u8
+        let (tu0, tu1) = (
+            (u0.max(0.0) as usize) / TILE,
+            ((u1.min(w as f32 - 1.0)) as usize) / TILE,
+        );
+        let (tv0, tv1) = (
+            (v0.max(0.0) as usize) / TILE,
+            ((v1.min(h as f32 - 1.0)) as usize) / TILE,
+        );
+        for tv in tv0..=tv1.min(th - 1) {
+            for tu in tu0..=tu1.min(tw - 1) {
+                r.tiles[tv * tw + tu].push(Binned {
+                    index: index as u32,
+                    near,
                 });
-                labels[i] = self.labels[i];
             }
-        }
-        PointCloud {
-            width: w,
-            height: h,
-            xyz,
-            rgb: rgb_out,
-            labels: Some(labels),
         }
     }
+    for t in &mut r.tiles {
+        t.sort_by(|a, b| a.near.total_cmp(&b.near).then(a.index.cmp(&b.index)));
+    }
+
+    // Cast one ray per pixel.
+    let n = w * h;
+    r.depth.clear();
+    r.depth.resize(n, f32::NAN);
+    r.hit_rgb.clear();
+    r.hit_rgb.resize(n, [0.0; 3]);
+    r.labels.clear();
+    r.labels.resize(n, 0);
+    let cos_limit = config.grazing_limit_deg.to_radians().cos();
+    let light = Vector3::new(0.3f32, 0.2, 0.93).normalize();
+    for v in 0..h {
+        for u in 0..w {
+            let dc = Vector3::new(
+                (u as f32 - cx) / config.fx,
+                (v as f32 - cy) / config.fy,
+                1.0,
+            );
+            let dc_norm = dc.norm();
+            let d = rot * (dc / dc_norm);
+            // Floor: the plane z = 0 of the map.
+            let mut best_t = far;
+            let mut best: Option<(Vector3<f32>, [u8; 3], u32, f32)> = None;
+            if d.z < -1e-6 {
+                let t = -origin.z / d.z;
+                if t > 0.0 && t < best_t {
+                    best_t = t;
+                    best = Some((Vector3::z(), [150, 130, 105], 0, 18.0));
+                }
+            }
+            for b in &r.tiles[(v / TILE) * tw + u / TILE] {
+                if b.near >= best_t {
+                    break;
+                }
+                let prim: &Primitive = &arena.primitives[b.index as usize];
+                if let Some(hit) = prim.shape.intersect(&origin, &d, 1e-4, best_t) {
+                    best_t = hit.t;
+                    best = Some((hit.normal, prim.rgb, prim.object, prim.texture));
+                }
+            }
+            let Some((normal, rgb, object, texture)) = best else {
+                continue;
+            };
+            let z = best_t / dc_norm;
+            let cos_inc = -normal.dot(&d);
+            if z < config.min_range_m || z > config.max_range_m || cos_inc < cos_limit {
+                continue;
+            }
+            let i = v * w + u;
+            r.depth[i] = z;
+            r.labels[i] = object;
+            let p = origin + d * best_t;
+            let shade = 0.55 + 0.45 * normal.dot(&light).max(0.0);
+            let tex = texture * (hash3(p) - 0.5);
+            r.hit_rgb[i] = rgb.map(|c| c as f32 * shade + tex);
+        }
+    }
+
+    // Sensor faults and noise. Each pixel's random numbers come from a counter-based hash of
+    // (frame seed, pixel), not from a sequential generator: deterministic, independent of
+    // which pixels are missing, and a few nanoseconds a pixel.
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let gain = 1.0 + rng.gen_range(-config.exposure_jitter..=config.exposure_jitter);
+    let key: u64 = rng.r#gen();
+    let mut xyz = vec![[f32::NAN; 3]; n];
+    let mut rgb_out = vec![[0u8; 3]; n];
+    let mut labels = vec![0u32; n];
+    for v in 0..h {
+        for u in 0..w {
+            let i = v * w + u;
+            let z = r.depth[i];
+            if !z.is_finite() {
+                continue;
+            }
+            let [r0, r1, r2, r3] = lanes(splitmix(
+                key ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+            ));
+            let [c0, c1, c2, c3] = lanes(splitmix(key.rotate_left(17) ^ i as u64));
+            let [e0, e1, c4, c5] = lanes(splitmix(key.rotate_left(41) ^ (i as u64) << 20));
+            if r0 < config.random_dropout {
+                continue;
+            }
+            let edge = [(1isize, 0isize), (-1, 0), (0, 1), (0, -1)]
+                .iter()
+                .any(|&(du, dv)| {
+                    let (x, y) = (u as isize + du, v as isize + dv);
+                    if x < 0 || y < 0 || x >= w as isize || y >= h as isize {
+                        return false;
+                    }
+                    // A Kinect loses the far side of a depth edge (the projector's shadow), not
+                    // the near one.
+                    let zn = r.depth[y as usize * w + x as usize];
+                    zn.is_finite() && z - zn > 0.04 * z
+                });
+            if edge && e0 < config.edge_dropout {
+                continue;
+            }
+            // Depth noise: Irwin–Hall sum of four uniforms, scaled to unit variance (a close
+            // Gaussian, cheaper than Box–Muller).
+            let noise = (r1 + r2 + r3 + e1 - 2.0) * 3f32.sqrt();
+            let zn = z + noise * config.depth_noise_coeff * z * z;
+            let zq = quantise(zn, config.disparity_step_px);
+            if zq.is_nan() || zq <= 0.0 {
+                continue;
+            }
+            xyz[i] = [
+                (u as f32 - cx) * zq / config.fx,
+                (v as f32 - cy) * zq / config.fy,
+                zq,
+            ];
+            // Colour noise: triangular, unit variance.
+            let cn = [(c0 + c1 - 1.0), (c2 + c3 - 1.0), (c4 + c5 - 1.0)].map(|t| t * 6f32.sqrt());
+            let c = r.hit_rgb[i];
+            rgb_out[i] = [0, 1, 2].map(|k| {
+                ((c[k] * gain + cn[k] * config.colour_noise).clamp(0.0, 255.0) + 0.5) as u8
+            });
+            labels[i] = r.labels[i];
+        }
+    }
+    PointCloud {
+        width: w,
+        height: h,
+        xyz,
+        rgb: rgb_out,
+        labels: Some(labels),
+    }
+}
+
+/// Screen rectangle `(u0, u1, v0, v1)` covering a shape, and the least distance from the
+/// camera to it, from its bounding box: the box's corners in front of the near plane and the
+/// points where its edges cross that plane bound its image exactly (the box is convex). `None`
+/// when the box is wholly behind the camera.
+fn screen_bounds(
+    shape: &super::shapes::Shape,
+    camera_from_map: &Isometry3<f32>,
+    k: [f32; 4],
+) -> Option<(f32, f32, f32, f32, f32)> {
+    const NEAR: f32 = 0.05;
+    let (c, half, axes) = shape.bounding_box();
+    let rot = camera_from_map.rotation.to_rotation_matrix();
+    let cc = camera_from_map * c;
+    let ax = rot * axes;
+    let mut corners = [Point3::origin(); 8];
+    for (i, corner) in corners.iter_mut().enumerate() {
+        let s = |bit: usize| if i & bit != 0 { 1.0 } else { -1.0 };
+        *corner = cc
+            + ax.column(0) * (s(1) * half.x)
+            + ax.column(1) * (s(2) * half.y)
+            + ax.column(2) * (s(4) * half.z);
+    }
+    if corners.iter().all(|p| p.z < NEAR) {
+        return None;
+    }
+    // Least distance from the camera (origin) to the box: clamp the origin into box coordinates.
+    let local = ax.transpose() * (-cc.coords);
+    let clamped = Vector3::new(
+        local.x.clamp(-half.x, half.x),
+        local.y.clamp(-half.y, half.y),
+        local.z.clamp(-half.z, half.z),
+    );
+    let near = (local - clamped).norm();
+    let (mut u0, mut u1, mut v0, mut v1) = (
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+    );
+    let mut add = |p: &Point3<f32>| {
+        let (u, v) = (k[0] * p.x / p.z + k[2], k[1] * p.y / p.z + k[3]);
+        u0 = u0.min(u);
+        u1 = u1.max(u);
+        v0 = v0.min(v);
+        v1 = v1.max(v);
+    };
+    for p in corners.iter().filter(|p| p.z >= NEAR) {
+        add(p);
+    }
+    // Edges joining corners that differ in one bit; where one crosses the near plane, its
+    // crossing point bounds the clipped image too.
+    for i in 0..8 {
+        for bit in [1, 2, 4] {
+            let j = i | bit;
+            if j == i {
+                continue;
+            }
+            let (a, b) = (corners[i], corners[j]);
+            if (a.z < NEAR) != (b.z < NEAR) {
+                let t = (NEAR - a.z) / (b.z - a.z);
+                add(&(a + (b - a) * t));
+            }
+        }
+    }
+    Some((u0, u1, v0, v1, near))
+}
+
+/// SplitMix64: a 64-bit mixing function, the usual counter-based generator.
+#[inline]
+fn splitmix(mut x: u64) -> u64 {
+    x = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    x ^ (x >> 31)
+}
+
+/// Four uniforms in [0, 1) from the four 16-bit lanes of a hash.
+#[inline]
+fn lanes(x: u64) -> [f32; 4] {
+    [0, 16, 32, 48].map(|s| ((x >> s) & 0xffff) as f32 * (1.0 / 65536.0))
 }
 
 /// Depth as a Kinect measures it: the disparity `f·b / z` rounded to `step` pixels.
@@ -284,7 +365,8 @@ fn quantise(z: f32, step: f32) -> f32 {
     if step <= 0.0 {
         return z;
     }
-    let disparity = (KINECT_FB / z / step).round() * step;
+    // Rounding by truncation of a positive value: `round` is a library call on baseline x86-64.
+    let disparity = ((KINECT_FB / z / step + 0.5) as i32) as f32 * step;
     if disparity > 0.0 {
         KINECT_FB / disparity
     } else {
@@ -294,7 +376,10 @@ fn quantise(z: f32, step: f32) -> f32 {
 
 /// A cheap deterministic value in [0, 1) from a 3-D position (a 2 cm texture grain).
 fn hash3(p: Point3<f32>) -> f32 {
-    let q = [p.x, p.y, p.z].map(|c| (c * 50.0).floor() as i32 as u32);
+    // Truncation of a shifted positive value is `floor` for any point within 200 m of the
+    // origin, without a library call.
+    let cell = |c: f32| ((c * 50.0 + 10_000.0) as i32) as u32;
+    let q = [cell(p.x), cell(p.y), cell(p.z)];
     let mut hsh = q[0].wrapping_mul(0x8da6_b343)
         ^ q[1].wrapping_mul(0xd816_3841)
         ^ q[2].wrapping_mul(0xcb1a_b31f);

@@ -208,6 +208,36 @@ impl Shape {
         }
     }
 
+    /// A bounding box as centre, half extents and axes (columns): the box itself for a box,
+    /// the axis-aligned box of the others. Used for tight screen bounds.
+    pub fn bounding_box(&self) -> (Point3<f32>, Vector3<f32>, Matrix3<f32>) {
+        match self {
+            Shape::Box { centre, half, axes } => (*centre, *half, *axes),
+            Shape::Cylinder {
+                centre_xy,
+                radius,
+                z0,
+                z1,
+            } => (
+                Point3::new(centre_xy[0], centre_xy[1], (z0 + z1) * 0.5),
+                Vector3::new(*radius, *radius, (z1 - z0) * 0.5),
+                Matrix3::identity(),
+            ),
+            Shape::Capsule { a, b, radius } => {
+                let lo = a.coords.inf(&b.coords).add_scalar(-radius);
+                let hi = a.coords.sup(&b.coords).add_scalar(*radius);
+                (
+                    Point3::from((lo + hi) * 0.5),
+                    (hi - lo) * 0.5,
+                    Matrix3::identity(),
+                )
+            }
+            Shape::Sphere { centre, radius } => {
+                (*centre, Vector3::repeat(*radius), Matrix3::identity())
+            }
+        }
+    }
+
     /// Axis-aligned footprint in the floor plane: `[min_x, min_y, max_x, max_y]`.
     pub fn footprint(&self) -> [f32; 4] {
         let (c, r) = self.bounding_sphere();
