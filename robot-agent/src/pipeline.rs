@@ -80,9 +80,23 @@ impl Perception {
             &mut self.keep,
             &mut self.base,
         );
-        let mut segments = self
-            .segmenter
-            .segment(cloud, &self.keep, &self.config.segmentation);
+        let seg = &self.config.segmentation;
+        let merge = seg.footprint.enabled && floor.plane.is_some();
+        let mut segments = if merge {
+            // Fragments below `min_points` may be the parts of an object (a chair leg, a pole):
+            // keep them for the merge, and apply the size bounds to the merged objects.
+            let mut fine = seg.clone();
+            fine.min_points = seg.footprint.min_fragment_points;
+            fine.max_points = usize::MAX;
+            self.segmenter.segment(cloud, &self.keep, &fine)
+        } else {
+            self.segmenter.segment(cloud, &self.keep, seg)
+        };
+        if let (true, Some(plane)) = (merge, &floor.plane) {
+            segments =
+                crate::segment::footprint::merge_footprints(cloud, plane, segments, &seg.footprint);
+            segments.retain(|s| s.len() >= seg.min_points && s.len() <= seg.max_points);
+        }
         if let (false, Some(plane)) = (self.base.is_empty(), &floor.plane) {
             restore_bases(
                 cloud,

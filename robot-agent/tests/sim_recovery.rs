@@ -2,19 +2,20 @@
 //! shows. Over 280 frames from four seeds and seven robots, every object with at least 500
 //! visible pixels is scored by its best IoU with a found segment.
 //!
-//! The issue's goal is 95 % at IoU ≥ 0.7. Measured today: 65 % (378 of 580); the misses are
-//! mostly multi-part objects (the wheeled chair's backrest, chair legs, the fan's head, plant
-//! foliage) split into several segments. `RECOVERY_FLOOR` guards today's figure so it can only
-//! rise; it moves to 0.95 when the issue is resolved.
+//! The robot's perception parameters are used (`SimConfig::perception`: footprint merging on).
+//! The issue's goal is 95 % at IoU ≥ 0.7. Measured today: 81 % (487 of 603); the misses are
+//! mostly multi-part objects seen from the low camera (a fan's low base apart from its pole, a
+//! chair's legs and backrest apart, occluded parts). `RECOVERY_FLOOR` guards today's figure so it
+//! can only rise; it moves to 0.95 when the issue is resolved.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use robot_agent::eval::best_iou_per_object;
 use robot_agent::io::encode_pcd;
 use robot_agent::sim::{SimConfig, Simulation};
-use robot_agent::{FloorMode, Perception, PerceptionConfig};
+use robot_agent::{FloorMode, Perception};
 
 /// Share of visible objects that must be recovered (see the module doc).
-const RECOVERY_FLOOR: f64 = 0.63;
+const RECOVERY_FLOOR: f64 = 0.78;
 
 #[test]
 fn same_seed_same_frames_byte_for_byte() {
@@ -40,7 +41,7 @@ fn same_seed_same_frames_byte_for_byte() {
 #[test]
 fn perception_recovers_the_visible_objects() {
     let c = SimConfig::default();
-    let mut perception = Perception::new(PerceptionConfig::default());
+    let mut perception = Perception::new(c.perception());
     let (mut scored, mut recovered) = (0usize, 0usize);
     let mut misses = Vec::new();
     for seed in [1u64, 2, 3, 4] {

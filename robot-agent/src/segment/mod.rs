@@ -16,6 +16,7 @@
 //! against a wall, separate; convex folds (the edges of one box) stay joined.
 
 pub mod edge_aware;
+pub mod footprint;
 pub mod organized;
 mod union_find;
 pub mod voxel;
@@ -71,6 +72,8 @@ pub struct SegmentationConfig {
     pub max_points: usize,
     /// Parameters of the edge-aware mode.
     pub edge: edge_aware::EdgeAwareConfig,
+    /// Merging of segments over one floor footprint (off by default).
+    pub footprint: footprint::FootprintConfig,
 }
 
 impl Default for SegmentationConfig {
@@ -82,6 +85,7 @@ impl Default for SegmentationConfig {
             min_points: 100,
             max_points: 200_000,
             edge: edge_aware::EdgeAwareConfig::default(),
+            footprint: footprint::FootprintConfig::default(),
         }
     }
 }

@@ -58,6 +58,14 @@ impl Default for SimConfig {
 }
 
 impl SimConfig {
+    /// The perception parameters for this simulated robot: the defaults, with footprint merging
+    /// on (objects stand on the floor, nothing is stacked).
+    pub fn perception(&self) -> crate::pipeline::PerceptionConfig {
+        let mut c = crate::pipeline::PerceptionConfig::default();
+        c.segmentation.footprint.enabled = true;
+        c
+    }
+
     /// The camera extrinsic of every robot.
     pub fn extrinsic(&self) -> Extrinsic {
         Extrinsic {

@@ -150,6 +150,16 @@ pub fn build(rng: &mut impl Rng, id: u32, class: usize, xy: [f32; 2], yaw: f32) 
                 fabric,
                 12.0,
             ));
+            // The bracket that carries the backrest, from under the seat to the backrest.
+            parts.push((
+                Local::Box(
+                    [-sd / 2.0 + 0.01, 0.0, seat_h + 0.08],
+                    [0.035, 0.05, 0.13],
+                    0.0,
+                ),
+                base,
+                4.0,
+            ));
             let back_h = 0.50 * k(rng);
             let tilt = rng.gen_range(0.1..0.2);
             parts.push((
@@ -255,8 +265,14 @@ pub fn build(rng: &mut impl Rng, id: u32, class: usize, xy: [f32; 2], yaw: f32) 
             ));
             let mut top = stem_top;
             let mut reach = r_pot;
-            for _ in 0..leaves {
+            for i in 0..leaves {
                 let leaf = jitter_colour(rng, [50, 125, 45]);
+                if i == 0 {
+                    // The lowest leaf sits on the pot, so foliage and pot touch.
+                    let r = 0.1 * k(rng);
+                    parts.push((Local::Ball([0.0, 0.0, h_pot + 0.8 * r], r), leaf, 30.0));
+                    continue;
+                }
                 let (a, e) = (
                     rng.gen_range(0.0..std::f32::consts::TAU),
                     rng.gen_range(0.0..1.0f32),
