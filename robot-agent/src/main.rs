@@ -32,6 +32,34 @@ enum Command {
     SimFrame(SimFrameArgs),
     /// Print the simulated arena's ground truth as JSON (objects and walls).
     SimTruth(SimTruthArgs),
+    /// Build a labelled object database from simulated views through the real perception
+    /// pipeline: features CSV, one PCD per segment, stratified train/test split.
+    Dataset(DatasetArgs),
+}
+
+#[derive(Debug, Args)]
+struct DatasetArgs {
+    /// First arena seed (arenas SEED .. SEED+ARENAS are used).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Output folder (created).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Views per object instance (14 gives about 900 samples, like the thesis's 906).
+    #[arg(long, default_value_t = 14)]
+    views: usize,
+    /// Number of arenas (30 objects each, 3 per class).
+    #[arg(long, default_value_t = 3)]
+    arenas: usize,
+    /// Least share of a segment's points that must belong to its object.
+    #[arg(long, default_value_t = 0.8)]
+    min_purity: f64,
+    /// Also write the split features of §2.4 down to this level (1: none).
+    #[arg(long, default_value_t = 1)]
+    split_levels: u32,
+    /// Do not write one PCD per segment (only the CSVs and the summary).
+    #[arg(long)]
+    no_pcd: bool,
 }
 
 /// Options that pick a simulated arena.
@@ -211,6 +239,7 @@ fn main() -> std::process::ExitCode {
         Command::Bench(a) => bench(a),
         Command::SimFrame(a) => sim_frame(a),
         Command::SimTruth(a) => sim_truth(a),
+        Command::Dataset(a) => dataset(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
@@ -491,5 +520,116 @@ fn sim_truth(a: SimTruthArgs) -> Result<()> {
     let mut stdout = std::io::stdout().lock();
     serde_json::to_writer_pretty(&mut stdout, &sim.arena.ground_truth())?;
     writeln!(stdout)?;
+    Ok(())
+}
+
+fn dataset(a: DatasetArgs) -> Result<()> {
+    use robot_agent::features::FEATURE_NAMES;
+    use robot_agent::sim::CLASSES;
+    use robot_agent::sim::dataset::{DatasetConfig, build, one_nn_accuracy};
+    if a.views == 0 || a.arenas == 0 {
+        bail!("--views and --arenas must be at least 1");
+    }
+    if !(0.0..=1.0).contains(&a.min_purity) {
+        bail!("--min-purity must be within 0 and 1, got {}", a.min_purity);
+    }
+    if !(1..=6).contains(&a.split_levels) {
+        bail!(
+            "--split-levels must be within 1 and 6, got {}",
+            a.split_levels
+        );
+    }
+    let config = DatasetConfig {
+        seed: a.seed,
+        arenas: a.arenas,
+        views: a.views,
+        min_purity: a.min_purity,
+        split_levels: a.split_levels,
+        ..DatasetConfig::default()
+    };
+    let sim_config = robot_agent::sim::SimConfig::default();
+    let bar = indicatif::ProgressBar::new((a.arenas * sim_config.arena.objects * a.views) as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} views  {elapsed} (eta {eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let (samples, report) = build(&config, &sim_config, |done, _| {
+        bar.set_position(done as u64)
+    });
+    bar.finish_and_clear();
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("cannot create {}", a.out.display()))?;
+    let mut header: Vec<String> = vec!["label".into()];
+    header.extend(FEATURE_NAMES.iter().map(|n| n.to_string()));
+    for level in 2..=a.split_levels {
+        for index in 0..(1u32 << (level - 1)) {
+            header.extend(
+                FEATURE_NAMES
+                    .iter()
+                    .map(|n| format!("l{level}p{index}_{n}")),
+            );
+        }
+    }
+    header.extend(["seed", "object", "view", "distance_m", "purity", "split"].map(String::from));
+    let row = |s: &robot_agent::sim::dataset::Sample| -> String {
+        let mut cells: Vec<String> = vec![CLASSES[s.class].to_string()];
+        cells.extend(s.features.iter().chain(&s.split).map(|v| format!("{v:.6}")));
+        cells.extend([
+            s.seed.to_string(),
+            s.object.to_string(),
+            s.view.to_string(),
+            format!("{:.3}", s.distance_m),
+            format!("{:.3}", s.purity),
+            if s.train { "train" } else { "test" }.to_string(),
+        ]);
+        cells.join(",")
+    };
+    for (name, keep) in [("features.csv", 0u8), ("train.csv", 1), ("test.csv", 2)] {
+        let path = a.out.join(name);
+        let mut text = header.join(",") + "\n";
+        for s in samples
+            .iter()
+            .filter(|s| keep == 0 || (keep == 1) == s.train)
+        {
+            text += &row(s);
+            text.push('\n');
+        }
+        std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    if !a.no_pcd {
+        for s in &samples {
+            let dir = a.out.join(CLASSES[s.class]);
+            std::fs::create_dir_all(&dir)
+                .with_context(|| format!("cannot create {}", dir.display()))?;
+            let path = dir.join(format!("s{}_o{}_v{}.pcd", s.seed, s.object, s.view));
+            robot_agent::io::write_pcd(&path, &s.cloud)
+                .with_context(|| format!("cannot write {}", path.display()))?;
+        }
+    }
+    let accuracy = one_nn_accuracy(&samples);
+    let summary = serde_json::json!({
+        "config": {"seed": a.seed, "arenas": a.arenas, "views": a.views, "min_purity": a.min_purity, "split_levels": a.split_levels},
+        "report": report,
+        "samples": samples.len(),
+        "one_nn_test_accuracy": accuracy,
+    });
+    let path = a.out.join("summary.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&summary)? + "\n")
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    println!(
+        "{} samples ({} train, {} test) from {} views; {} not found, {} impure; 1-NN test accuracy {}",
+        samples.len(),
+        report.train,
+        report.test,
+        report.views,
+        report.not_found,
+        report.impure,
+        accuracy.map_or("n/a".into(), |v| format!("{:.1} %", 100.0 * v))
+    );
+    for (class, n) in &report.per_class {
+        println!("  {class:<16} {n}");
+    }
     Ok(())
 }

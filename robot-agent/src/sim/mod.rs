@@ -12,6 +12,7 @@
 //! ```
 
 pub mod arena;
+pub mod dataset;
 pub mod models;
 pub mod robots;
 pub mod sensor;

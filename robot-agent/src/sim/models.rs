@@ -56,12 +56,14 @@ enum Local {
     Ball([f32; 3], f32),
 }
 
-/// Colour with jittered hue (±0.06 rad), saturation and value (±10 %).
+/// Colour with jittered hue (±0.12 rad), saturation and value (±25 %): instances of one class
+/// differ, and the classes of neighbouring colours overlap (thesis §5.3: colour alone does not
+/// separate them).
 fn jitter_colour(rng: &mut impl Rng, rgb: [u8; 3]) -> [u8; 3] {
     let [h, s, v] = crate::features::colour::rgb_to_hsv(rgb);
-    let h = (h + rng.gen_range(-0.06..0.06)).rem_euclid(std::f64::consts::TAU);
-    let s = (s * rng.gen_range(0.9..1.1)).clamp(0.0, 1.0);
-    let v = (v * rng.gen_range(0.9..1.1)).clamp(0.0, 1.0);
+    let h = (h + rng.gen_range(-0.12..0.12)).rem_euclid(std::f64::consts::TAU);
+    let s = (s * rng.gen_range(0.75..1.25)).clamp(0.0, 1.0);
+    let v = (v * rng.gen_range(0.75..1.25)).clamp(0.0, 1.0);
     hsv_to_rgb([h, s, v])
 }
 
@@ -129,7 +131,7 @@ pub fn build(rng: &mut impl Rng, id: u32, class: usize, xy: [f32; 2], yaw: f32) 
         }
         "wheeled_chair" => {
             let base = jitter_colour(rng, [20, 20, 22]);
-            let fabric = jitter_colour(rng, [45, 48, 70]);
+            let fabric = jitter_colour(rng, [36, 38, 52]);
             let s = k(rng);
             let (spoke, seat_h) = (0.30 * s, 0.48 * k(rng));
             let phase = rng.gen_range(0.0..std::f32::consts::TAU);
@@ -242,7 +244,7 @@ pub fn build(rng: &mut impl Rng, id: u32, class: usize, xy: [f32; 2], yaw: f32) 
             ];
         }
         "red_ball" => {
-            let colour = jitter_colour(rng, [205, 35, 30]);
+            let colour = jitter_colour(rng, [210, 55, 30]);
             let r = 0.12 * k(rng);
             parts.push((Local::Ball([0.0, 0.0, r], r), colour, 6.0));
             size = [2.0 * r, 2.0 * r, 2.0 * r];

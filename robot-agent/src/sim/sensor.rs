@@ -64,7 +64,7 @@ impl Default for SensorConfig {
             edge_dropout: 0.5,
             random_dropout: 0.01,
             colour_noise: 4.0,
-            exposure_jitter: 0.15,
+            exposure_jitter: 0.25,
         }
     }
 }
