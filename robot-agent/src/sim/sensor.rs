@@ -162,6 +162,7 @@ fn render_frame(
     let cos_limit = config.grazing_limit_deg.to_radians().cos();
     let light = Vector3::new(0.3f32, 0.2, 0.93).normalize();
     for v in 0..h {
+        let mut last_hit: Option<usize> = None;
         for u in 0..w {
             let dc = Vector3::new(
                 (u as f32 - cx) / config.fx,
@@ -180,15 +181,37 @@ fn render_frame(
                     best = Some((Vector3::z(), [150, 130, 105], 0, 18.0));
                 }
             }
+            // Neighbouring pixels mostly hit the same primitive: trying the previous pixel's
+            // first gives a tight bound at once, and the sorted list then stops early.
+            if let Some((prim, hit)) =
+                last_hit
+                    .and_then(|k| arena.primitives.get(k))
+                    .and_then(|prim| {
+                        prim.shape
+                            .intersect(&origin, &d, 1e-4, best_t)
+                            .map(|hit| (prim, hit))
+                    })
+            {
+                best_t = hit.t;
+                best = Some((hit.normal, prim.rgb, prim.object, prim.texture));
+            }
+            let mut hit_index = None;
             for b in &r.tiles[(v / TILE) * tw + u / TILE] {
                 if b.near >= best_t {
                     break;
+                }
+                if Some(b.index as usize) == last_hit {
+                    continue;
                 }
                 let prim: &Primitive = &arena.primitives[b.index as usize];
                 if let Some(hit) = prim.shape.intersect(&origin, &d, 1e-4, best_t) {
                     best_t = hit.t;
                     best = Some((hit.normal, prim.rgb, prim.object, prim.texture));
+                    hit_index = Some(b.index as usize);
                 }
+            }
+            if hit_index.is_some() {
+                last_hit = hit_index;
             }
             let Some((normal, rgb, object, texture)) = best else {
                 continue;
@@ -214,59 +237,36 @@ fn render_frame(
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let gain = 1.0 + rng.gen_range(-config.exposure_jitter..=config.exposure_jitter);
     let key: u64 = rng.r#gen();
-    let mut xyz = vec![[f32::NAN; 3]; n];
-    let mut rgb_out = vec![[0u8; 3]; n];
-    let mut labels = vec![0u32; n];
+    // Outputs are pushed pixel by pixel (every pixel writes all three), with no prior fill.
+    let mut xyz = Vec::with_capacity(n);
+    let mut rgb_out = Vec::with_capacity(n);
+    let mut labels = Vec::with_capacity(n);
+    let (inv_fx, inv_fy) = (1.0 / config.fx, 1.0 / config.fy);
+    let quant = Quantiser::new(config.disparity_step_px);
+    let (sqrt3, sqrt6) = (3f32.sqrt(), 6f32.sqrt());
     for v in 0..h {
         for u in 0..w {
             let i = v * w + u;
             let z = r.depth[i];
-            if !z.is_finite() {
-                continue;
-            }
-            let [r0, r1, r2, r3] = lanes(splitmix(
-                key ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
-            ));
-            let [c0, c1, c2, c3] = lanes(splitmix(key.rotate_left(17) ^ i as u64));
-            let [e0, e1, c4, c5] = lanes(splitmix(key.rotate_left(41) ^ (i as u64) << 20));
-            if r0 < config.random_dropout {
-                continue;
-            }
-            let edge = [(1isize, 0isize), (-1, 0), (0, 1), (0, -1)]
-                .iter()
-                .any(|&(du, dv)| {
-                    let (x, y) = (u as isize + du, v as isize + dv);
-                    if x < 0 || y < 0 || x >= w as isize || y >= h as isize {
-                        return false;
-                    }
-                    // A Kinect loses the far side of a depth edge (the projector's shadow), not
-                    // the near one.
-                    let zn = r.depth[y as usize * w + x as usize];
-                    zn.is_finite() && z - zn > 0.04 * z
-                });
-            if edge && e0 < config.edge_dropout {
-                continue;
-            }
-            // Depth noise: Irwin–Hall sum of four uniforms, scaled to unit variance (a close
-            // Gaussian, cheaper than Box–Muller).
-            let noise = (r1 + r2 + r3 + e1 - 2.0) * 3f32.sqrt();
-            let zn = z + noise * config.depth_noise_coeff * z * z;
-            let zq = quantise(zn, config.disparity_step_px);
-            if zq.is_nan() || zq <= 0.0 {
-                continue;
-            }
-            xyz[i] = [
-                (u as f32 - cx) * zq / config.fx,
-                (v as f32 - cy) * zq / config.fy,
-                zq,
-            ];
-            // Colour noise: triangular, unit variance.
-            let cn = [(c0 + c1 - 1.0), (c2 + c3 - 1.0), (c4 + c5 - 1.0)].map(|t| t * 6f32.sqrt());
-            let c = r.hit_rgb[i];
-            rgb_out[i] = [0, 1, 2].map(|k| {
-                ((c[k] * gain + cn[k] * config.colour_noise).clamp(0.0, 255.0) + 0.5) as u8
-            });
-            labels[i] = r.labels[i];
+            let (p, c, l) = measure(
+                r,
+                config,
+                key,
+                gain,
+                i,
+                u,
+                v,
+                w,
+                h,
+                z,
+                [cx, cy],
+                [inv_fx, inv_fy],
+                [sqrt3, sqrt6],
+                &quant,
+            );
+            xyz.push(p);
+            rgb_out.push(c);
+            labels.push(l);
         }
     }
     PointCloud {
@@ -276,6 +276,74 @@ fn render_frame(
         rgb: rgb_out,
         labels: Some(labels),
     }
+}
+
+/// One pixel's measurement: dropout, depth noise and quantisation, colour noise; a missing pixel
+/// is NaN with colour 0 and label 0.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn measure(
+    r: &Renderer,
+    config: &SensorConfig,
+    key: u64,
+    gain: f32,
+    i: usize,
+    u: usize,
+    v: usize,
+    w: usize,
+    h: usize,
+    z: f32,
+    c: [f32; 2],
+    inv_f: [f32; 2],
+    k: [f32; 2],
+    quant: &Quantiser,
+) -> ([f32; 3], [u8; 3], u32) {
+    const MISSING: ([f32; 3], [u8; 3], u32) = ([f32::NAN; 3], [0; 3], 0);
+    if !z.is_finite() {
+        return MISSING;
+    }
+    let [r0, r1, r2, r3] = lanes(splitmix(
+        key ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+    ));
+    let [c0, c1, c2, c3] = lanes(splitmix(key.rotate_left(17) ^ i as u64));
+    let [e0, e1, c4, c5] = lanes(splitmix(key.rotate_left(41) ^ (i as u64) << 20));
+    if r0 < config.random_dropout {
+        return MISSING;
+    }
+    // A Kinect loses the far side of a depth edge (the projector's shadow), not the near one:
+    // an edge pixel has a neighbour much nearer than itself.
+    let nearer = |j: usize| {
+        let zn = r.depth[j];
+        zn.is_finite() && z - zn > 0.04 * z
+    };
+    let edge = (u + 1 < w && nearer(i + 1))
+        || (u > 0 && nearer(i - 1))
+        || (v + 1 < h && nearer(i + w))
+        || (v > 0 && nearer(i - w));
+    if edge && e0 < config.edge_dropout {
+        return MISSING;
+    }
+    // Depth noise: Irwin–Hall sum of four uniforms scaled to unit variance (close to a Gaussian,
+    // cheaper than Box–Muller).
+    let noise = (r1 + r2 + r3 + e1 - 2.0) * k[0];
+    let zq = quant.depth(z + noise * config.depth_noise_coeff * z * z);
+    if zq.is_nan() || zq <= 0.0 {
+        return MISSING;
+    }
+    let p = [
+        (u as f32 - c[0]) * zq * inv_f[0],
+        (v as f32 - c[1]) * zq * inv_f[1],
+        zq,
+    ];
+    // Colour noise: triangular, unit variance.
+    let cn = [c0 + c1 - 1.0, c2 + c3 - 1.0, c4 + c5 - 1.0];
+    let hit = r.hit_rgb[i];
+    let mut rgb = [0u8; 3];
+    for ch in 0..3 {
+        rgb[ch] =
+            ((hit[ch] * gain + cn[ch] * k[1] * config.colour_noise).clamp(0.0, 255.0) + 0.5) as u8;
+    }
+    (p, rgb, r.labels[i])
 }
 
 /// Screen rectangle `(u0, u1, v0, v1)` covering a shape, and the least distance from the
@@ -360,17 +428,49 @@ fn lanes(x: u64) -> [f32; 4] {
     [0, 16, 32, 48].map(|s| ((x >> s) & 0xffff) as f32 * (1.0 / 65536.0))
 }
 
-/// Depth as a Kinect measures it: the disparity `f·b / z` rounded to `step` pixels.
-fn quantise(z: f32, step: f32) -> f32 {
-    if step <= 0.0 {
-        return z;
+/// Depth as a Kinect measures it: the disparity `f·b / z` rounded to `step` pixels, read back
+/// from a table of the depths of each disparity step (one division a pixel instead of three).
+#[derive(Debug)]
+struct Quantiser {
+    fb_over_step: f32,
+    depth_of_step: Vec<f32>,
+}
+
+impl Quantiser {
+    fn new(step: f32) -> Self {
+        if step.is_nan() || step <= 0.0 {
+            return Self {
+                fb_over_step: 0.0,
+                depth_of_step: Vec::new(),
+            };
+        }
+        let fb_over_step = KINECT_FB / step;
+        // Steps up to a depth of 5 cm, far nearer than any sensor measures.
+        let steps = (fb_over_step / 0.05) as usize + 2;
+        let depth_of_step = (0..steps)
+            .map(|k| {
+                if k == 0 {
+                    f32::NAN
+                } else {
+                    fb_over_step / k as f32
+                }
+            })
+            .collect();
+        Self {
+            fb_over_step,
+            depth_of_step,
+        }
     }
-    // Rounding by truncation of a positive value: `round` is a library call on baseline x86-64.
-    let disparity = ((KINECT_FB / z / step + 0.5) as i32) as f32 * step;
-    if disparity > 0.0 {
-        KINECT_FB / disparity
-    } else {
-        f32::NAN
+
+    #[inline]
+    fn depth(&self, z: f32) -> f32 {
+        if self.depth_of_step.is_empty() {
+            return z;
+        }
+        // Rounding by truncation of a positive value (`round` is a library call on baseline
+        // x86-64); a non-positive or NaN depth falls on step 0, NaN.
+        let k = (self.fb_over_step / z + 0.5).max(0.0) as usize;
+        self.depth_of_step.get(k).copied().unwrap_or(f32::NAN)
     }
 }
 
