@@ -1,6 +1,9 @@
 //! Footprint merging (beyond the thesis, for objects standing on a floor): segments whose points,
 //! projected onto the floor plane, share a cell of `gap_m` are parts of one object.
 //!
+//! Two segments merge when their projected points share a cell, or when the centre of one's
+//! footprint rectangle lies inside the other's.
+//!
 //! From a robot's low camera, a chair's backrest, its seat's front edge and its legs, or a fan's
 //! head and its pole, are separate regions of the depth image with a depth jump between them:
 //! gap connectivity (§2.1) cannot join them. Seen from above they stand over one footprint, and
@@ -92,6 +95,21 @@ pub fn merge_footprints(
             }
         }
         extent.push(ext);
+    }
+    // A part whose footprint centre lies inside another part's footprint rectangle stands over
+    // it too (a fan's pole inside the ring of its base, seen only at its rim).
+    for a in 0..segments.len() {
+        for b in 0..segments.len() {
+            let (ea, eb) = (extent[a], extent[b]);
+            if a == b || !(ea[0].is_finite() && eb[0].is_finite()) {
+                continue;
+            }
+            let (ca, cb) = (((ea[0] + ea[1]) / 2.0), ((ea[2] + ea[3]) / 2.0));
+            let small = (ea[1] - ea[0]).max(ea[3] - ea[2]) <= (eb[1] - eb[0]).max(eb[3] - eb[2]);
+            if small && ca >= eb[0] && ca <= eb[1] && cb >= eb[2] && cb <= eb[3] {
+                pairs.push((a.min(b) as u32, a.max(b) as u32));
+            }
+        }
     }
     pairs.sort_unstable();
     pairs.dedup();

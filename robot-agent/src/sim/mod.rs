@@ -59,8 +59,9 @@ impl Default for SimConfig {
 }
 
 impl SimConfig {
-    /// The perception parameters for this simulated robot: the defaults, with footprint merging
-    /// on (objects stand on the floor, nothing is stacked).
+    /// The perception parameters for this simulated robot: the defaults, with footprint
+    /// merging on (the parts of one object standing on the floor join; nothing is stacked in the
+    /// arena). Edge-aware segmentation was measured too and recovers no more here (81 %).
     pub fn perception(&self) -> crate::pipeline::PerceptionConfig {
         let mut c = crate::pipeline::PerceptionConfig::default();
         c.segmentation.footprint.enabled = true;
