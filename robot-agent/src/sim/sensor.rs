@@ -84,7 +84,9 @@ struct Binned {
 pub struct Renderer {
     tiles: Vec<Vec<Binned>>,
     depth: Vec<f32>,
-    hit_rgb: Vec<[f32; 3]>,
+    /// Shaded, textured surface colour before exposure and noise (8 bits: a quarter of the
+    /// memory traffic of floats).
+    hit_rgb: Vec<[u8; 3]>,
     labels: Vec<u32>,
 }
 
@@ -156,7 +158,7 @@ fn render_frame(
     r.depth.clear();
     r.depth.resize(n, f32::NAN);
     r.hit_rgb.clear();
-    r.hit_rgb.resize(n, [0.0; 3]);
+    r.hit_rgb.resize(n, [0; 3]);
     r.labels.clear();
     r.labels.resize(n, 0);
     let cos_limit = config.grazing_limit_deg.to_radians().cos();
@@ -169,8 +171,8 @@ fn render_frame(
                 (v as f32 - cy) / config.fy,
                 1.0,
             );
-            let dc_norm = dc.norm();
-            let d = rot * (dc / dc_norm);
+            let inv_norm = 1.0 / dc.norm();
+            let d = rot * (dc * inv_norm);
             // Floor: the plane z = 0 of the map.
             let mut best_t = far;
             let mut best: Option<(Vector3<f32>, [u8; 3], u32, f32)> = None;
@@ -216,7 +218,7 @@ fn render_frame(
             let Some((normal, rgb, object, texture)) = best else {
                 continue;
             };
-            let z = best_t / dc_norm;
+            let z = best_t * inv_norm;
             let cos_inc = -normal.dot(&d);
             if z < config.min_range_m || z > config.max_range_m || cos_inc < cos_limit {
                 continue;
@@ -227,7 +229,7 @@ fn render_frame(
             let p = origin + d * best_t;
             let shade = 0.55 + 0.45 * normal.dot(&light).max(0.0);
             let tex = texture * (hash3(p) - 0.5);
-            r.hit_rgb[i] = rgb.map(|c| c as f32 * shade + tex);
+            r.hit_rgb[i] = rgb.map(|c| (c as f32 * shade + tex).clamp(0.0, 255.0) as u8);
         }
     }
 
@@ -340,8 +342,8 @@ fn measure(
     let hit = r.hit_rgb[i];
     let mut rgb = [0u8; 3];
     for ch in 0..3 {
-        rgb[ch] =
-            ((hit[ch] * gain + cn[ch] * k[1] * config.colour_noise).clamp(0.0, 255.0) + 0.5) as u8;
+        rgb[ch] = ((hit[ch] as f32 * gain + cn[ch] * k[1] * config.colour_noise).clamp(0.0, 255.0)
+            + 0.5) as u8;
     }
     (p, rgb, r.labels[i])
 }

@@ -81,7 +81,11 @@ impl Shape {
     ) -> Option<Hit> {
         match self {
             Shape::Box { centre, half, axes } => {
-                // Slab test in the box frame.
+                // Cheap rejection by the bounding sphere first (most tests are misses, or lie
+                // beyond the nearest hit so far), then the slab test in the box frame.
+                if sphere_misses(o, d, centre, half.norm_squared(), t_min, t_max) {
+                    return None;
+                }
                 let rel = o - centre;
                 let lo = axes.transpose() * rel;
                 let ld = axes.transpose() * d;
@@ -163,7 +167,14 @@ impl Shape {
                 }
                 best
             }
-            Shape::Capsule { a, b, radius } => intersect_rod(o, d, a, b, *radius, t_min, t_max),
+            Shape::Capsule { a, b, radius } => {
+                let centre = nalgebra::center(a, b);
+                let r = (b - a).norm() * 0.5 + radius;
+                if sphere_misses(o, d, &centre, r * r, t_min, t_max) {
+                    return None;
+                }
+                intersect_rod(o, d, a, b, *radius, t_min, t_max)
+            }
             Shape::Sphere { centre, radius } => {
                 let oc = o - centre;
                 let b = oc.dot(d);
@@ -243,6 +254,30 @@ impl Shape {
         let (c, r) = self.bounding_sphere();
         [c.x - r, c.y - r, c.x + r, c.y + r]
     }
+}
+
+/// True when the ray `o + t·d`, `t` in `(t_min, t_max)`, cannot touch the sphere of squared
+/// radius `r2` about `c`.
+#[inline]
+fn sphere_misses(
+    o: &Point3<f32>,
+    d: &Vector3<f32>,
+    c: &Point3<f32>,
+    r2: f32,
+    t_min: f32,
+    t_max: f32,
+) -> bool {
+    let oc = c - o;
+    let tca = oc.dot(d);
+    let d2 = oc.norm_squared() - tca * tca;
+    if d2 > r2 {
+        return true;
+    }
+    // The chord is tca ± sqrt(r2 - d2); miss if it lies wholly outside (t_min, t_max).
+    let half_chord2 = r2 - d2;
+    let before = tca < t_min && (t_min - tca) * (t_min - tca) > half_chord2;
+    let after = tca > t_max && (tca - t_max) * (tca - t_max) > half_chord2;
+    before || after
 }
 
 /// Finite open cylinder (a rod) between `a` and `b`, with flat end caps.
