@@ -3,7 +3,7 @@
 //! visible pixels is scored by its best IoU with a found segment.
 //!
 //! The robot's perception parameters are used (`SimConfig::perception`: footprint merging on).
-//! The issue's goal is 95 % at IoU ≥ 0.7. Measured today: 81 % (490 of 603); the misses are
+//! The issue's goal is 95 % at IoU ≥ 0.7. Measured today: 82 % (493 of 603); the misses are
 //! mostly multi-part objects seen from the low camera (a fan's low base apart from its pole, a
 //! chair's legs and backrest apart, occluded parts). `RECOVERY_FLOOR` guards today's figure so it
 //! can only rise; it moves to 0.95 when the issue is resolved.
@@ -15,7 +15,7 @@ use robot_agent::sim::{SimConfig, Simulation};
 use robot_agent::{FloorMode, Perception};
 
 /// Share of visible objects that must be recovered (see the module doc).
-const RECOVERY_FLOOR: f64 = 0.79;
+const RECOVERY_FLOOR: f64 = 0.80;
 
 #[test]
 fn same_seed_same_frames_byte_for_byte() {

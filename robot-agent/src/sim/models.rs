@@ -100,10 +100,23 @@ pub fn build(rng: &mut impl Rng, id: u32, class: usize, xy: [f32; 2], yaw: f32) 
             let (w, dpt, seat_h) = (0.42 * k(rng), 0.42 * k(rng), 0.45 * k(rng));
             let back_h = 0.40 * k(rng);
             let leg = 0.015 * k(rng);
-            for (sx, sy) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)] {
-                let (x, y) = (sx * (dpt / 2.0 - 0.03), sy * (w / 2.0 - 0.03));
+            let tilt = rng.gen_range(0.05..0.15);
+            // Like most four-legged chairs: the back legs run on up as the posts of the
+            // backrest, and side stretchers join front and back legs low down, so the chair is
+            // one connected piece even from a camera below its seat.
+            let (fx, bx, y0) = (dpt / 2.0 - 0.03, -(dpt / 2.0 - 0.03), w / 2.0 - 0.03);
+            for sy in [1.0f32, -1.0] {
+                let y = sy * y0;
                 parts.push((
-                    Local::Rod([x, y, 0.0], [x, y, seat_h - 0.03], leg),
+                    Local::Rod([fx, y, 0.0], [fx, y, seat_h - 0.03], leg),
+                    colour,
+                    8.0,
+                ));
+                let top = [bx - back_h * tilt, y, seat_h + back_h];
+                parts.push((Local::Rod([bx, y, 0.0], [bx, y, seat_h], leg), colour, 8.0));
+                parts.push((Local::Rod([bx, y, seat_h], top, leg), colour, 8.0));
+                parts.push((
+                    Local::Rod([fx, y, 0.15], [bx, y, 0.15], leg * 0.8),
                     colour,
                     8.0,
                 ));
@@ -113,15 +126,14 @@ pub fn build(rng: &mut impl Rng, id: u32, class: usize, xy: [f32; 2], yaw: f32) 
                 colour,
                 10.0,
             ));
-            let tilt = rng.gen_range(0.05..0.15);
             parts.push((
                 Local::Box(
                     [
-                        -dpt / 2.0 + 0.015 - back_h / 2.0 * tilt,
+                        bx - back_h / 2.0 * tilt - 0.01,
                         0.0,
-                        seat_h + back_h / 2.0,
+                        seat_h + back_h / 2.0 + 0.05,
                     ],
-                    [0.015, w / 2.0, back_h / 2.0],
+                    [0.012, y0, back_h / 2.0 - 0.05],
                     -tilt,
                 ),
                 colour,
@@ -214,8 +226,9 @@ pub fn build(rng: &mut impl Rng, id: u32, class: usize, xy: [f32; 2], yaw: f32) 
             let dark = jitter_colour(rng, [60, 60, 65]);
             let (r_base, pole, r_head) = (0.16 * k(rng), 0.95 * k(rng), 0.20 * k(rng));
             parts.push((Local::Cyl([0.0, 0.0], r_base, 0.0, 0.035), dark, 4.0));
+            // The pole runs up into the motor housing, so head and stand are one piece.
             parts.push((
-                Local::Rod([0.0, 0.0, 0.035], [0.0, 0.0, pole], 0.015),
+                Local::Rod([0.0, 0.0, 0.035], [0.0, 0.0, pole + r_head], 0.015),
                 colour,
                 4.0,
             ));
