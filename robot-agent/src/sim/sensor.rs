@@ -163,76 +163,6 @@ fn render_frame(
     r.labels.resize(n, 0);
     let cos_limit = config.grazing_limit_deg.to_radians().cos();
     let light = Vector3::new(0.3f32, 0.2, 0.93).normalize();
-    for v in 0..h {
-        let mut last_hit: Option<usize> = None;
-        for u in 0..w {
-            let dc = Vector3::new(
-                (u as f32 - cx) / config.fx,
-                (v as f32 - cy) / config.fy,
-                1.0,
-            );
-            let inv_norm = 1.0 / dc.norm();
-            let d = rot * (dc * inv_norm);
-            // Floor: the plane z = 0 of the map.
-            let mut best_t = far;
-            let mut best: Option<(Vector3<f32>, [u8; 3], u32, f32)> = None;
-            if d.z < -1e-6 {
-                let t = -origin.z / d.z;
-                if t > 0.0 && t < best_t {
-                    best_t = t;
-                    best = Some((Vector3::z(), [150, 130, 105], 0, 18.0));
-                }
-            }
-            // Neighbouring pixels mostly hit the same primitive: trying the previous pixel's
-            // first gives a tight bound at once, and the sorted list then stops early.
-            if let Some((prim, hit)) =
-                last_hit
-                    .and_then(|k| arena.primitives.get(k))
-                    .and_then(|prim| {
-                        prim.shape
-                            .intersect(&origin, &d, 1e-4, best_t)
-                            .map(|hit| (prim, hit))
-                    })
-            {
-                best_t = hit.t;
-                best = Some((hit.normal, prim.rgb, prim.object, prim.texture));
-            }
-            let mut hit_index = None;
-            for b in &r.tiles[(v / TILE) * tw + u / TILE] {
-                if b.near >= best_t {
-                    break;
-                }
-                if Some(b.index as usize) == last_hit {
-                    continue;
-                }
-                let prim: &Primitive = &arena.primitives[b.index as usize];
-                if let Some(hit) = prim.shape.intersect(&origin, &d, 1e-4, best_t) {
-                    best_t = hit.t;
-                    best = Some((hit.normal, prim.rgb, prim.object, prim.texture));
-                    hit_index = Some(b.index as usize);
-                }
-            }
-            if hit_index.is_some() {
-                last_hit = hit_index;
-            }
-            let Some((normal, rgb, object, texture)) = best else {
-                continue;
-            };
-            let z = best_t * inv_norm;
-            let cos_inc = -normal.dot(&d);
-            if z < config.min_range_m || z > config.max_range_m || cos_inc < cos_limit {
-                continue;
-            }
-            let i = v * w + u;
-            r.depth[i] = z;
-            r.labels[i] = object;
-            let p = origin + d * best_t;
-            let shade = 0.55 + 0.45 * normal.dot(&light).max(0.0);
-            let tex = texture * (hash3(p) - 0.5);
-            r.hit_rgb[i] = rgb.map(|c| (c as f32 * shade + tex).clamp(0.0, 255.0) as u8);
-        }
-    }
-
     // Sensor faults and noise. Each pixel's random numbers come from a counter-based hash of
     // (frame seed, pixel), not from a sequential generator: deterministic, independent of
     // which pixels are missing, and a few nanoseconds a pixel.
@@ -246,29 +176,105 @@ fn render_frame(
     let (inv_fx, inv_fy) = (1.0 / config.fx, 1.0 / config.fy);
     let quant = Quantiser::new(config.disparity_step_px);
     let (sqrt3, sqrt6) = (3f32.sqrt(), 6f32.sqrt());
-    for v in 0..h {
-        for u in 0..w {
-            let i = v * w + u;
-            let z = r.depth[i];
-            let (p, c, l) = measure(
-                r,
-                config,
-                key,
-                gain,
-                i,
-                u,
-                v,
-                w,
-                h,
-                z,
-                [cx, cy],
-                [inv_fx, inv_fy],
-                [sqrt3, sqrt6],
-                &quant,
-            );
-            xyz.push(p);
-            rgb_out.push(c);
-            labels.push(l);
+    // One pass: cast row v, then measure row v − 1, whose edge test needs rows v − 2 to v; the
+    // rows just written are still in cache.
+    for row in 0..=h {
+        if row < h {
+            let v = row;
+            let mut last_hit: Option<usize> = None;
+            for u in 0..w {
+                let dc = Vector3::new(
+                    (u as f32 - cx) / config.fx,
+                    (v as f32 - cy) / config.fy,
+                    1.0,
+                );
+                let inv_norm = 1.0 / dc.norm();
+                let d = rot * (dc * inv_norm);
+                // Floor: the plane z = 0 of the map.
+                let mut best_t = far;
+                let mut best: Option<(Vector3<f32>, [u8; 3], u32, f32)> = None;
+                if d.z < -1e-6 {
+                    let t = -origin.z / d.z;
+                    if t > 0.0 && t < best_t {
+                        best_t = t;
+                        best = Some((Vector3::z(), [150, 130, 105], 0, 18.0));
+                    }
+                }
+                // Neighbouring pixels mostly hit the same primitive: trying the previous pixel's
+                // first gives a tight bound at once, and the sorted list then stops early.
+                if let Some((prim, hit)) =
+                    last_hit
+                        .and_then(|k| arena.primitives.get(k))
+                        .and_then(|prim| {
+                            prim.shape
+                                .intersect(&origin, &d, 1e-4, best_t)
+                                .map(|hit| (prim, hit))
+                        })
+                {
+                    best_t = hit.t;
+                    best = Some((hit.normal, prim.rgb, prim.object, prim.texture));
+                }
+                let mut hit_index = None;
+                for b in &r.tiles[(v / TILE) * tw + u / TILE] {
+                    if b.near >= best_t {
+                        break;
+                    }
+                    if Some(b.index as usize) == last_hit {
+                        continue;
+                    }
+                    let prim: &Primitive = &arena.primitives[b.index as usize];
+                    if let Some(hit) = prim.shape.intersect(&origin, &d, 1e-4, best_t) {
+                        best_t = hit.t;
+                        best = Some((hit.normal, prim.rgb, prim.object, prim.texture));
+                        hit_index = Some(b.index as usize);
+                    }
+                }
+                if hit_index.is_some() {
+                    last_hit = hit_index;
+                }
+                let Some((normal, rgb, object, texture)) = best else {
+                    continue;
+                };
+                let z = best_t * inv_norm;
+                let cos_inc = -normal.dot(&d);
+                if z < config.min_range_m || z > config.max_range_m || cos_inc < cos_limit {
+                    continue;
+                }
+                let i = v * w + u;
+                r.depth[i] = z;
+                r.labels[i] = object;
+                let p = origin + d * best_t;
+                let shade = 0.55 + 0.45 * normal.dot(&light).max(0.0);
+                let tex = texture * (hash3(p) - 0.5);
+                // `as u8` saturates to 0..=255 by itself.
+                r.hit_rgb[i] = rgb.map(|c| (c as f32 * shade + tex) as u8);
+            }
+        }
+        if row > 0 {
+            let v = row - 1;
+            for u in 0..w {
+                let i = v * w + u;
+                let z = r.depth[i];
+                let (p, c, l) = measure(
+                    r,
+                    config,
+                    key,
+                    gain,
+                    i,
+                    u,
+                    v,
+                    w,
+                    h,
+                    z,
+                    [cx, cy],
+                    [inv_fx, inv_fy],
+                    [sqrt3, sqrt6],
+                    &quant,
+                );
+                xyz.push(p);
+                rgb_out.push(c);
+                labels.push(l);
+            }
         }
     }
     PointCloud {
@@ -342,8 +348,7 @@ fn measure(
     let hit = r.hit_rgb[i];
     let mut rgb = [0u8; 3];
     for ch in 0..3 {
-        rgb[ch] = ((hit[ch] as f32 * gain + cn[ch] * k[1] * config.colour_noise).clamp(0.0, 255.0)
-            + 0.5) as u8;
+        rgb[ch] = (hit[ch] as f32 * gain + cn[ch] * k[1] * config.colour_noise + 0.5) as u8;
     }
     (p, rgb, r.labels[i])
 }
