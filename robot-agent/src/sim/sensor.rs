@@ -182,14 +182,14 @@ fn render_frame(
         if row < h {
             let v = row;
             let mut last_hit: Option<usize> = None;
+            // The ray of pixel (u, v) in the map, unnormalised, is row_start + u·u_step: no
+            // per-pixel division or matrix product (|rot·dc| = |dc|, as rot is a rotation).
+            let row_start = rot * Vector3::new(-cx / config.fx, (v as f32 - cy) / config.fy, 1.0);
+            let u_step = rot * Vector3::new(1.0 / config.fx, 0.0, 0.0);
             for u in 0..w {
-                let dc = Vector3::new(
-                    (u as f32 - cx) / config.fx,
-                    (v as f32 - cy) / config.fy,
-                    1.0,
-                );
-                let inv_norm = 1.0 / dc.norm();
-                let d = rot * (dc * inv_norm);
+                let ray = row_start + u_step * u as f32;
+                let inv_norm = 1.0 / ray.norm();
+                let d = ray * inv_norm;
                 // Floor: the plane z = 0 of the map.
                 let mut best_t = far;
                 let mut best: Option<(Vector3<f32>, [u8; 3], u32, f32)> = None;
@@ -246,8 +246,7 @@ fn render_frame(
                 let p = origin + d * best_t;
                 let shade = 0.55 + 0.45 * normal.dot(&light).max(0.0);
                 let tex = texture * (hash3(p) - 0.5);
-                // `as u8` saturates to 0..=255 by itself.
-                r.hit_rgb[i] = rgb.map(|c| (c as f32 * shade + tex) as u8);
+                r.hit_rgb[i] = rgb.map(|c| to_u8(c as f32 * shade + tex));
             }
         }
         if row > 0 {
@@ -348,7 +347,7 @@ fn measure(
     let hit = r.hit_rgb[i];
     let mut rgb = [0u8; 3];
     for ch in 0..3 {
-        rgb[ch] = (hit[ch] as f32 * gain + cn[ch] * k[1] * config.colour_noise + 0.5) as u8;
+        rgb[ch] = to_u8(hit[ch] as f32 * gain + cn[ch] * k[1] * config.colour_noise);
     }
     (p, rgb, r.labels[i])
 }
@@ -481,11 +480,20 @@ impl Quantiser {
     }
 }
 
+/// `x` rounded to the nearest integer in 0..=255. Adding 2²³ to a float in [0, 2²³) leaves the
+/// rounded integer in its low mantissa bits: four branch-free instructions, where the
+/// saturating `as u8` conversion costs a dozen, and this runs six times a pixel.
+#[inline(always)]
+fn to_u8(x: f32) -> u8 {
+    let c = x.clamp(0.0, 255.0);
+    ((c + 8_388_608.0).to_bits() & 0xff) as u8
+}
+
 /// A cheap deterministic value in [0, 1) from a 3-D position (a 2 cm texture grain).
 fn hash3(p: Point3<f32>) -> f32 {
-    // Truncation of a shifted positive value is `floor` for any point within 200 m of the
-    // origin, without a library call.
-    let cell = |c: f32| ((c * 50.0 + 10_000.0) as i32) as u32;
+    // The integer nearest to a shifted positive value, read from the mantissa (see `to_u8`):
+    // a 2 cm grid for any point within 200 m of the origin, with no conversion instruction.
+    let cell = |c: f32| (c * 50.0 + 10_000.0 + 8_388_608.0).to_bits() & 0x7f_ffff;
     let q = [cell(p.x), cell(p.y), cell(p.z)];
     let mut hsh = q[0].wrapping_mul(0x8da6_b343)
         ^ q[1].wrapping_mul(0xd816_3841)
