@@ -17,7 +17,7 @@
 //! 4. crease pixels join the component of the nearest non-crease pixel (breadth-first from all
 //!    components at once, over links within the gap), so no point is lost to the band.
 
-use super::{SegmentationConfig, UnionFind, dist2, gap2, neighbours8 as neighbours};
+use super::{SegmentationConfig, UnionFind, dist2, neighbours8 as neighbours};
 use crate::cloud::PointCloud;
 use std::collections::VecDeque;
 
@@ -75,7 +75,7 @@ pub fn link(
     let xyz = &cloud.xyz;
     let g = config.gap_m as f32;
     let coeff = config.gap_range_coeff as f32;
-    let linked = |a: &[f32; 3], b: &[f32; 3]| dist2(a, b) <= gap2(a, b, g, coeff);
+    let linked = |a: &[f32; 3], b: &[f32; 3]| super::linked(a, b, g, coeff);
     let e = &config.edge;
 
     estimate_normals(cloud, keep, e.normal_radius_px.max(1), g, &mut s.normals);
@@ -247,7 +247,7 @@ fn merge_fragments(
             continue;
         }
         for j in neighbours(i, w, h) {
-            if !keep[j] || dist2(&xyz[i], &xyz[j]) > gap2(&xyz[i], &xyz[j], gap, coeff) {
+            if !keep[j] || !super::linked(&xyz[i], &xyz[j], gap, coeff) {
                 continue;
             }
             let rj = uf.find(j as u32);

@@ -189,6 +189,14 @@ pub fn gap2(a: &[f32; 3], b: &[f32; 3], gap_m: f32, coeff: f32) -> f32 {
     g * g
 }
 
+/// True when `a` and `b` are linked: within `gap_m`, or within the range-scaled gap. The fixed
+/// gap is tested first, as it decides nearly every pair inside an object without the range term.
+#[inline]
+pub fn linked(a: &[f32; 3], b: &[f32; 3], gap_m: f32, coeff: f32) -> bool {
+    let d2 = dist2(a, b);
+    d2 <= gap_m * gap_m || (coeff > 0.0 && d2 <= gap2(a, b, gap_m, coeff))
+}
+
 /// Squared Euclidean distance.
 #[inline]
 pub fn dist2(a: &[f32; 3], b: &[f32; 3]) -> f32 {

@@ -7,7 +7,7 @@
 //! thousand runs instead of every pixel, and once two runs are joined their remaining pixel
 //! pairs need no test: the pass costs about one distance per pixel.
 
-use super::{SegmentationConfig, UnionFind, dist2, gap2};
+use super::{SegmentationConfig, UnionFind, linked};
 use crate::cloud::PointCloud;
 
 /// A horizontal span `[start, end)` of linked kept pixels in one row.
@@ -56,10 +56,7 @@ pub fn segment(
                 continue;
             }
             let start = u;
-            while u + 1 < w
-                && k[u + 1]
-                && dist2(&p[u], &p[u + 1]) <= gap2(&p[u], &p[u + 1], gap, coeff)
-            {
+            while u + 1 < w && k[u + 1] && linked(&p[u], &p[u + 1], gap, coeff) {
                 u += 1;
             }
             s.runs.push(Run {
@@ -145,7 +142,7 @@ fn runs_linked(xyz: &[[f32; 3]], w: usize, a: &Run, b: &Run, gap: f32, coeff: f3
         let x1 = (u + 2).min(b.end as usize);
         for x in x0..x1 {
             let q = &xyz[rb + x];
-            if dist2(p, q) <= gap2(p, q, gap, coeff) {
+            if linked(p, q, gap, coeff) {
                 return true;
             }
         }
