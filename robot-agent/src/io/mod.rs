@@ -32,6 +32,19 @@ pub struct CloudIoError {
     pub kind: CloudIoErrorKind,
 }
 
+impl CloudIoErrorKind {
+    /// A [`CloudIoErrorKind::MissingField`] for `field`, listing the names the file declares.
+    pub(crate) fn missing_field<'a>(
+        field: &str,
+        available: impl IntoIterator<Item = &'a str>,
+    ) -> Self {
+        Self::MissingField {
+            field: field.to_string(),
+            available: available.into_iter().collect::<Vec<_>>().join(" "),
+        }
+    }
+}
+
 impl CloudIoError {
     /// An error about `path`.
     pub fn new(path: &Path, kind: CloudIoErrorKind) -> Self {

@@ -435,14 +435,8 @@ impl Layout {
             Ok(i)
         };
         let required = |name: &str| -> Result<usize, Kind> {
-            let i = find(name).ok_or_else(|| Kind::MissingField {
-                field: name.to_string(),
-                available: h
-                    .fields
-                    .iter()
-                    .map(|f| f.name.as_str())
-                    .collect::<Vec<_>>()
-                    .join(" "),
+            let i = find(name).ok_or_else(|| {
+                Kind::missing_field(name, h.fields.iter().map(|f| f.name.as_str()))
             })?;
             single(i)
         };

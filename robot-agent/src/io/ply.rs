@@ -218,14 +218,8 @@ fn vertex_roles(vertex: &Element) -> Result<Vec<Role>, Kind> {
     };
     let mut roles = vec![Role::Skip; vertex.props.len()];
     for (k, axis) in ["x", "y", "z"].into_iter().enumerate() {
-        let i = find(axis).ok_or_else(|| Kind::MissingField {
-            field: axis.to_string(),
-            available: vertex
-                .props
-                .iter()
-                .map(|p| p.name.as_str())
-                .collect::<Vec<_>>()
-                .join(" "),
+        let i = find(axis).ok_or_else(|| {
+            Kind::missing_field(axis, vertex.props.iter().map(|p| p.name.as_str()))
         })?;
         if let Some(r) = roles.get_mut(i) {
             *r = Role::Coord(k);
@@ -259,13 +253,8 @@ fn parse(bytes: &[u8]) -> Result<PointCloud, Kind> {
     let vi = elements
         .iter()
         .position(|e| e.name == "vertex")
-        .ok_or_else(|| Kind::MissingField {
-            field: "vertex (element)".to_string(),
-            available: elements
-                .iter()
-                .map(|e| e.name.as_str())
-                .collect::<Vec<_>>()
-                .join(" "),
+        .ok_or_else(|| {
+            Kind::missing_field("vertex (element)", elements.iter().map(|e| e.name.as_str()))
         })?;
     let (before, vertex) = (elements.get(..vi).unwrap_or_default(), elements.get(vi));
     let vertex = vertex.ok_or(Kind::Unsupported("internal: vertex element index".into()))?;
