@@ -408,19 +408,17 @@ pub fn restore_bases(
             continue;
         }
         added.sort_unstable();
+        // The few added indices are placed by binary search, and the runs of the object's own
+        // indices between them are copied whole.
         let mut merged = Vec::with_capacity(obj.len() + added.len());
-        let (mut i, mut j) = (0, 0);
-        while i < obj.len() && j < added.len() {
-            if obj[i] < added[j] {
-                merged.push(obj[i]);
-                i += 1;
-            } else {
-                merged.push(added[j]);
-                j += 1;
-            }
+        let mut start = 0;
+        for &x in added.iter() {
+            let pos = start + obj[start..].partition_point(|&y| y < x);
+            merged.extend_from_slice(&obj[start..pos]);
+            merged.push(x);
+            start = pos;
         }
-        merged.extend_from_slice(&obj[i..]);
-        merged.extend_from_slice(&added[j..]);
+        merged.extend_from_slice(&obj[start..]);
         *obj = merged;
     }
 }
@@ -495,9 +493,9 @@ pub fn fit_support_plane(cloud: &PointCloud, config: &FloorConfig) -> Option<Pla
         normal: [normal.x as f64, normal.y as f64, normal.z as f64],
         d: d as f64,
     };
-    // A coarse refit (a 16th of the points) moves the plane off the hypothesis's three points;
-    // the second (a quarter) settles its inlier set.
-    for stride in [16, 4] {
+    // A coarse refit (a 32nd of the points) moves the plane off the hypothesis's three points;
+    // the second (an eighth) settles its inlier set.
+    for stride in [32, 8] {
         plane = refit(cloud, &plane, config.inlier_threshold_m, stride).unwrap_or(plane);
     }
     Some(plane)
