@@ -91,12 +91,17 @@ pub fn write_png(
     max_range_m: f64,
 ) -> Result<(), PreviewError> {
     let px = render(cloud, kept, objects, max_range_m)?;
-    let mut enc = png::Encoder::new(out, cloud.width as u32, cloud.height as u32);
+    encode_rgb(out, cloud.width, cloud.height, &px)
+}
+
+/// Encodes `w × h` 8-bit RGB pixels as a PNG.
+fn encode_rgb(out: impl Write, w: usize, h: usize, px: &[u8]) -> Result<(), PreviewError> {
+    let mut enc = png::Encoder::new(out, w as u32, h as u32);
     enc.set_color(png::ColorType::Rgb);
     enc.set_depth(png::BitDepth::Eight);
-    let mut w = enc.write_header()?;
-    w.write_image_data(&px)?;
-    w.finish()?;
+    let mut writer = enc.write_header()?;
+    writer.write_image_data(px)?;
+    writer.finish()?;
     Ok(())
 }
 
@@ -135,11 +140,5 @@ pub fn write_labels_png(out: impl Write, cloud: &PointCloud) -> Result<(), Previ
             }
         }
     }
-    let mut enc = png::Encoder::new(out, (2 * w) as u32, h as u32);
-    enc.set_color(png::ColorType::Rgb);
-    enc.set_depth(png::BitDepth::Eight);
-    let mut writer = enc.write_header()?;
-    writer.write_image_data(&px)?;
-    writer.finish()?;
-    Ok(())
+    encode_rgb(out, 2 * w, h, &px)
 }

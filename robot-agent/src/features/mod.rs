@@ -148,16 +148,6 @@ impl ColourMoments {
         self.n += n;
     }
 
-    #[inline]
-    fn push(&mut self, v: [f32; 3]) {
-        for k in 0..3 {
-            let x = v[k] as f64;
-            self.sum[k] += x;
-            self.sq[k] += x * x;
-        }
-        self.n += 1;
-    }
-
     fn mean_var(&self) -> Option<([f64; 3], [f64; 3])> {
         if self.n == 0 {
             return None;
@@ -195,16 +185,4 @@ pub fn bounding_box_size<'a>(pca: &Pca, points: impl Iterator<Item = &'a [f32; 3
     }
     size.sort_by(|a, b| b.total_cmp(a));
     size
-}
-
-/// Mean and per-axis variance (population) of the HSV-cartesian colours.
-pub fn colour_moments(colours: impl Iterator<Item = [u8; 3]>) -> Option<([f64; 3], [f64; 3])> {
-    let colours: Vec<[u8; 3]> = colours.collect();
-    let mut hsv = Vec::with_capacity(colours.len());
-    colour::hsv_cartesian_block(&colours, &mut hsv);
-    let mut m = ColourMoments::default();
-    for c in hsv {
-        m.push(c);
-    }
-    m.mean_var()
 }

@@ -86,27 +86,11 @@ impl Moments {
         self.push_array([p.x, p.y, p.z]);
     }
 
-    /// Adds one `f32` point.
-    #[inline]
-    pub fn push_f32(&mut self, p: &[f32; 3]) {
-        self.push_array([p[0] as f64, p[1] as f64, p[2] as f64]);
-    }
-
     #[inline]
     fn push_array(&mut self, p: [f64; 3]) {
         let o = *self.origin.get_or_insert(p);
         let (x, y, z) = (p[0] - o[0], p[1] - o[1], p[2] - o[2]);
-        let s = &mut self.s;
-        s[0] += x;
-        s[1] += y;
-        s[2] += z;
-        s[3] += x * x;
-        s[4] += x * y;
-        s[5] += x * z;
-        s[6] += y * y;
-        s[7] += y * z;
-        s[8] += z * z;
-        self.count += 1;
+        self.add_centred_sums(&[x, y, z, x * x, x * y, x * z, y * y, y * z, z * z], 1);
     }
 
     /// Number of points added.
