@@ -57,9 +57,10 @@ pub struct FloorConfig {
     pub min_inlier_fraction: f64,
     /// Auto mode: RANSAC seed (deterministic results).
     pub seed: u64,
-    /// Points farther than this from the camera (m) are treated as missing: beyond a Kinect's
-    /// working range (0.5 to 4.5 m) depth noise exceeds the segmentation gap and far surfaces
-    /// crumble into fragments that cost time and mean nothing. 0 disables the limit.
+    /// Points deeper than this (m, along the optical axis: a depth camera's range is its z, as
+    /// in the Kinect's 0.5 to 4.5 m working range) are treated as missing: beyond it depth noise
+    /// exceeds the segmentation gap and far surfaces crumble into fragments that cost time and
+    /// mean nothing. 0 disables the limit.
     pub max_range_m: f64,
     /// Give back to each object the removed points of its base: points within the floor band
     /// but clearly above the floor's noise, connected to the object within the gap. Organized
@@ -136,7 +137,7 @@ fn classify_points(
     xyz: &[[f32; 3]],
     plane: [f32; 4],
     t: f32,
-    r2: f32,
+    max_z: f32,
     bases: bool,
     min_h: f32,
     sigma_coeff: f32,
@@ -146,7 +147,7 @@ fn classify_points(
     let [nx, ny, nz, d] = plane;
     for ((k, c), p) in keep.iter_mut().zip(base.iter_mut()).zip(xyz) {
         let s = nx * p[0] + ny * p[1] + nz * p[2] + d;
-        let near = p[0] * p[0] + p[1] * p[1] + p[2] * p[2] <= r2;
+        let near = p[2] <= max_z;
         let above = s >= t;
         let is_base = bases & (s > min_h) & (s > sigma_coeff * p[2] * p[2]);
         *k = above & near;
@@ -216,8 +217,8 @@ pub fn remove_floor_with_bases(
     let mut kept = 0;
     let mut removed = 0;
     let mut out_of_range = 0;
-    let r2 = if config.max_range_m > 0.0 {
-        (config.max_range_m * config.max_range_m) as f32
+    let max_z = if config.max_range_m > 0.0 {
+        config.max_range_m as f32
     } else {
         f32::INFINITY
     };
@@ -242,7 +243,7 @@ pub fn remove_floor_with_bases(
                 &cloud.xyz,
                 [n[0], n[1], n[2], d],
                 t,
-                r2,
+                max_z,
                 bases,
                 min_h,
                 sigma_coeff,
@@ -258,7 +259,7 @@ pub fn remove_floor_with_bases(
             keep.resize(cloud.len(), false);
             for (k, p) in keep.iter_mut().zip(&cloud.xyz) {
                 if is_finite(p) {
-                    *k = p[0] * p[0] + p[1] * p[1] + p[2] * p[2] <= r2;
+                    *k = p[2] <= max_z;
                     kept += usize::from(*k);
                     out_of_range += usize::from(!*k);
                 }

@@ -92,6 +92,25 @@ impl Perception {
         } else {
             self.segmenter.segment(cloud, &self.keep, seg)
         };
+        if let (true, Some(plane)) = (seg.structure.enabled, &floor.plane) {
+            // Walls out of the segments wider than any object, then segment what is left: an
+            // object that touched a wall stands alone.
+            let walls = crate::segment::structure::remove_walls(
+                cloud,
+                plane,
+                &segments,
+                &mut self.keep,
+                &seg.structure,
+            );
+            if walls > 0 {
+                let mut again = seg.clone();
+                if merge {
+                    again.min_points = seg.footprint.min_fragment_points;
+                    again.max_points = usize::MAX;
+                }
+                segments = self.segmenter.segment(cloud, &self.keep, &again);
+            }
+        }
         if let (true, Some(plane)) = (merge, &floor.plane) {
             segments =
                 crate::segment::footprint::merge_footprints(cloud, plane, segments, &seg.footprint);

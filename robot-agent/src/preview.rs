@@ -37,7 +37,7 @@ pub fn object_colour(k: usize) -> [u8; 3] {
 }
 
 /// RGB pixels of the preview: `objects` are index lists, `kept` marks the non-floor points;
-/// points farther than `max_range_m` (0: no limit) were dropped for range, not as floor, and are
+/// points deeper than `max_range_m` (0: no limit) were dropped for range, not as floor, and are
 /// drawn dark grey.
 pub fn render(
     cloud: &PointCloud,
@@ -45,8 +45,8 @@ pub fn render(
     objects: &[Vec<u32>],
     max_range_m: f64,
 ) -> Result<Vec<u8>, PreviewError> {
-    let r2 = if max_range_m > 0.0 {
-        (max_range_m * max_range_m) as f32
+    let max_z = if max_range_m > 0.0 {
+        max_range_m as f32
     } else {
         f32::INFINITY
     };
@@ -64,7 +64,7 @@ pub fn render(
         let grey = ((c[0] as u32 * 3 + c[1] as u32 * 6 + c[2] as u32) / 10 * 2 / 5) as u8;
         let out = if kept.get(i).copied().unwrap_or(true) {
             [grey; 3]
-        } else if p[0] * p[0] + p[1] * p[1] + p[2] * p[2] > r2 {
+        } else if p[2] > max_z {
             [grey / 3; 3]
         } else {
             [grey / 2, grey / 2, 90]

@@ -2,11 +2,10 @@
 //! shows. Over 280 frames from four seeds and seven robots, every object with at least 500
 //! visible pixels is scored by its best IoU with a found segment.
 //!
-//! The robot's perception parameters are used (`SimConfig::perception`: footprint merging on).
-//! The issue's goal is 95 % at IoU ≥ 0.7. Measured today: 82 % (493 of 603); the misses are
-//! mostly multi-part objects seen from the low camera (a fan's low base apart from its pole, a
-//! chair's legs and backrest apart, occluded parts). `RECOVERY_FLOOR` guards today's figure so it
-//! can only rise; it moves to 0.95 when the issue is resolved.
+//! The robot's perception parameters are used (`SimConfig::perception`: footprint merging with
+//! compact groups, wall removal). The issue's goal is 95 % at IoU ≥ 0.7; measured: 96.1 % (611
+//! of 636). The misses are objects a few centimetres from a wall that stay joined to it, and
+//! chairs whose thin legs vanish at depth edges so that a part falls outside the group.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use robot_agent::eval::best_iou_per_object;
@@ -14,8 +13,8 @@ use robot_agent::io::encode_pcd;
 use robot_agent::sim::{SimConfig, Simulation};
 use robot_agent::{FloorMode, Perception};
 
-/// Share of visible objects that must be recovered (see the module doc).
-const RECOVERY_FLOOR: f64 = 0.80;
+/// Share of visible objects that must be recovered (the issue's goal).
+const RECOVERY_FLOOR: f64 = 0.95;
 
 #[test]
 fn same_seed_same_frames_byte_for_byte() {

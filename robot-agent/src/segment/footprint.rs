@@ -31,6 +31,12 @@ pub struct FootprintConfig {
     /// Before merging, segments down to this size are kept (the object size bounds apply to the
     /// merged objects).
     pub min_fragment_points: usize,
+    /// Second stage, for arenas whose objects stand apart: after the overlap merges, groups
+    /// whose union fits in a footprint of this diameter (m) merge too, smallest union first
+    /// (a chair's seat edge and legs, seen from below with the seat's underside lost at a
+    /// grazing angle, and its backrest 0.4 m behind). Only safe when objects are at least this
+    /// far apart; 0 disables it.
+    pub group_diameter_m: f64,
 }
 
 impl Default for FootprintConfig {
@@ -41,6 +47,7 @@ impl Default for FootprintConfig {
             max_extent_m: 1.3,
             stride: 3,
             min_fragment_points: 10,
+            group_diameter_m: 0.0,
         }
     }
 }
@@ -56,14 +63,7 @@ pub fn merge_footprints(
     if segments.len() < 2 || config.cell_m.is_nan() || config.cell_m <= 0.0 {
         return segments;
     }
-    let n = nalgebra::Vector3::from(plane.normal).map(|v| v as f32);
-    let helper = if n.x.abs() < 0.9 {
-        nalgebra::Vector3::x()
-    } else {
-        nalgebra::Vector3::y()
-    };
-    let e1 = n.cross(&helper).normalize();
-    let e2 = n.cross(&e1);
+    let [e1, e2] = super::structure::floor_axes(plane);
     let inv = 1.0 / config.cell_m as f32;
     // Per segment: its cells and its extent along e1, e2.
     let mut extent: Vec<[f32; 4]> = Vec::with_capacity(segments.len());
@@ -135,6 +135,9 @@ pub fn merge_footprints(
         let root = uf.find(ra) as usize;
         group_ext[root] = merged;
     }
+    if config.group_diameter_m > 0.0 {
+        merge_compact_groups(&owner, &mut uf, config);
+    }
     let mut groups: HashMap<u32, Vec<u32>> = HashMap::new();
     for (k, seg) in segments.into_iter().enumerate() {
         groups.entry(uf.find(k as u32)).or_default().extend(seg);
@@ -148,4 +151,126 @@ pub fn merge_footprints(
         .collect();
     out.sort_by(|a, b| b.len().cmp(&a.len()).then(a[0].cmp(&b[0])));
     out
+}
+
+/// Directions (in the floor plane) of the 8-DOP that bounds a group's footprint: its width
+/// along each, the largest being the footprint's diameter to within 8 %.
+const DOP_DIRS: [[f32; 2]; 4] = [
+    [1.0, 0.0],
+    [
+        std::f32::consts::FRAC_1_SQRT_2,
+        std::f32::consts::FRAC_1_SQRT_2,
+    ],
+    [0.0, 1.0],
+    [
+        -std::f32::consts::FRAC_1_SQRT_2,
+        std::f32::consts::FRAC_1_SQRT_2,
+    ],
+];
+
+type Dop = [[f32; 2]; 4];
+
+fn dop_union(a: &Dop, b: &Dop) -> Dop {
+    std::array::from_fn(|k| [a[k][0].min(b[k][0]), a[k][1].max(b[k][1])])
+}
+
+fn dop_diameter(d: &Dop) -> f32 {
+    d.iter().map(|[lo, hi]| hi - lo).fold(0.0, f32::max)
+}
+
+/// The second stage of [`merge_footprints`]: groups (union-find roots over the segments) whose
+/// joint footprint has a diameter of at most `group_diameter_m` merge, the most compact union
+/// first, until no pair fits. Footprints are bounded by 8-DOPs of their floor cells; the
+/// number of groups in a frame is small (tens), so the pairwise search costs microseconds.
+fn merge_compact_groups(
+    owner: &HashMap<(i32, i32), u32>,
+    uf: &mut UnionFind,
+    config: &FootprintConfig,
+) {
+    let c = config.cell_m as f32;
+    let empty: Dop = [[f32::INFINITY, f32::NEG_INFINITY]; 4];
+    let mut dops: HashMap<u32, Dop> = HashMap::new();
+    for (&(i, j), &seg) in owner {
+        let root = uf.find(seg);
+        let d = dops.entry(root).or_insert(empty);
+        let (x, y) = ((i as f32 + 0.5) * c, (j as f32 + 0.5) * c);
+        for (k, dir) in DOP_DIRS.iter().enumerate() {
+            let t = x * dir[0] + y * dir[1];
+            d[k] = [d[k][0].min(t - c / 2.0), d[k][1].max(t + c / 2.0)];
+        }
+    }
+    let limit = config.group_diameter_m as f32;
+    // Deterministic order: groups by root id.
+    let mut live: Vec<(u32, Dop)> = dops
+        .into_iter()
+        .filter(|(_, d)| dop_diameter(d) <= limit)
+        .collect();
+    live.sort_unstable_by_key(|(r, _)| *r);
+    loop {
+        let mut best: Option<(f32, usize, usize)> = None;
+        for a in 0..live.len() {
+            for b in a + 1..live.len() {
+                let d = dop_diameter(&dop_union(&live[a].1, &live[b].1));
+                if d <= limit && best.is_none_or(|(bd, _, _)| d < bd) {
+                    best = Some((d, a, b));
+                }
+            }
+        }
+        let Some((_, a, b)) = best else { break };
+        let (gone, dop_b) = live.swap_remove(b);
+        uf.union(live[a].0, gone);
+        live[a] = (uf.find(live[a].0), dop_union(&live[a].1, &dop_b));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Points of a vertical strip `x0..x1` at depth `z` (camera looking along z, floor 0.35 m
+    /// below along y), 1 cm apart, heights `h0..h1` above the floor.
+    fn strip(xyz: &mut Vec<[f32; 3]>, [x0, x1]: [f32; 2], z: f32, [h0, h1]: [f32; 2]) -> Vec<u32> {
+        let start = xyz.len() as u32;
+        let (nx, nh) = (((x1 - x0) / 0.01) as usize, ((h1 - h0) / 0.01) as usize);
+        for i in 0..nx {
+            for j in 0..nh {
+                xyz.push([x0 + i as f32 * 0.01, 0.35 - (h0 + j as f32 * 0.01), z]);
+            }
+        }
+        (start..xyz.len() as u32).collect()
+    }
+
+    fn run(config: &FootprintConfig) -> Vec<usize> {
+        let mut xyz = Vec::new();
+        // A chair seen from the front: seat edge and front legs at 2.0 m, backrest 0.4 m
+        // behind; a ball 1.2 m to the side.
+        let front = strip(&mut xyz, [0.0, 0.45], 2.0, [0.0, 0.45]);
+        let back = strip(&mut xyz, [0.0, 0.45], 2.4, [0.45, 0.9]);
+        let ball = strip(&mut xyz, [1.6, 1.85], 2.1, [0.0, 0.25]);
+        let n = xyz.len();
+        let cloud = PointCloud::unorganized(xyz, vec![[0, 0, 0]; n]);
+        let plane = Plane {
+            normal: [0.0, -1.0, 0.0],
+            d: 0.35,
+        };
+        let out = merge_footprints(&cloud, &plane, vec![front, back, ball], config);
+        out.iter().map(Vec::len).collect()
+    }
+
+    #[test]
+    fn compact_groups_join_and_distant_objects_stay_apart() {
+        let overlap_only = FootprintConfig {
+            enabled: true,
+            ..FootprintConfig::default()
+        };
+        // Overlap merging alone cannot join the chair's parts.
+        assert_eq!(run(&overlap_only).len(), 3);
+        let compact = FootprintConfig {
+            group_diameter_m: 0.7,
+            ..overlap_only
+        };
+        let sizes = run(&compact);
+        assert_eq!(sizes.len(), 2, "{sizes:?}");
+        assert_eq!(sizes[0], 45 * 45 + 45 * 45);
+    }
 }

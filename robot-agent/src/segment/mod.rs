@@ -18,6 +18,7 @@
 pub mod edge_aware;
 pub mod footprint;
 pub mod organized;
+pub mod structure;
 mod union_find;
 pub mod voxel;
 
@@ -74,6 +75,8 @@ pub struct SegmentationConfig {
     pub edge: edge_aware::EdgeAwareConfig,
     /// Merging of segments over one floor footprint (off by default).
     pub footprint: footprint::FootprintConfig,
+    /// Removal of walls from segments wider than any object (off by default).
+    pub structure: structure::StructureConfig,
 }
 
 impl Default for SegmentationConfig {
@@ -86,6 +89,7 @@ impl Default for SegmentationConfig {
             max_points: 200_000,
             edge: edge_aware::EdgeAwareConfig::default(),
             footprint: footprint::FootprintConfig::default(),
+            structure: structure::StructureConfig::default(),
         }
     }
 }

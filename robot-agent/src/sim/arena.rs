@@ -21,8 +21,14 @@ pub struct ArenaConfig {
     pub objects: usize,
     /// Share of objects placed against a wall.
     pub against_wall: f32,
-    /// Share of objects placed beside another object (5 to 20 cm apart).
+    /// Share of objects placed beside another object (`clearance_m` to `clearance_m` + 0.2 m
+    /// between their footprint circles).
     pub beside_other: f32,
+    /// Least distance (m) between two objects' footprint circles (the circle holds the whole
+    /// object, so their real shapes are at least this far apart). CAROTTE objects stand apart
+    /// in the rooms; a robot's perception joins the parts of one object within a footprint
+    /// smaller than this spacing (`segment::footprint`).
+    pub clearance_m: f32,
 }
 
 impl Default for ArenaConfig {
@@ -34,6 +40,7 @@ impl Default for ArenaConfig {
             objects: 30,
             against_wall: 0.3,
             beside_other: 0.2,
+            clearance_m: 0.3,
         }
     }
 }
@@ -193,7 +200,7 @@ impl Arena {
                         (wall.to[0] - wall.from[0]) / len,
                     ];
                     let side = if rng.gen_bool(0.5) { 1.0 } else { -1.0 };
-                    let off = WALL_T / 2.0 + r * 0.75 + 0.01;
+                    let off = WALL_T / 2.0 + r + rng.gen_range(0.02..0.08);
                     [p[0] + side * normal[0] * off, p[1] + side * normal[1] * off]
                 } else if mode < config.against_wall + config.beside_other
                     && !objects.is_empty()
@@ -201,7 +208,7 @@ impl Arena {
                 {
                     let other = &objects[rng.gen_range(0..objects.len())];
                     let a = rng.gen_range(0.0..std::f32::consts::TAU);
-                    let dist = other.radius * 0.8 + r * 0.8 + rng.gen_range(0.05..0.2);
+                    let dist = other.radius + r + config.clearance_m + rng.gen_range(0.0..0.2);
                     [other.xy[0] + dist * a.cos(), other.xy[1] + dist * a.sin()]
                 } else {
                     [rng.gen_range(0.3..w - 0.3), rng.gen_range(0.3..d - 0.3)]
@@ -213,7 +220,7 @@ impl Arena {
                     xy,
                     yaw,
                 );
-                if fits(&probe, &walls, &doors, &objects, w, d) {
+                if fits(&probe, &walls, &doors, &objects, [w, d], config.clearance_m) {
                     objects.push(probe);
                     break;
                 }
@@ -290,17 +297,17 @@ pub fn segment_distance(p: [f32; 2], w: &Wall) -> f32 {
     dist(p, [ax + t * dx, ay + t * dy])
 }
 
-/// Placement test: inside the arena, clear of walls (the object's footprint is a disc, its
-/// real shape smaller, so 0.75·radius is allowed against a wall), doors and other objects.
+/// Placement test: inside the arena, its footprint circle (which holds the whole object) at
+/// least 2 cm clear of the walls and `clearance` clear of other objects, away from doors.
 fn fits(
     o: &ObjectInstance,
     walls: &[Wall],
     doors: &[[f32; 2]],
     others: &[ObjectInstance],
-    w: f32,
-    d: f32,
+    [w, d]: [f32; 2],
+    clearance: f32,
 ) -> bool {
-    let r = o.radius * 0.75;
+    let r = o.radius + 0.02;
     o.xy[0] > r + WALL_T
         && o.xy[1] > r + WALL_T
         && o.xy[0] < w - r - WALL_T
@@ -311,7 +318,7 @@ fn fits(
         && doors.iter().all(|door| dist(o.xy, *door) > o.radius + 0.6)
         && others
             .iter()
-            .all(|p| dist(o.xy, p.xy) > 0.8 * (o.radius + p.radius) + 0.03)
+            .all(|p| dist(o.xy, p.xy) > o.radius + p.radius + clearance)
 }
 
 fn wall_primitive(w: &Wall) -> Primitive {

@@ -61,10 +61,15 @@ impl Default for SimConfig {
 impl SimConfig {
     /// The perception parameters for this simulated robot: the defaults, with footprint
     /// merging on (the parts of one object standing on the floor join; nothing is stacked in the
-    /// arena). Edge-aware segmentation was measured too and recovers no more here (81 %).
+    /// arena), groups up to 0.7 m across joined (the arena keeps objects `clearance_m` = 0.3 m
+    /// apart, and no object is wider than 0.7 m), and walls removed from segments wider than any
+    /// object. Edge-aware segmentation was measured too and recovers no more here (81 %, before
+    /// wall removal).
     pub fn perception(&self) -> crate::pipeline::PerceptionConfig {
         let mut c = crate::pipeline::PerceptionConfig::default();
         c.segmentation.footprint.enabled = true;
+        c.segmentation.footprint.group_diameter_m = 0.7;
+        c.segmentation.structure.enabled = true;
         c
     }
 

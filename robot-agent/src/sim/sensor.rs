@@ -157,9 +157,8 @@ fn render_frame(
     let n = w * h;
     r.depth.clear();
     r.depth.resize(n, f32::NAN);
-    r.hit_rgb.clear();
+    // Colour and label are read only where a depth was written: no need to clear them.
     r.hit_rgb.resize(n, [0; 3]);
-    r.labels.clear();
     r.labels.resize(n, 0);
     let cos_limit = config.grazing_limit_deg.to_radians().cos();
     let light = Vector3::new(0.3f32, 0.2, 0.93).normalize();
@@ -169,10 +168,11 @@ fn render_frame(
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let gain = 1.0 + rng.gen_range(-config.exposure_jitter..=config.exposure_jitter);
     let key: u64 = rng.r#gen();
-    // Outputs are pushed pixel by pixel (every pixel writes all three), with no prior fill.
-    let mut xyz = Vec::with_capacity(n);
-    let mut rgb_out = Vec::with_capacity(n);
-    let mut labels = Vec::with_capacity(n);
+    // Outputs: zeroed allocations (fresh pages, no fill pass), each row written once through
+    // zipped row slices (no bounds or capacity checks per pixel).
+    let mut xyz = vec![[0f32; 3]; n];
+    let mut rgb_out = vec![[0u8; 3]; n];
+    let mut labels = vec![0u32; n];
     let (inv_fx, inv_fy) = (1.0 / config.fx, 1.0 / config.fy);
     let quant = Quantiser::new(config.disparity_step_px);
     let (sqrt3, sqrt6) = (3f32.sqrt(), 6f32.sqrt());
@@ -251,28 +251,37 @@ fn render_frame(
         }
         if row > 0 {
             let v = row - 1;
-            for u in 0..w {
+            let depth = &r.depth;
+            let rows = [
+                if v > 0 {
+                    &depth[(v - 1) * w..v * w]
+                } else {
+                    &[][..]
+                },
+                &depth[v * w..(v + 1) * w],
+                depth.get((v + 1) * w..(v + 2) * w).unwrap_or(&[]),
+            ];
+            let span = v * w..(v + 1) * w;
+            let outputs = xyz[span.clone()]
+                .iter_mut()
+                .zip(&mut rgb_out[span.clone()])
+                .zip(&mut labels[span.clone()])
+                .zip(r.hit_rgb[span.clone()].iter().zip(&r.labels[span]));
+            for (u, (((p, c), l), (hit, label))) in outputs.enumerate() {
                 let i = v * w + u;
-                let z = r.depth[i];
-                let (p, c, l) = measure(
-                    r,
+                (*p, *c, *l) = measure(
                     config,
                     key,
                     gain,
                     i,
-                    u,
-                    v,
-                    w,
-                    h,
-                    z,
+                    [u, v],
+                    rows,
+                    (*hit, *label),
                     [cx, cy],
                     [inv_fx, inv_fy],
                     [sqrt3, sqrt6],
                     &quant,
                 );
-                xyz.push(p);
-                rgb_out.push(c);
-                labels.push(l);
             }
         }
     }
@@ -290,22 +299,21 @@ fn render_frame(
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn measure(
-    r: &Renderer,
     config: &SensorConfig,
     key: u64,
     gain: f32,
     i: usize,
-    u: usize,
-    v: usize,
-    w: usize,
-    h: usize,
-    z: f32,
+    [u, v]: [usize; 2],
+    rows: [&[f32]; 3],
+    (hit, label): ([u8; 3], u32),
     c: [f32; 2],
     inv_f: [f32; 2],
     k: [f32; 2],
     quant: &Quantiser,
 ) -> ([f32; 3], [u8; 3], u32) {
     const MISSING: ([f32; 3], [u8; 3], u32) = ([f32::NAN; 3], [0; 3], 0);
+    let [above, row, below] = rows;
+    let z = row.get(u).copied().unwrap_or(f32::NAN);
     if !z.is_finite() {
         return MISSING;
     }
@@ -318,15 +326,14 @@ fn measure(
         return MISSING;
     }
     // A Kinect loses the far side of a depth edge (the projector's shadow), not the near one:
-    // an edge pixel has a neighbour much nearer than itself.
-    let nearer = |j: usize| {
-        let zn = r.depth[j];
-        zn.is_finite() && z - zn > 0.04 * z
-    };
-    let edge = (u + 1 < w && nearer(i + 1))
-        || (u > 0 && nearer(i - 1))
-        || (v + 1 < h && nearer(i + w))
-        || (v > 0 && nearer(i - w));
+    // an edge pixel has a neighbour much nearer than itself. Outside the image, `get` gives
+    // nothing (NaN compares false).
+    let limit = z - 0.04 * z;
+    let nearer = |zn: Option<&f32>| zn.is_some_and(|&zn| zn < limit);
+    let edge = nearer(row.get(u + 1))
+        || nearer(u.checked_sub(1).and_then(|l| row.get(l)))
+        || nearer(below.get(u))
+        || nearer(above.get(u));
     if edge && e0 < config.edge_dropout {
         return MISSING;
     }
@@ -344,12 +351,11 @@ fn measure(
     ];
     // Colour noise: triangular, unit variance.
     let cn = [c0 + c1 - 1.0, c2 + c3 - 1.0, c4 + c5 - 1.0];
-    let hit = r.hit_rgb[i];
     let mut rgb = [0u8; 3];
     for ch in 0..3 {
         rgb[ch] = to_u8(hit[ch] as f32 * gain + cn[ch] * k[1] * config.colour_noise);
     }
-    (p, rgb, r.labels[i])
+    (p, rgb, label)
 }
 
 /// Screen rectangle `(u0, u1, v0, v1)` covering a shape, and the least distance from the
