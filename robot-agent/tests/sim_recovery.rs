@@ -3,8 +3,8 @@
 //! visible pixels is scored by its best IoU with a found segment.
 //!
 //! The robot's perception parameters are used (`SimConfig::perception`: footprint merging with
-//! compact groups, wall removal). The goal is 95 % at IoU ≥ 0.7; measured: 96.1 % (611
-//! of 636). The misses are objects a few centimetres from a wall that stay joined to it, and
+//! compact groups, wall removal). The goal is 95 % at IoU ≥ 0.7; measured: 96.1 % (610
+//! of 635). The misses are objects a few centimetres from a wall that stay joined to it, and
 //! chairs whose thin legs vanish at depth edges so that a part falls outside the group.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 

@@ -10,7 +10,7 @@
 //! the few primitives that can cover its pixel and stops at the first one nearer than the rest.
 
 use super::arena::Arena;
-use super::shapes::Primitive;
+use super::shapes::Prepared;
 use crate::cloud::PointCloud;
 use nalgebra::{Isometry3, Point3, Vector3};
 use rand::{Rng, SeedableRng};
@@ -88,6 +88,10 @@ pub struct Renderer {
     /// memory traffic of floats).
     hit_rgb: Vec<[u8; 3]>,
     labels: Vec<u32>,
+    /// The primitives prepared for this frame's camera origin.
+    prepared: Vec<Prepared>,
+    /// One row's measurements: point, colour, label.
+    row: Vec<([f32; 3], [u8; 3], u32)>,
 }
 
 impl Renderer {
@@ -118,6 +122,14 @@ fn render_frame(
     let origin = Point3::from(map_from_camera.translation.vector);
     let rot = map_from_camera.rotation.to_rotation_matrix();
     let far = config.max_range_m * 1.6;
+
+    r.prepared.clear();
+    r.prepared.extend(
+        arena
+            .primitives
+            .iter()
+            .map(|p| Prepared::new(&p.shape, &origin)),
+    );
 
     // Bin primitives into tiles by their projected bounding spheres.
     let (tw, th) = (w.div_ceil(TILE), h.div_ceil(TILE));
@@ -168,85 +180,106 @@ fn render_frame(
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let gain = 1.0 + rng.gen_range(-config.exposure_jitter..=config.exposure_jitter);
     let key: u64 = rng.r#gen();
-    // Outputs: zeroed allocations (fresh pages, no fill pass), each row written once through
-    // zipped row slices (no bounds or capacity checks per pixel).
-    let mut xyz = vec![[0f32; 3]; n];
-    let mut rgb_out = vec![[0u8; 3]; n];
-    let mut labels = vec![0u32; n];
+    // Outputs: each row is measured into a small buffer (in L1), then appended to the three
+    // outputs by exact-size extends: no fill pass, no bounds or capacity checks per pixel.
+    let mut xyz = Vec::with_capacity(n);
+    let mut rgb_out = Vec::with_capacity(n);
+    let mut labels = Vec::with_capacity(n);
     let (inv_fx, inv_fy) = (1.0 / config.fx, 1.0 / config.fy);
     let quant = Quantiser::new(config.disparity_step_px);
-    let (sqrt3, sqrt6) = (3f32.sqrt(), 6f32.sqrt());
+    // Integer uniforms on [0, 2^16): a sum of four has variance 4·2^32/12, a sum of two 8-bit
+    // ones 2·2^16/12.
+    let noise = Noise {
+        drop_below: (config.random_dropout.clamp(0.0, 1.0) * 65536.0) as u32,
+        edge_below: (config.edge_dropout.clamp(0.0, 1.0) * 65536.0) as u32,
+        depth_scale: config.depth_noise_coeff * (3f32.sqrt() / 65536.0),
+        colour_scale: config.colour_noise * (6f32.sqrt() / 256.0),
+        gain,
+    };
     // One pass: cast row v, then measure row v − 1, whose edge test needs rows v − 2 to v; the
     // rows just written are still in cache.
     for row in 0..=h {
         if row < h {
             let v = row;
-            let mut last_hit: Option<usize> = None;
+            let mut last_hit = u32::MAX;
             // The ray of pixel (u, v) in the map, unnormalised, is row_start + u·u_step: no
             // per-pixel division or matrix product (|rot·dc| = |dc|, as rot is a rotation).
             let row_start = rot * Vector3::new(-cx / config.fx, (v as f32 - cy) / config.fy, 1.0);
             let u_step = rot * Vector3::new(1.0 / config.fx, 0.0, 0.0);
-            for u in 0..w {
-                let ray = row_start + u_step * u as f32;
-                let inv_norm = 1.0 / ray.norm();
-                let d = ray * inv_norm;
-                // Floor: the plane z = 0 of the map.
-                let mut best_t = far;
-                let mut best: Option<(Vector3<f32>, [u8; 3], u32, f32)> = None;
-                if d.z < -1e-6 {
-                    let t = -origin.z / d.z;
-                    if t > 0.0 && t < best_t {
-                        best_t = t;
-                        best = Some((Vector3::z(), [150, 130, 105], 0, 18.0));
+            let span = v * w..(v + 1) * w;
+            // Tile by tile: one primitive list per 16 pixels, and the row's outputs as zipped
+            // chunks (no bounds checks a pixel).
+            let chunks = r.depth[span.clone()]
+                .chunks_mut(TILE)
+                .zip(r.labels[span.clone()].chunks_mut(TILE))
+                .zip(r.hit_rgb[span].chunks_mut(TILE))
+                .zip(&r.tiles[(v / TILE) * tw..(v / TILE + 1) * tw]);
+            for (tu, (((depth, label), hit_rgb), list)) in chunks.enumerate() {
+                let outputs = depth
+                    .iter_mut()
+                    .zip(label.iter_mut())
+                    .zip(hit_rgb.iter_mut());
+                for (k, ((depth, label), hit_rgb)) in outputs.enumerate() {
+                    let u = tu * TILE + k;
+                    let ray = row_start + u_step * u as f32;
+                    let inv_norm = 1.0 / ray.norm();
+                    let d = ray * inv_norm;
+                    // Floor: the plane z = 0 of the map. `best` is the primitive hit (FLOOR
+                    // for the floor, NONE for nothing); its attributes are read once, at the end.
+                    const NONE: u32 = u32::MAX;
+                    const FLOOR: u32 = u32::MAX - 1;
+                    let mut best_t = far;
+                    let mut best = NONE;
+                    let mut normal = Vector3::z();
+                    if d.z < -1e-6 {
+                        let t = -origin.z / d.z;
+                        if t > 0.0 && t < best_t {
+                            best_t = t;
+                            best = FLOOR;
+                        }
                     }
-                }
-                // Neighbouring pixels mostly hit the same primitive: trying the previous pixel's
-                // first gives a tight bound at once, and the sorted list then stops early.
-                if let Some((prim, hit)) =
-                    last_hit
-                        .and_then(|k| arena.primitives.get(k))
-                        .and_then(|prim| {
-                            prim.shape
-                                .intersect(&origin, &d, 1e-4, best_t)
-                                .map(|hit| (prim, hit))
-                        })
-                {
-                    best_t = hit.t;
-                    best = Some((hit.normal, prim.rgb, prim.object, prim.texture));
-                }
-                let mut hit_index = None;
-                for b in &r.tiles[(v / TILE) * tw + u / TILE] {
-                    if b.near >= best_t {
-                        break;
+                    // Neighbouring pixels mostly hit the same primitive: trying the previous
+                    // pixel's first gives a tight bound at once, and the sorted list then stops
+                    // early.
+                    if let Some(hit) = r
+                        .prepared
+                        .get(last_hit as usize)
+                        .and_then(|p| p.intersect(&d, 1e-4, best_t))
+                    {
+                        (best_t, best, normal) = (hit.t, last_hit, hit.normal);
                     }
-                    if Some(b.index as usize) == last_hit {
+                    for b in list {
+                        if b.near >= best_t {
+                            break;
+                        }
+                        if b.index == last_hit {
+                            continue;
+                        }
+                        if let Some(hit) = r.prepared[b.index as usize].intersect(&d, 1e-4, best_t)
+                        {
+                            (best_t, best, normal) = (hit.t, b.index, hit.normal);
+                        }
+                    }
+                    let (rgb, object, texture) = match arena.primitives.get(best as usize) {
+                        Some(prim) => {
+                            last_hit = best;
+                            (prim.rgb, prim.object, prim.texture)
+                        }
+                        None if best == FLOOR => ([150, 130, 105], 0, 18.0),
+                        None => continue,
+                    };
+                    let z = best_t * inv_norm;
+                    let cos_inc = -normal.dot(&d);
+                    if z < config.min_range_m || z > config.max_range_m || cos_inc < cos_limit {
                         continue;
                     }
-                    let prim: &Primitive = &arena.primitives[b.index as usize];
-                    if let Some(hit) = prim.shape.intersect(&origin, &d, 1e-4, best_t) {
-                        best_t = hit.t;
-                        best = Some((hit.normal, prim.rgb, prim.object, prim.texture));
-                        hit_index = Some(b.index as usize);
-                    }
+                    *depth = z;
+                    *label = object;
+                    let p = origin + d * best_t;
+                    let shade = 0.55 + 0.45 * normal.dot(&light).max(0.0);
+                    let tex = texture * (hash3(p) - 0.5);
+                    *hit_rgb = rgb.map(|c| to_u8(c as f32 * shade + tex));
                 }
-                if hit_index.is_some() {
-                    last_hit = hit_index;
-                }
-                let Some((normal, rgb, object, texture)) = best else {
-                    continue;
-                };
-                let z = best_t * inv_norm;
-                let cos_inc = -normal.dot(&d);
-                if z < config.min_range_m || z > config.max_range_m || cos_inc < cos_limit {
-                    continue;
-                }
-                let i = v * w + u;
-                r.depth[i] = z;
-                r.labels[i] = object;
-                let p = origin + d * best_t;
-                let shade = 0.55 + 0.45 * normal.dot(&light).max(0.0);
-                let tex = texture * (hash3(p) - 0.5);
-                r.hit_rgb[i] = rgb.map(|c| to_u8(c as f32 * shade + tex));
             }
         }
         if row > 0 {
@@ -262,27 +295,24 @@ fn render_frame(
                 depth.get((v + 1) * w..(v + 2) * w).unwrap_or(&[]),
             ];
             let span = v * w..(v + 1) * w;
-            let outputs = xyz[span.clone()]
-                .iter_mut()
-                .zip(&mut rgb_out[span.clone()])
-                .zip(&mut labels[span.clone()])
-                .zip(r.hit_rgb[span.clone()].iter().zip(&r.labels[span]));
-            for (u, (((p, c), l), (hit, label))) in outputs.enumerate() {
-                let i = v * w + u;
-                (*p, *c, *l) = measure(
-                    config,
+            let inputs = r.hit_rgb[span.clone()].iter().zip(&r.labels[span]);
+            r.row.clear();
+            r.row.extend(inputs.enumerate().map(|(u, (hit, label))| {
+                measure(
+                    &noise,
                     key,
-                    gain,
-                    i,
+                    v * w + u,
                     [u, v],
                     rows,
                     (*hit, *label),
                     [cx, cy],
                     [inv_fx, inv_fy],
-                    [sqrt3, sqrt6],
                     &quant,
-                );
-            }
+                )
+            }));
+            xyz.extend(r.row.iter().map(|m| m.0));
+            rgb_out.extend(r.row.iter().map(|m| m.1));
+            labels.extend(r.row.iter().map(|m| m.2));
         }
     }
     PointCloud {
@@ -299,16 +329,14 @@ fn render_frame(
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn measure(
-    config: &SensorConfig,
+    n: &Noise,
     key: u64,
-    gain: f32,
     i: usize,
     [u, v]: [usize; 2],
     rows: [&[f32]; 3],
     (hit, label): ([u8; 3], u32),
     c: [f32; 2],
     inv_f: [f32; 2],
-    k: [f32; 2],
     quant: &Quantiser,
 ) -> ([f32; 3], [u8; 3], u32) {
     const MISSING: ([f32; 3], [u8; 3], u32) = ([f32::NAN; 3], [0; 3], 0);
@@ -317,12 +345,13 @@ fn measure(
     if !z.is_finite() {
         return MISSING;
     }
-    let [r0, r1, r2, r3] = lanes(splitmix(
-        key ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
-    ));
-    let [c0, c1, c2, c3] = lanes(splitmix(key.rotate_left(17) ^ i as u64));
-    let [e0, e1, c4, c5] = lanes(splitmix(key.rotate_left(41) ^ (i as u64) << 20));
-    if r0 < config.random_dropout {
+    // Two hashes give every draw: `a` the dropout and edge draws (16 bits each) and two depth
+    // uniforms; `b`, drawn only for a pixel that survives, two more depth uniforms (8 bits)
+    // and two 8-bit uniforms per colour channel. Uniforms are summed as integers and converted
+    // once per sum.
+    let a = splitmix(key ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    let lane = |x: u64, s: u32, bits: u32| ((x >> s) & ((1 << bits) - 1)) as u32;
+    if lane(a, 0, 16) < n.drop_below {
         return MISSING;
     }
     // A Kinect loses the far side of a depth edge (the projector's shadow), not the near one:
@@ -334,13 +363,18 @@ fn measure(
         || nearer(u.checked_sub(1).and_then(|l| row.get(l)))
         || nearer(below.get(u))
         || nearer(above.get(u));
-    if edge && e0 < config.edge_dropout {
+    if edge && lane(a, 16, 16) < n.edge_below {
         return MISSING;
     }
+    let b = splitmix(key.rotate_left(17) ^ i as u64);
     // Depth noise: Irwin–Hall sum of four uniforms scaled to unit variance (close to a Gaussian,
-    // cheaper than Box–Muller).
-    let noise = (r1 + r2 + r3 + e1 - 2.0) * k[0];
-    let zq = quant.depth(z + noise * config.depth_noise_coeff * z * z);
+    // cheaper than Box–Muller): the sum of four uniforms on [0, 65536) less its mean.
+    // The 8-bit draws fill the upper byte, with the lower set at its middle (so their mean is
+    // 2^15 like the others').
+    let wide = |x: u32| (x << 8) | 0x80;
+    let sum = lane(a, 32, 16) + lane(a, 48, 16) + wide(lane(b, 0, 8)) + wide(lane(b, 8, 8));
+    let noise = (sum as f32 - 131_071.0) * n.depth_scale;
+    let zq = quant.depth(z + noise * z * z);
     if zq.is_nan() || zq <= 0.0 {
         return MISSING;
     }
@@ -349,13 +383,25 @@ fn measure(
         (v as f32 - c[1]) * zq * inv_f[1],
         zq,
     ];
-    // Colour noise: triangular, unit variance.
-    let cn = [c0 + c1 - 1.0, c2 + c3 - 1.0, c4 + c5 - 1.0];
+    // Colour noise: triangular (the sum of two uniforms on [0, 256) less 255), unit variance.
     let mut rgb = [0u8; 3];
     for ch in 0..3 {
-        rgb[ch] = to_u8(hit[ch] as f32 * gain + cn[ch] * k[1] * config.colour_noise);
+        let s = 16 + 16 * ch as u32;
+        let tri = (lane(b, s, 8) + lane(b, s + 8, 8)) as f32 - 255.0;
+        rgb[ch] = to_u8(hit[ch] as f32 * n.gain + tri * n.colour_scale);
     }
     (p, rgb, label)
+}
+
+/// A frame's noise constants: dropout thresholds on 16-bit draws, and the scales that turn
+/// integer sums of uniforms into unit-variance noise times the sensor's amplitudes.
+#[derive(Debug, Clone, Copy)]
+struct Noise {
+    drop_below: u32,
+    edge_below: u32,
+    depth_scale: f32,
+    colour_scale: f32,
+    gain: f32,
 }
 
 /// Screen rectangle `(u0, u1, v0, v1)` covering a shape, and the least distance from the
@@ -434,12 +480,6 @@ fn splitmix(mut x: u64) -> u64 {
     x ^ (x >> 31)
 }
 
-/// Four uniforms in [0, 1) from the four 16-bit lanes of a hash.
-#[inline]
-fn lanes(x: u64) -> [f32; 4] {
-    [0, 16, 32, 48].map(|s| ((x >> s) & 0xffff) as f32 * (1.0 / 65536.0))
-}
-
 /// Depth as a Kinect measures it: the disparity `f·b / z` rounded to `step` pixels, read back
 /// from a table of the depths of each disparity step (one division a pixel instead of three).
 #[derive(Debug)]
@@ -479,9 +519,12 @@ impl Quantiser {
         if self.depth_of_step.is_empty() {
             return z;
         }
-        // Rounding by truncation of a positive value (`round` is a library call on baseline
-        // x86-64); a non-positive or NaN depth falls on step 0, NaN.
-        let k = (self.fb_over_step / z + 0.5).max(0.0) as usize;
+        // The nearest step, read from the mantissa as in `to_u8` (`round` is a library call on
+        // baseline x86-64, a saturating cast a dozen instructions); a non-positive depth falls
+        // on step 0 (NaN), a depth too near for the table past its end (NaN). `z` is finite.
+        let top = self.depth_of_step.len() as f32;
+        let x = (self.fb_over_step / z).clamp(0.0, top);
+        let k = ((x + 8_388_608.0).to_bits() & 0x7f_ffff) as usize;
         self.depth_of_step.get(k).copied().unwrap_or(f32::NAN)
     }
 }

@@ -71,7 +71,7 @@ pub struct Hit {
 
 impl Shape {
     /// Nearest hit with `t` in `(t_min, t_max)` of the ray `o + t·d` (`d` unit length).
-    #[inline]
+    /// For many rays from one origin, [`Prepared`] does the origin's share of the work once.
     pub fn intersect(
         &self,
         o: &Point3<f32>,
@@ -79,121 +79,7 @@ impl Shape {
         t_min: f32,
         t_max: f32,
     ) -> Option<Hit> {
-        match self {
-            Shape::Box { centre, half, axes } => {
-                // Cheap rejection by the bounding sphere first (most tests are misses, or lie
-                // beyond the nearest hit so far), then the slab test in the box frame.
-                if sphere_misses(o, d, centre, half.norm_squared(), t_min, t_max) {
-                    return None;
-                }
-                let rel = o - centre;
-                let lo = axes.transpose() * rel;
-                let ld = axes.transpose() * d;
-                let (mut t0, mut t1) = (t_min, t_max);
-                let mut axis = 0usize;
-                let mut sign = 1.0f32;
-                for k in 0..3 {
-                    if ld[k].abs() < 1e-12 {
-                        if lo[k].abs() > half[k] {
-                            return None;
-                        }
-                        continue;
-                    }
-                    let inv = 1.0 / ld[k];
-                    let mut ta = (-half[k] - lo[k]) * inv;
-                    let mut tb = (half[k] - lo[k]) * inv;
-                    let mut s = -1.0;
-                    if ta > tb {
-                        std::mem::swap(&mut ta, &mut tb);
-                        s = 1.0;
-                    }
-                    if ta > t0 {
-                        t0 = ta;
-                        axis = k;
-                        sign = s;
-                    }
-                    t1 = t1.min(tb);
-                    if t0 > t1 {
-                        return None;
-                    }
-                }
-                if t0 <= t_min {
-                    return None;
-                }
-                let mut n = Vector3::zeros();
-                n[axis] = sign;
-                Some(Hit {
-                    t: t0,
-                    normal: axes * n,
-                })
-            }
-            Shape::Cylinder {
-                centre_xy,
-                radius,
-                z0,
-                z1,
-            } => {
-                let (ox, oy) = (o.x - centre_xy[0], o.y - centre_xy[1]);
-                let mut best: Option<Hit> = None;
-                // Side.
-                let a = d.x * d.x + d.y * d.y;
-                if a > 1e-12 {
-                    let b = ox * d.x + oy * d.y;
-                    let c = ox * ox + oy * oy - radius * radius;
-                    let disc = b * b - a * c;
-                    if disc >= 0.0 {
-                        let t = (-b - disc.sqrt()) / a;
-                        let z = o.z + t * d.z;
-                        if t > t_min && t < t_max && z >= *z0 && z <= *z1 {
-                            let n = Vector3::new(ox + t * d.x, oy + t * d.y, 0.0) / *radius;
-                            best = Some(Hit { t, normal: n });
-                        }
-                    }
-                }
-                // Caps.
-                if d.z.abs() > 1e-12 {
-                    for (zc, nz) in [(*z1, 1.0f32), (*z0, -1.0)] {
-                        let t = (zc - o.z) / d.z;
-                        if t > t_min && t < best.map_or(t_max, |h| h.t) {
-                            let (x, y) = (ox + t * d.x, oy + t * d.y);
-                            if x * x + y * y <= radius * radius {
-                                best = Some(Hit {
-                                    t,
-                                    normal: Vector3::new(0.0, 0.0, nz),
-                                });
-                            }
-                        }
-                    }
-                }
-                best
-            }
-            Shape::Capsule { a, b, radius } => {
-                let centre = nalgebra::center(a, b);
-                let r = (b - a).norm() * 0.5 + radius;
-                if sphere_misses(o, d, &centre, r * r, t_min, t_max) {
-                    return None;
-                }
-                intersect_rod(o, d, a, b, *radius, t_min, t_max)
-            }
-            Shape::Sphere { centre, radius } => {
-                let oc = o - centre;
-                let b = oc.dot(d);
-                let c = oc.norm_squared() - radius * radius;
-                let disc = b * b - c;
-                if disc < 0.0 {
-                    return None;
-                }
-                let sq = disc.sqrt();
-                let t = if -b - sq > t_min { -b - sq } else { -b + sq };
-                if t <= t_min || t >= t_max {
-                    return None;
-                }
-                Some(Hit {
-                    t,
-                    normal: (oc + d * t) / *radius,
-                })
-            }
-        }
+        Prepared::new(self, o).intersect(d, t_min, t_max)
     }
 
     /// A bounding sphere (centre, radius) for culling and screen binning.
@@ -256,83 +142,315 @@ impl Shape {
     }
 }
 
-/// True when the ray `o + t·d`, `t` in `(t_min, t_max)`, cannot touch the sphere of squared
-/// radius `r2` about `c`.
-#[inline]
-fn sphere_misses(
-    o: &Point3<f32>,
-    d: &Vector3<f32>,
-    c: &Point3<f32>,
+/// A bounding sphere seen from the ray origin: its centre relative to the origin, the squared
+/// norm of that, and its squared radius.
+#[derive(Debug, Clone, Copy)]
+pub struct Bound {
+    oc: Vector3<f32>,
+    oc2: f32,
     r2: f32,
-    t_min: f32,
-    t_max: f32,
-) -> bool {
-    let oc = c - o;
-    let tca = oc.dot(d);
-    let d2 = oc.norm_squared() - tca * tca;
-    if d2 > r2 {
-        return true;
-    }
-    // The chord is tca ± sqrt(r2 - d2); miss if it lies wholly outside (t_min, t_max).
-    let half_chord2 = r2 - d2;
-    let before = tca < t_min && (t_min - tca) * (t_min - tca) > half_chord2;
-    let after = tca > t_max && (tca - t_max) * (tca - t_max) > half_chord2;
-    before || after
 }
 
-/// Finite open cylinder (a rod) between `a` and `b`, with flat end caps.
-fn intersect_rod(
-    o: &Point3<f32>,
-    d: &Vector3<f32>,
-    a: &Point3<f32>,
-    b: &Point3<f32>,
-    r: f32,
-    t_min: f32,
-    t_max: f32,
-) -> Option<Hit> {
-    let axis = b - a;
-    let len = axis.norm();
-    if len <= 0.0 {
-        return None;
+impl Bound {
+    fn new(o: &Point3<f32>, c: &Point3<f32>, r2: f32) -> Self {
+        let oc = c - o;
+        Self {
+            oc,
+            oc2: oc.norm_squared(),
+            r2,
+        }
     }
-    let u = axis / len;
-    let oa = o - a;
-    // Components perpendicular to the axis.
-    let dp = d - u * d.dot(&u);
-    let op = oa - u * oa.dot(&u);
-    let qa = dp.norm_squared();
-    let mut best: Option<Hit> = None;
-    if qa > 1e-12 {
-        let qb = op.dot(&dp);
-        let qc = op.norm_squared() - r * r;
-        let disc = qb * qb - qa * qc;
-        if disc >= 0.0 {
-            let t = (-qb - disc.sqrt()) / qa;
-            if t > t_min && t < t_max {
-                let s = (oa + d * t).dot(&u);
-                if (0.0..=len).contains(&s) {
-                    let n = (op + dp * t) / r;
-                    best = Some(Hit { t, normal: n });
+
+    /// True when the ray `t·d`, `t` in `(t_min, t_max)`, cannot touch the sphere.
+    #[inline(always)]
+    fn misses(&self, d: &Vector3<f32>, t_min: f32, t_max: f32) -> bool {
+        let tca = self.oc.dot(d);
+        let d2 = self.oc2 - tca * tca;
+        if d2 > self.r2 {
+            return true;
+        }
+        // The chord is tca ± sqrt(r2 - d2); miss if it lies wholly outside (t_min, t_max).
+        let half_chord2 = self.r2 - d2;
+        let before = tca < t_min && (t_min - tca) * (t_min - tca) > half_chord2;
+        let after = tca > t_max && (tca - t_max) * (tca - t_max) > half_chord2;
+        before || after
+    }
+}
+
+/// A shape made ready for rays from one origin (a camera casting a frame): every term that
+/// depends only on the origin is computed once, so a ray test costs only its direction's share.
+#[derive(Debug, Clone, Copy)]
+pub enum Prepared {
+    /// An oriented box: slab bounds along its axes relative to the origin.
+    Box {
+        /// Bounding sphere.
+        bound: Bound,
+        /// Map-to-box rotation.
+        axes_t: Matrix3<f32>,
+        /// Box-to-map rotation (normals).
+        axes: Matrix3<f32>,
+        /// Slab bounds along each box axis, relative to the origin: `-half - lo`, `half - lo`.
+        slabs: [[f32; 2]; 3],
+    },
+    /// A vertical cylinder.
+    Cylinder {
+        /// Origin relative to the axis in the floor plane.
+        oxy: [f32; 2],
+        /// `|oxy|² - r²`.
+        c: f32,
+        /// Squared radius.
+        r2: f32,
+        /// Cap heights relative to the origin (top, bottom).
+        caps: [f32; 2],
+    },
+    /// A rod between two points.
+    Capsule {
+        /// Bounding sphere.
+        bound: Bound,
+        /// Unit axis.
+        u: Vector3<f32>,
+        /// Length.
+        len: f32,
+        /// Origin relative to the first end.
+        oa: Vector3<f32>,
+        /// `oa·u`.
+        oau: f32,
+        /// Part of `oa` perpendicular to the axis.
+        op: Vector3<f32>,
+        /// `|op|² - r²`.
+        qc: f32,
+        /// Radius.
+        r: f32,
+    },
+    /// A sphere.
+    Sphere {
+        /// Origin relative to the centre.
+        oc: Vector3<f32>,
+        /// `|oc|² - r²`.
+        c: f32,
+        /// `1 / r`.
+        inv_r: f32,
+    },
+    /// A shape no ray can hit (a rod of zero length).
+    Empty,
+}
+
+impl Prepared {
+    /// `shape` seen from `o`.
+    pub fn new(shape: &Shape, o: &Point3<f32>) -> Self {
+        match shape {
+            Shape::Box { centre, half, axes } => {
+                let lo = axes.transpose() * (o - centre);
+                Prepared::Box {
+                    bound: Bound::new(o, centre, half.norm_squared()),
+                    axes_t: axes.transpose(),
+                    axes: *axes,
+                    slabs: std::array::from_fn(|k| [-half[k] - lo[k], half[k] - lo[k]]),
+                }
+            }
+            Shape::Cylinder {
+                centre_xy,
+                radius,
+                z0,
+                z1,
+            } => {
+                let oxy = [o.x - centre_xy[0], o.y - centre_xy[1]];
+                Prepared::Cylinder {
+                    oxy,
+                    c: oxy[0] * oxy[0] + oxy[1] * oxy[1] - radius * radius,
+                    r2: radius * radius,
+                    caps: [z1 - o.z, z0 - o.z],
+                }
+            }
+            Shape::Capsule { a, b, radius } => {
+                let axis = b - a;
+                let len = axis.norm();
+                if len <= 0.0 {
+                    return Prepared::Empty;
+                }
+                let r = (b - a).norm() * 0.5 + radius;
+                let u = axis / len;
+                let oa = o - a;
+                let oau = oa.dot(&u);
+                let op = oa - u * oau;
+                Prepared::Capsule {
+                    bound: Bound::new(o, &nalgebra::center(a, b), r * r),
+                    u,
+                    len,
+                    oa,
+                    oau,
+                    op,
+                    qc: op.norm_squared() - radius * radius,
+                    r: *radius,
+                }
+            }
+            Shape::Sphere { centre, radius } => {
+                let oc = o - centre;
+                Prepared::Sphere {
+                    oc,
+                    c: oc.norm_squared() - radius * radius,
+                    inv_r: 1.0 / radius,
                 }
             }
         }
     }
-    let du = d.dot(&u);
-    if du.abs() > 1e-12 {
-        for (s_cap, sign) in [(0.0f32, -1.0f32), (len, 1.0)] {
-            let t = (s_cap - oa.dot(&u)) / du;
-            if t > t_min && t < best.map_or(t_max, |h| h.t) {
-                let p = oa + d * t - u * s_cap;
-                if p.norm_squared() <= r * r {
-                    best = Some(Hit {
-                        t,
-                        normal: u * sign,
-                    });
+
+    /// Nearest hit with `t` in `(t_min, t_max)` of the ray `o + t·d` (`d` unit length, `o` the
+    /// origin this was prepared for).
+    #[inline]
+    pub fn intersect(&self, d: &Vector3<f32>, t_min: f32, t_max: f32) -> Option<Hit> {
+        match self {
+            Prepared::Box {
+                bound,
+                axes_t,
+                axes,
+                slabs,
+            } => {
+                // Cheap rejection by the bounding sphere first (most tests are misses, or lie
+                // beyond the nearest hit so far), then the slab test in the box frame.
+                if bound.misses(d, t_min, t_max) {
+                    return None;
                 }
+                let ld = axes_t * d;
+                let (mut t0, mut t1) = (t_min, t_max);
+                let mut axis = 0usize;
+                let mut sign = 1.0f32;
+                for k in 0..3 {
+                    let [na, nb] = slabs[k];
+                    if ld[k].abs() < 1e-12 {
+                        // Parallel to the slab: inside it (na ≤ 0 ≤ nb) or a miss.
+                        if na > 0.0 || nb < 0.0 {
+                            return None;
+                        }
+                        continue;
+                    }
+                    let inv = 1.0 / ld[k];
+                    let (mut ta, mut tb) = (na * inv, nb * inv);
+                    let mut s = -1.0;
+                    if ta > tb {
+                        std::mem::swap(&mut ta, &mut tb);
+                        s = 1.0;
+                    }
+                    if ta > t0 {
+                        t0 = ta;
+                        axis = k;
+                        sign = s;
+                    }
+                    t1 = t1.min(tb);
+                    if t0 > t1 {
+                        return None;
+                    }
+                }
+                if t0 <= t_min {
+                    return None;
+                }
+                Some(Hit {
+                    t: t0,
+                    normal: axes.column(axis) * sign,
+                })
             }
+            Prepared::Cylinder { oxy, c, r2, caps } => {
+                let [ox, oy] = *oxy;
+                let mut best: Option<Hit> = None;
+                // Side.
+                let a = d.x * d.x + d.y * d.y;
+                if a > 1e-12 {
+                    let b = ox * d.x + oy * d.y;
+                    let disc = b * b - a * c;
+                    if disc >= 0.0 {
+                        let t = (-b - disc.sqrt()) / a;
+                        let z = t * d.z;
+                        if t > t_min && t < t_max && z >= caps[1] && z <= caps[0] {
+                            let n = Vector3::new(ox + t * d.x, oy + t * d.y, 0.0) / r2.sqrt();
+                            best = Some(Hit { t, normal: n });
+                        }
+                    }
+                }
+                // Caps.
+                if d.z.abs() > 1e-12 {
+                    for (zc, nz) in [(caps[0], 1.0f32), (caps[1], -1.0)] {
+                        let t = zc / d.z;
+                        if t > t_min && t < best.map_or(t_max, |h| h.t) {
+                            let (x, y) = (ox + t * d.x, oy + t * d.y);
+                            if x * x + y * y <= *r2 {
+                                best = Some(Hit {
+                                    t,
+                                    normal: Vector3::new(0.0, 0.0, nz),
+                                });
+                            }
+                        }
+                    }
+                }
+                best
+            }
+            Prepared::Capsule {
+                bound,
+                u,
+                len,
+                oa,
+                oau,
+                op,
+                qc,
+                r,
+            } => {
+                if bound.misses(d, t_min, t_max) {
+                    return None;
+                }
+                // A finite open cylinder (a rod) with flat end caps. Components perpendicular
+                // to the axis:
+                let du = d.dot(u);
+                let dp = d - u * du;
+                let qa = dp.norm_squared();
+                let mut best: Option<Hit> = None;
+                if qa > 1e-12 {
+                    let qb = op.dot(&dp);
+                    let disc = qb * qb - qa * qc;
+                    if disc >= 0.0 {
+                        let t = (-qb - disc.sqrt()) / qa;
+                        if t > t_min && t < t_max {
+                            let s = oau + du * t;
+                            if (0.0..=*len).contains(&s) {
+                                let n = (op + dp * t) / *r;
+                                best = Some(Hit { t, normal: n });
+                            }
+                        }
+                    }
+                }
+                if du.abs() > 1e-12 {
+                    for (s_cap, sign) in [(0.0f32, -1.0f32), (*len, 1.0)] {
+                        let t = (s_cap - oau) / du;
+                        if t > t_min && t < best.map_or(t_max, |h| h.t) {
+                            let p = oa + d * t - u * s_cap;
+                            if p.norm_squared() <= r * r {
+                                best = Some(Hit {
+                                    t,
+                                    normal: u * sign,
+                                });
+                            }
+                        }
+                    }
+                }
+                best
+            }
+            Prepared::Sphere { oc, c, inv_r } => {
+                let b = oc.dot(d);
+                let disc = b * b - c;
+                if disc < 0.0 {
+                    return None;
+                }
+                let sq = disc.sqrt();
+                let t = if -b - sq > t_min { -b - sq } else { -b + sq };
+                if t <= t_min || t >= t_max {
+                    return None;
+                }
+                Some(Hit {
+                    t,
+                    normal: (oc + d * t) * *inv_r,
+                })
+            }
+            Prepared::Empty => None,
         }
     }
-    best
 }
 
 #[cfg(test)]
