@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Creates the Python venv of the peer tools used by bench/ scripts and peer-comparison tests:
-# open3d (point-cloud pipeline peer), numpy. Idempotent. Peers only: nothing at runtime needs them.
+# open3d (point-cloud pipeline peer), scikit-learn (classifier peer), numpy. Idempotent. Peers only: nothing at runtime needs them.
 #
 #   bench/setup-venv.sh            # venv at .venv-peers (override with PEER_VENV=DIR)
 set -euo pipefail
@@ -21,4 +21,4 @@ if [ ! -x "$VENV/bin/python" ]; then
 fi
 "$VENV/bin/pip" install -q --upgrade pip
 "$VENV/bin/pip" install -q -r bench/requirements.txt
-"$VENV/bin/python" -c 'import open3d, numpy; print("open3d", open3d.__version__, "numpy", numpy.__version__)'
+"$VENV/bin/python" -c 'import open3d, numpy, sklearn; print("open3d", open3d.__version__, "numpy", numpy.__version__, "scikit-learn", sklearn.__version__)'

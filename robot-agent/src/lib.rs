@@ -17,6 +17,7 @@
 //! assert!((size[0] - 0.3).abs() < 1e-3 && (size[1] - 0.1).abs() < 1e-3 && size[2] < 1e-3);
 //! ```
 
+pub mod classify;
 pub mod cloud;
 pub mod eval;
 pub mod features;

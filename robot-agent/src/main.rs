@@ -12,6 +12,9 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+#[path = "cli/classify.rs"]
+mod classify_cli;
+
 /// Cartomatic robot agent: RGB-D perception, classification and publishing for one robot.
 #[derive(Debug, Parser)]
 #[command(name = "robot-agent", version, about, long_about = None)]
@@ -35,6 +38,17 @@ enum Command {
     /// Build a labelled object database from simulated views through the real perception
     /// pipeline: features CSV, one PCD per segment, stratified train/test split.
     Dataset(DatasetArgs),
+    /// Train a classifier (thesis chapters 3-4) on a features CSV or database folder and write
+    /// a model file with its calibration table.
+    Train(classify_cli::TrainArgs),
+    /// Evaluate a model file on test data: per class items, CR and FP (multi-label) or correct
+    /// (single-label), totals and the confusion matrix.
+    Eval(classify_cli::EvalArgs),
+    /// Train and evaluate every classifier and configuration of the thesis in one run, and print
+    /// Tables 4.1, 5.2 and 5.4 to 5.7 as Markdown.
+    Compare(classify_cli::CompareArgs),
+    /// Time prediction per object of each classifier and split-and-merge training.
+    BenchClassify(classify_cli::BenchClassifyArgs),
 }
 
 #[derive(Debug, Args)]
@@ -240,6 +254,10 @@ fn main() -> std::process::ExitCode {
         Command::SimFrame(a) => sim_frame(a),
         Command::SimTruth(a) => sim_truth(a),
         Command::Dataset(a) => dataset(a),
+        Command::Train(a) => classify_cli::train(a),
+        Command::Eval(a) => classify_cli::eval(a),
+        Command::Compare(a) => classify_cli::compare(a),
+        Command::BenchClassify(a) => classify_cli::bench_classify(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
