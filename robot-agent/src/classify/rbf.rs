@@ -351,11 +351,18 @@ impl RbfClassifier {
         });
         let classes = self.networks.len();
         let mut scores = vec![f64::INFINITY; classes];
-        let mut out = vec![0.0; classes];
+        let mut stack = [0.0f64; 16];
+        let mut heap = Vec::new();
+        let out: &mut [f64] = if classes <= stack.len() {
+            &mut stack[..classes]
+        } else {
+            heap.resize(classes, 0.0);
+            &mut heap
+        };
         for set in flat {
             out.fill(0.0);
-            set.accumulate(x, &mut out);
-            for (s, &o) in scores.iter_mut().zip(&out) {
+            set.accumulate(x, out);
+            for (s, &o) in scores.iter_mut().zip(out.iter()) {
                 *s = s.min(o);
             }
         }

@@ -181,7 +181,8 @@ impl Svm {
         let gamma = 1.0 / (2.0 * self.sigma * self.sigma);
         let mut scores = self.bias.clone();
         for (s, row) in self.sv.chunks_exact(self.dim).enumerate() {
-            let kv = (-gamma * squared_distance(row, x)).exp();
+            // The RBF networks' exp (relative error < 1e-8): `f64::exp` is a library call.
+            let kv = super::rbf::exp_neg(gamma * squared_distance(row, x));
             for (score, coef) in scores.iter_mut().zip(&self.coef) {
                 if let Some(&a) = coef.get(s) {
                     *score += a * kv;
