@@ -1,2 +1,182 @@
-//! Cartomatic wire types (`Observation`, `RobotStatus`, `FusedObject`) and the Zenoh key space of
-//! `design.md`. The types arrive with the robot-agent issue (#5); this crate holds no I/O.
+//! Cartomatic wire types and the Zenoh key space of `design.md` (v1): [`Observation`] (one
+//! object seen by one robot in one frame, with its candidate set), [`RobotStatus`] (a robot's
+//! 1 Hz health report) and [`FusedObject`] (the server's view of one object), with serde and
+//! JSON Schemas (schemars). No I/O.
+//!
+//! Decoding follows the contract: unknown fields are ignored (a newer sender may add some), a
+//! missing required field is an error.
+//!
+//! ```
+//! let json = r#"{"robot_id": "r1", "frame_seq": 7, "object_index": 0, "stamp_ns": 1,
+//!   "robot_pose": {"position": [0, 0, 0], "orientation": [0, 0, 0, 1]},
+//!   "position": [1, 2, 0.2], "position_covariance": [[0.01, 0, 0], [0, 0.01, 0], [0, 0, 0.01]],
+//!   "size": [0.4, 0.3, 0.2], "point_count": 900, "features": [0,0,0,0,0,0,0,0,0,0,0,0],
+//!   "candidates": [{"class": "fan", "score": 0.9, "member": true}],
+//!   "classifier": "rbf-split-merge", "model_id": "sha256:00", "extra": "ignored"}"#;
+//! let o: cartomatic_proto::Observation = serde_json::from_str(json).unwrap();
+//! assert_eq!(cartomatic_proto::keys::observations(&o.robot_id).unwrap(), "cartomatic/v1/robots/r1/observations");
+//! ```
+
+pub mod keys;
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// Wire-format version of every type here (the `v1` of the key space).
+pub const VERSION: u32 = 1;
+
+/// The ten classes of the thesis (Table 5.1), as spelled on the wire.
+pub const CLASSES: [&str; 10] = [
+    "black_chair",
+    "wheeled_chair",
+    "yellow_chair",
+    "white_box",
+    "blue_box",
+    "orange_cylinder",
+    "green_cylinder",
+    "fan",
+    "red_ball",
+    "plant",
+];
+
+/// A pose in `map`: position (m) and orientation as a quaternion `[x, y, z, w]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Pose {
+    /// Position in `map` (m).
+    pub position: [f64; 3],
+    /// Orientation quaternion `[x, y, z, w]`.
+    pub orientation: [f64; 4],
+}
+
+/// One class of a candidate set.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Candidate {
+    /// Class name (one of [`CLASSES`] for the thesis's models).
+    pub class: String,
+    /// The classifier's score for this class (higher is more likely).
+    pub score: f64,
+    /// True when the class is in the multi-label candidate set (thesis Algorithm 1).
+    pub member: bool,
+}
+
+/// One object seen by one robot in one frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Observation {
+    /// The robot, matching `[a-z0-9_-]{1,32}` and the key it was published under.
+    pub robot_id: String,
+    /// Frame number of the robot's camera stream.
+    pub frame_seq: u64,
+    /// Index of the object within the frame; `(robot_id, frame_seq, object_index)` identifies
+    /// the observation.
+    pub object_index: u32,
+    /// Capture time, ns since the Unix epoch.
+    pub stamp_ns: u64,
+    /// The pose the robot's localisation reported for the frame (`map_from_robot`).
+    pub robot_pose: Pose,
+    /// Object centroid in `map` (m).
+    pub position: [f64; 3],
+    /// Covariance of `position` (m², row-major 3×3).
+    pub position_covariance: [[f64; 3]; 3],
+    /// Extents along the object's principal axes (m), descending.
+    pub size: [f64; 3],
+    /// Points in the object.
+    pub point_count: u64,
+    /// The 12-D feature vector in `design.md` order.
+    pub features: Vec<f64>,
+    /// Candidate classes, sorted by score, descending.
+    pub candidates: Vec<Candidate>,
+    /// Classifier name (`rbf`, `rbf-split-merge`, `classomatic`, `svm`).
+    pub classifier: String,
+    /// Content hash of the model that classified it (`sha256:...`).
+    pub model_id: String,
+}
+
+/// A robot's health report, published at 1 Hz.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct RobotStatus {
+    /// The robot.
+    pub robot_id: String,
+    /// Report time, ns since the Unix epoch.
+    pub stamp_ns: u64,
+    /// The last reported pose, if any.
+    pub pose: Option<Pose>,
+    /// Frames processed since start.
+    pub frames_processed: u64,
+    /// Frames dropped because processing fell behind the source.
+    pub frames_dropped: u64,
+    /// Observations published since start.
+    pub observations_published: u64,
+    /// Frames processed per second over the last report period.
+    pub frame_rate_hz: f64,
+    /// Median per-frame processing time (ms) over a recent window.
+    pub processing_ms_p50: f64,
+    /// 99th-percentile per-frame processing time (ms) over a recent window.
+    pub processing_ms_p99: f64,
+    /// Errors since start, by kind (`bad_frame`, `bad_pose`, `publish`, ...).
+    pub errors: BTreeMap<String, u64>,
+    /// The model in use.
+    pub model_id: String,
+    /// Agent version.
+    pub version: String,
+}
+
+/// Where the server is with one object.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ObjectStatus {
+    /// Seen once (or by one robot only once): not yet confirmed.
+    Tentative,
+    /// Confirmed, with several classes still possible.
+    Ambiguous,
+    /// One class has reached the confidence threshold.
+    Resolved,
+}
+
+/// One class of a fused object's posterior.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct ClassProbability {
+    /// Class name.
+    pub class: String,
+    /// Posterior probability.
+    pub probability: f64,
+}
+
+/// The server's view of one object.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct FusedObject {
+    /// Stable object id.
+    pub id: String,
+    /// The resolved class, null while unresolved.
+    pub class: Option<String>,
+    /// Probability of the most likely class.
+    pub confidence: f64,
+    /// Tentative, ambiguous or resolved.
+    pub status: ObjectStatus,
+    /// Posterior over classes, descending.
+    pub candidates: Vec<ClassProbability>,
+    /// Fused position in `map` (m).
+    pub position: [f64; 3],
+    /// Its covariance (m²).
+    pub position_covariance: [[f64; 3]; 3],
+    /// Fused size (m).
+    pub size: [f64; 3],
+    /// Observations fused.
+    pub observations: u64,
+    /// Robots that saw it.
+    pub robots: Vec<String>,
+    /// First observation time (ns since the Unix epoch).
+    pub first_seen_ns: u64,
+    /// Last observation time (ns since the Unix epoch).
+    pub last_seen_ns: u64,
+}
+
+/// The JSON Schema of each wire type, by file name (`proto/schemas/<name>.json`).
+pub fn schemas() -> Vec<(&'static str, serde_json::Value)> {
+    let value = |s: schemars::Schema| s.to_value();
+    vec![
+        ("observation", value(schemars::schema_for!(Observation))),
+        ("robot_status", value(schemars::schema_for!(RobotStatus))),
+        ("fused_object", value(schemars::schema_for!(FusedObject))),
+    ]
+}
