@@ -24,8 +24,11 @@ pub mod features;
 pub mod floor;
 pub mod geometry;
 pub mod io;
+pub mod node;
 pub mod pipeline;
+pub mod placement;
 pub mod preview;
+pub mod record;
 pub mod segment;
 pub mod sim;
 

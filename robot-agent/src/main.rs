@@ -14,6 +14,8 @@ use std::time::Instant;
 
 #[path = "cli/classify.rs"]
 mod classify_cli;
+#[path = "cli/run.rs"]
+mod run_cli;
 
 /// Cartomatic robot agent: RGB-D perception, classification and publishing for one robot.
 #[derive(Debug, Parser)]
@@ -49,6 +51,9 @@ enum Command {
     Compare(classify_cli::CompareArgs),
     /// Time prediction per object of each classifier and split-and-merge training.
     BenchClassify(classify_cli::BenchClassifyArgs),
+    /// Run the agent: frames from a source, perception, the model, placement, observations on
+    /// Zenoh (`cartomatic/v1/robots/{id}/observations`), status at 1 Hz, a liveliness token.
+    Run(run_cli::RunArgs),
 }
 
 #[derive(Debug, Args)]
@@ -258,6 +263,7 @@ fn main() -> std::process::ExitCode {
         Command::Eval(a) => classify_cli::eval(a),
         Command::Compare(a) => classify_cli::compare(a),
         Command::BenchClassify(a) => classify_cli::bench_classify(a),
+        Command::Run(a) => run_cli::run(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -1,0 +1,128 @@
+//! `robot-agent run`: the agent on one robot.
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use robot_agent::classify::model::Model;
+use robot_agent::node::{AgentConfig, Source, ZenohArgs, run_agent};
+use robot_agent::sim::{SimConfig, Simulation};
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// This robot's id (`[a-z0-9_-]{1,32}`; `r1` … `r7` pick the simulated robot too).
+    #[arg(long)]
+    robot_id: String,
+    /// Frame source: `sim` (a robot of a seeded simulated arena), `pcd:DIR` (PCD frames in name
+    /// order, poses from `DIR/poses.csv`: `stamp_ns,x,y,z,qx,qy,qz,qw`) or `mcap:FILE` (a
+    /// recording made with `--record`).
+    #[arg(long, default_value = "sim")]
+    source: String,
+    /// Record frames, poses and observations to this MCAP file (replay with `--source mcap:FILE`).
+    #[arg(long, value_name = "FILE.mcap")]
+    record: Option<PathBuf>,
+    /// Process frames as fast as possible instead of at `--rate` (replays).
+    #[arg(long)]
+    unpaced: bool,
+    /// Arena seed of the `sim` source.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Simulation time of the first frame (s).
+    #[arg(long, default_value_t = 0.0)]
+    start: f32,
+    /// A model file from `robot-agent train` (12-D features).
+    #[arg(long, value_name = "FILE")]
+    model: PathBuf,
+    /// Frames per second asked of the source.
+    #[arg(long, default_value_t = 5.0)]
+    rate: f64,
+    /// Stop after this many frames.
+    #[arg(long)]
+    frames: Option<u64>,
+    /// TOML file with `[perception]` (floor and segmentation) and `[placement]` tables; flags
+    /// override it.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+}
+
+/// The agent's TOML configuration file.
+#[derive(Debug, Default, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct AgentFile {
+    perception: Option<robot_agent::PerceptionConfig>,
+    placement: Option<robot_agent::placement::PlacementConfig>,
+    extrinsic: Option<robot_agent::geometry::Extrinsic>,
+}
+
+pub fn run(a: RunArgs) -> Result<()> {
+    let model = Model::load(&a.model).context("loading the model")?;
+    let mut config = AgentConfig::new(&a.robot_id);
+    if let Some(path) = &a.config {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let file: AgentFile =
+            toml::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+        if let Some(p) = file.perception {
+            config.perception = p;
+        }
+        if let Some(p) = file.placement {
+            config.placement = p;
+        }
+        if let Some(e) = file.extrinsic {
+            config.extrinsic = e;
+        }
+    }
+    if !(a.rate.is_finite() && a.rate > 0.0) {
+        bail!(
+            "--rate must be a positive number of frames per second, not {}",
+            a.rate
+        );
+    }
+    config.rate_hz = a.rate;
+    config.max_frames = a.frames;
+    config.record = a.record.clone();
+    config.unpaced = a.unpaced;
+    let source = match a.source.as_str() {
+        s if s.starts_with("pcd:") => Source::pcd_folder(std::path::Path::new(&s[4..]))
+            .map_err(anyhow::Error::msg)
+            .context("opening the pcd source")?,
+        s if s.starts_with("mcap:") => Source::recording(std::path::Path::new(&s[5..]))
+            .map_err(anyhow::Error::msg)
+            .context("opening the recording")?,
+        "sim" => {
+            let sim = Simulation::new(a.seed, &SimConfig::default());
+            let robot = sim
+                .robot_index(&a.robot_id)
+                .with_context(|| format!("the sim source has robots r1 … r{}", sim.robots.len()))?;
+            Source::Sim {
+                sim: Box::new(sim),
+                robot,
+                start_s: a.start,
+            }
+        }
+        other => bail!("unknown source {other:?}: expected sim, pcd:DIR or mcap:FILE"),
+    };
+    let session = a.zenoh.open().context("opening the Zenoh session")?;
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            // Ctrl-C stops the loop: the token is withdrawn and the recording finished.
+            if let Ok(rt) = tokio::runtime::Builder::new_current_thread()
+                .enable_all()
+                .build()
+                && rt.block_on(tokio::signal::ctrl_c()).is_ok()
+            {
+                stop.store(true, Ordering::Relaxed);
+            }
+        });
+    }
+    tracing::info!(robot = %a.robot_id, model = %model.model_id, rate = a.rate, "agent running");
+    let stats = run_agent(&session, model, source, &config, stop)?;
+    let _ = zenoh::Wait::wait(session.close());
+    println!("{}", serde_json::to_string(&stats)?);
+    Ok(())
+}

@@ -1,0 +1,606 @@
+//! The networked agent: frames from a source, through perception, a model and placement, to
+//! observations on Zenoh (`design.md` keys). The only module of the library that touches the
+//! network; everything it computes comes from the pure modules.
+//!
+//! - Observations go out on an advanced publisher (zenoh-ext): a cache of recent samples and
+//!   sample-miss detection with heartbeats, so an advanced subscriber that joins late or
+//!   restarts recovers what it missed from the cache.
+//! - A liveliness token at `.../alive` while the agent runs; a `RobotStatus` every second.
+//! - One frame at a time: when processing falls behind the source's rate, the frames that came
+//!   due meanwhile are dropped and counted, never queued.
+
+use crate::classify::model::Model;
+use crate::geometry::Extrinsic;
+use crate::pipeline::{Perception, PerceptionConfig};
+use crate::placement::{FrameContext, PlacementConfig, map_from_robot, observation, place};
+use crate::sim::{Renderer, Simulation};
+use crate::{FloorMode, PointCloud};
+use cartomatic_proto::{Observation, Pose, RobotStatus, keys};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+use zenoh::Wait;
+use zenoh::bytes::Encoding;
+use zenoh_ext::{AdvancedPublisherBuilderExt, CacheConfig, MissDetectionConfig};
+
+/// Errors of the networked agent.
+#[derive(Debug, thiserror::Error)]
+pub enum NodeError {
+    /// A bad Zenoh configuration (file or flags).
+    #[error("zenoh configuration: {0}")]
+    Config(String),
+    /// Zenoh failed (open, declare).
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+    /// A bad robot id.
+    #[error(transparent)]
+    RobotId(#[from] keys::BadRobotId),
+    /// The recording could not be written.
+    #[error("recording: {0}")]
+    Record(String),
+    /// The model does not take the pipeline's features.
+    #[error(
+        "model {model_id} takes {got} features ({names:?}); the pipeline gives the 12 of design.md"
+    )]
+    Model {
+        /// The model.
+        model_id: String,
+        /// Its input size.
+        got: usize,
+        /// Its feature names.
+        names: Vec<String>,
+    },
+}
+
+fn zerr(e: impl std::fmt::Display) -> NodeError {
+    NodeError::Zenoh(e.to_string())
+}
+
+/// How to reach the Zenoh network: a standard Zenoh JSON5 configuration file, and/or flags that
+/// override it. Shared by the agent and the server.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct ZenohArgs {
+    /// A Zenoh configuration file (JSON5, Zenoh's own format); the flags below override it.
+    #[arg(long, value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
+    /// Endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub connect: Vec<String>,
+    /// Endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub listen: Vec<String>,
+    /// Zenoh mode: peer, client or router.
+    #[arg(long, value_name = "MODE")]
+    pub mode: Option<String>,
+    /// Keep multicast scouting on (off unless a configuration file turns it on: on many
+    /// networks, and on this project's machines, it finds nothing and explicit endpoints are
+    /// used).
+    #[arg(long)]
+    pub multicast_scouting: bool,
+}
+
+impl ZenohArgs {
+    /// The Zenoh configuration these arguments describe.
+    pub fn config(&self) -> Result<zenoh::Config, NodeError> {
+        let mut config = match &self.zenoh_config {
+            Some(path) => zenoh::Config::from_file(path)
+                .map_err(|e| NodeError::Config(format!("{}: {e}", path.display())))?,
+            None => {
+                let mut c = zenoh::Config::default();
+                c.insert_json5("scouting/multicast/enabled", "false")
+                    .map_err(|e| NodeError::Config(e.to_string()))?;
+                c
+            }
+        };
+        let set = |c: &mut zenoh::Config, key: &str, value: serde_json::Value| {
+            c.insert_json5(key, &value.to_string())
+                .map_err(|e| NodeError::Config(format!("{key} = {value}: {e}")))
+        };
+        if let Some(mode) = &self.mode {
+            set(&mut config, "mode", serde_json::json!(mode))?;
+        }
+        if !self.connect.is_empty() {
+            set(
+                &mut config,
+                "connect/endpoints",
+                serde_json::json!(self.connect),
+            )?;
+        }
+        if !self.listen.is_empty() {
+            set(
+                &mut config,
+                "listen/endpoints",
+                serde_json::json!(self.listen),
+            )?;
+        }
+        if self.multicast_scouting {
+            set(
+                &mut config,
+                "scouting/multicast/enabled",
+                serde_json::json!(true),
+            )?;
+        }
+        Ok(config)
+    }
+
+    /// Opens a session.
+    pub fn open(&self) -> Result<zenoh::Session, NodeError> {
+        zenoh::open(self.config()?).wait().map_err(zerr)
+    }
+}
+
+/// Where frames come from.
+#[derive(Debug)]
+pub enum Source {
+    /// A robot of a simulated arena: frames rendered from its true pose, its reported pose used
+    /// for placement.
+    Sim {
+        /// The simulation.
+        sim: Box<Simulation>,
+        /// Robot index.
+        robot: usize,
+        /// Simulation time of frame 0 (s).
+        start_s: f32,
+    },
+    /// PCD frames of a folder in name order, with poses from its `poses.csv`
+    /// (`stamp_ns,x,y,z,qx,qy,qz,qw`, one line per frame in the same order).
+    Pcd {
+        /// The frame files, sorted.
+        files: Vec<PathBuf>,
+        /// One pose per frame: stamp and x, y, yaw (NaN when the line is missing or bad).
+        poses: Vec<(u64, [f64; 3])>,
+    },
+    /// A recording made by the agent (`--record`).
+    Recording {
+        /// Its frames, in order.
+        frames: Vec<(crate::record::PoseRecord, PointCloud)>,
+    },
+}
+
+/// One frame from a source.
+#[derive(Debug)]
+pub struct SourceFrame {
+    /// The cloud (camera frame).
+    pub cloud: PointCloud,
+    /// The pose the localisation reported: x, y (m), yaw (rad); NaN when it has none.
+    pub pose: [f64; 3],
+    /// Source time of the frame (s).
+    pub time_s: f64,
+}
+
+/// What a source gives for frame `k`.
+#[derive(Debug)]
+pub enum Next {
+    /// A frame.
+    Frame(SourceFrame),
+    /// A frame that could not be read (counted by kind; the agent carries on).
+    Bad(&'static str),
+    /// No more frames.
+    End,
+}
+
+impl Source {
+    /// The `pcd:DIR` source.
+    pub fn pcd_folder(dir: &std::path::Path) -> Result<Self, String> {
+        let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+            .map_err(|e| format!("{}: {e}", dir.display()))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "pcd"))
+            .collect();
+        files.sort();
+        let csv = dir.join("poses.csv");
+        let text = std::fs::read_to_string(&csv).map_err(|e| format!("{}: {e}", csv.display()))?;
+        let poses = text
+            .lines()
+            .filter(|l| !l.trim().is_empty() && !l.starts_with("stamp_ns"))
+            .map(|l| {
+                let v: Vec<f64> = l
+                    .split(',')
+                    .map(|f| f.trim().parse().unwrap_or(f64::NAN))
+                    .collect();
+                if v.len() != 8 {
+                    return (0, [f64::NAN; 3]);
+                }
+                let (qx, qy, qz, qw) = (v[4], v[5], v[6], v[7]);
+                let yaw = (2.0 * (qw * qz + qx * qy)).atan2(1.0 - 2.0 * (qy * qy + qz * qz));
+                (v[0].max(0.0) as u64, [v[1], v[2], yaw])
+            })
+            .collect();
+        Ok(Source::Pcd { files, poses })
+    }
+
+    /// The `mcap:FILE` source.
+    pub fn recording(path: &std::path::Path) -> Result<Self, String> {
+        let r = crate::record::Recording::read(path).map_err(|e| e.to_string())?;
+        Ok(Source::Recording { frames: r.frames })
+    }
+
+    /// Frame `k` at `rate_hz`.
+    pub fn frame(&mut self, renderer: &mut Renderer, k: u64, rate_hz: f64) -> Next {
+        match self {
+            Source::Sim {
+                sim,
+                robot,
+                start_s,
+            } => {
+                let t = *start_s as f64 + k as f64 / rate_hz;
+                let f = sim.frame_with(renderer, *robot, t as f32);
+                Next::Frame(SourceFrame {
+                    cloud: f.cloud,
+                    pose: [
+                        f.reported_pose.x as f64,
+                        f.reported_pose.y as f64,
+                        f.reported_pose.yaw as f64,
+                    ],
+                    time_s: t,
+                })
+            }
+            Source::Pcd { files, poses } => {
+                let Some(file) = files.get(k as usize) else {
+                    return Next::End;
+                };
+                let Some(&(stamp, pose)) = poses.get(k as usize) else {
+                    return Next::Bad("bad_pose");
+                };
+                match crate::io::read_cloud(file) {
+                    Ok(cloud) => Next::Frame(SourceFrame {
+                        cloud,
+                        pose,
+                        time_s: stamp as f64 * 1e-9,
+                    }),
+                    Err(e) => {
+                        tracing::warn!("{e}");
+                        Next::Bad("bad_frame")
+                    }
+                }
+            }
+            Source::Recording { frames } => match frames.get(k as usize) {
+                Some((p, cloud)) => Next::Frame(SourceFrame {
+                    cloud: cloud.clone(),
+                    pose: [p.x, p.y, p.yaw],
+                    time_s: p.stamp_ns as f64 * 1e-9,
+                }),
+                None => Next::End,
+            },
+        }
+    }
+}
+
+/// The agent's parameters.
+#[derive(Debug, Clone)]
+pub struct AgentConfig {
+    /// Robot id (`r1` …).
+    pub robot_id: String,
+    /// Frames per second asked of the source.
+    pub rate_hz: f64,
+    /// Perception.
+    pub perception: PerceptionConfig,
+    /// The camera on the robot.
+    pub extrinsic: Extrinsic,
+    /// Placement uncertainties.
+    pub placement: PlacementConfig,
+    /// Stop after this many frames (None: until stopped).
+    pub max_frames: Option<u64>,
+    /// Observations kept in the publisher's cache for late or restarting subscribers.
+    pub cache_samples: usize,
+    /// Time between status reports.
+    pub status_period: Duration,
+    /// Run as fast as frames can be processed (no pacing, nothing dropped): replays and tests.
+    pub unpaced: bool,
+    /// Least points of an object worth publishing.
+    pub min_points: usize,
+    /// Record frames, poses and observations to this MCAP file.
+    pub record: Option<PathBuf>,
+    /// Also publish objects with an empty candidate set (no class accepts them).
+    pub publish_unrecognised: bool,
+}
+
+impl AgentConfig {
+    /// Defaults for a robot: 5 Hz, the simulator's perception and camera.
+    pub fn new(robot_id: &str) -> Self {
+        let sim = crate::sim::SimConfig::default();
+        Self {
+            robot_id: robot_id.to_string(),
+            rate_hz: 5.0,
+            perception: sim.perception(),
+            extrinsic: sim.extrinsic(),
+            placement: PlacementConfig::default(),
+            max_frames: None,
+            cache_samples: 10_000,
+            status_period: Duration::from_secs(1),
+            unpaced: false,
+            min_points: 200,
+            record: None,
+            publish_unrecognised: false,
+        }
+    }
+}
+
+/// Counters of a run (also what the status reports).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct AgentStats {
+    /// Frames processed.
+    pub frames_processed: u64,
+    /// Frames dropped (processing fell behind).
+    pub frames_dropped: u64,
+    /// Observations published.
+    pub observations_published: u64,
+    /// Errors by kind.
+    pub errors: BTreeMap<String, u64>,
+    /// Per-frame processing times of the last frames (ms).
+    #[serde(skip)]
+    pub recent_ms: Vec<f64>,
+}
+
+impl AgentStats {
+    fn error(&mut self, kind: &str) {
+        *self.errors.entry(kind.to_string()).or_default() += 1;
+    }
+
+    fn record(&mut self, ms: f64) {
+        if self.recent_ms.len() >= 512 {
+            self.recent_ms.remove(0);
+        }
+        self.recent_ms.push(ms);
+    }
+
+    /// The `q` quantile of the recent processing times (ms).
+    pub fn quantile_ms(&self, q: f64) -> f64 {
+        let mut v = self.recent_ms.clone();
+        v.sort_by(f64::total_cmp);
+        v.get(((v.len() as f64 - 1.0) * q).round().max(0.0) as usize)
+            .copied()
+            .unwrap_or(0.0)
+    }
+}
+
+/// Nanoseconds since the Unix epoch.
+pub fn now_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0)
+}
+
+/// Frame processing without the network: perception, classification and placement of every
+/// object of `frame`; the building block of the agent, its benchmark and its tests.
+#[derive(Debug)]
+pub struct FrameProcessor {
+    /// The pipeline.
+    pub perception: Perception,
+    /// The model.
+    pub model: Model,
+    robot_from_camera: nalgebra::Isometry3<f64>,
+    floor: FloorMode,
+    placement: PlacementConfig,
+    min_points: usize,
+    publish_unrecognised: bool,
+}
+
+impl FrameProcessor {
+    /// A processor for `config` and `model`; the model must take the 12 features.
+    pub fn new(model: Model, config: &AgentConfig) -> Result<Self, NodeError> {
+        if model.dim() != crate::features::FEATURE_DIM {
+            return Err(NodeError::Model {
+                model_id: model.model_id.clone(),
+                got: model.dim(),
+                names: model.feature_names.clone(),
+            });
+        }
+        let rc = config.extrinsic.robot_from_camera();
+        Ok(Self {
+            perception: Perception::new(config.perception.clone()),
+            model,
+            robot_from_camera: rc,
+            floor: FloorMode::Calibrated(rc),
+            placement: config.placement.clone(),
+            min_points: config.min_points,
+            publish_unrecognised: config.publish_unrecognised,
+        })
+    }
+
+    /// The observations of one frame, with each object's point indices.
+    pub fn process(
+        &mut self,
+        cloud: &PointCloud,
+        robot_id: &str,
+        frame_seq: u64,
+        stamp_ns: u64,
+        pose: [f64; 3],
+    ) -> Vec<(Observation, Vec<u32>)> {
+        let result = self.perception.process(cloud, &self.floor);
+        let m = map_from_robot(pose[0], pose[1], pose[2]);
+        let ctx = FrameContext {
+            robot_id,
+            frame_seq,
+            stamp_ns,
+            pose,
+            classes: &self.model.classes,
+            classifier: self.model.classifier(),
+            model_id: &self.model.model_id,
+        };
+        let mut out = Vec::new();
+        for o in result
+            .objects
+            .into_iter()
+            .filter(|o| o.point_count >= self.min_points)
+        {
+            let Ok(prediction) = self.model.predict(&o.feature_vector()) else {
+                continue;
+            };
+            // A segment that no class's networks accept (a wall's end, a door frame) is not an
+            // object of the arena: nothing to publish.
+            if !self.publish_unrecognised && !prediction.members.iter().any(|&m| m) {
+                continue;
+            }
+            let placed = place(&o, &m, &self.robot_from_camera, &self.placement);
+            let obs = observation(&ctx, out.len() as u32, &o, &placed, &prediction);
+            out.push((obs, o.indices));
+        }
+        out
+    }
+}
+
+/// Runs an agent on `session` until the source ends, `max_frames` is reached or `stop` is set.
+pub fn run_agent(
+    session: &zenoh::Session,
+    model: Model,
+    mut source: Source,
+    config: &AgentConfig,
+    stop: Arc<AtomicBool>,
+) -> Result<AgentStats, NodeError> {
+    let obs_key = keys::observations(&config.robot_id)?;
+    let status_key = keys::status(&config.robot_id)?;
+    let alive_key = keys::alive(&config.robot_id)?;
+    let mut processor = FrameProcessor::new(model, config)?;
+    let publisher = session
+        .declare_publisher(obs_key)
+        .encoding(Encoding::APPLICATION_JSON)
+        .cache(CacheConfig::default().max_samples(config.cache_samples))
+        .sample_miss_detection(MissDetectionConfig::default().heartbeat(Duration::from_millis(500)))
+        .publisher_detection()
+        .wait()
+        .map_err(zerr)?;
+    let status_pub = session
+        .declare_publisher(status_key)
+        .encoding(Encoding::APPLICATION_JSON)
+        .wait()
+        .map_err(zerr)?;
+    let token = session
+        .liveliness()
+        .declare_token(alive_key)
+        .wait()
+        .map_err(zerr)?;
+    let mut recorder = match &config.record {
+        Some(path) => Some(
+            crate::record::Recorder::create(path).map_err(|e| NodeError::Record(e.to_string()))?,
+        ),
+        None => None,
+    };
+    let mut stats = AgentStats::default();
+    let mut renderer = Renderer::default();
+    let started = Instant::now();
+    let mut last_status = Instant::now();
+    let mut frames_at_status = 0u64;
+    let mut last_pose: Option<Pose> = None;
+    let mut k = 0u64;
+    let period = Duration::from_secs_f64(1.0 / config.rate_hz.max(1e-3));
+    let base_ns = now_ns();
+    while !stop.load(Ordering::Relaxed) && config.max_frames.is_none_or(|m| k < m) {
+        if !config.unpaced {
+            // Frame k is due at k periods after the start; sleep until then.
+            let due = period.mul_f64(k as f64);
+            if let Some(wait) = due.checked_sub(started.elapsed()) {
+                std::thread::sleep(wait);
+            }
+        }
+        let frame = match source.frame(&mut renderer, k, config.rate_hz) {
+            Next::Frame(f) => f,
+            Next::Bad(kind) => {
+                stats.error(kind);
+                k += 1;
+                continue;
+            }
+            Next::End => break,
+        };
+        let t0 = Instant::now();
+        if frame.pose.iter().any(|v| !v.is_finite()) {
+            stats.error("bad_pose");
+        } else if frame.cloud.is_empty() {
+            stats.error("bad_frame");
+        } else {
+            let stamp = base_ns + (frame.time_s * 1e9) as u64;
+            if let Some(r) = recorder.as_mut() {
+                let pose = crate::record::PoseRecord {
+                    frame_seq: k,
+                    stamp_ns: stamp,
+                    x: frame.pose[0],
+                    y: frame.pose[1],
+                    yaw: frame.pose[2],
+                };
+                if r.frame(&frame.cloud, &pose).is_err() {
+                    stats.error("record");
+                }
+            }
+            for (obs, _) in processor.process(&frame.cloud, &config.robot_id, k, stamp, frame.pose)
+            {
+                if let Some(r) = recorder.as_mut()
+                    && r.observation(&obs).is_err()
+                {
+                    stats.error("record");
+                }
+                match serde_json::to_vec(&obs) {
+                    Ok(bytes) => match publisher.put(bytes).wait() {
+                        Ok(()) => stats.observations_published += 1,
+                        Err(_) => stats.error("publish"),
+                    },
+                    Err(_) => stats.error("encode"),
+                }
+            }
+            last_pose = Some(Pose {
+                position: [frame.pose[0], frame.pose[1], 0.0],
+                orientation: crate::placement::yaw_quaternion(frame.pose[2]),
+            });
+        }
+        stats.frames_processed += 1;
+        stats.record(t0.elapsed().as_secs_f64() * 1e3);
+        k += 1;
+        if !config.unpaced {
+            // Frames that came due while this one was processed are dropped, not queued.
+            let next = (started.elapsed().as_secs_f64() * config.rate_hz).ceil() as u64;
+            if next > k {
+                stats.frames_dropped += next - k;
+                k = next;
+            }
+        }
+        if last_status.elapsed() >= config.status_period {
+            let dt = last_status.elapsed().as_secs_f64();
+            let status = status_of(config, &stats, &processor, last_pose.clone(), {
+                let n = stats.frames_processed - frames_at_status;
+                n as f64 / dt
+            });
+            if let Ok(bytes) = serde_json::to_vec(&status)
+                && status_pub.put(bytes).wait().is_err()
+            {
+                stats.error("publish");
+            }
+            frames_at_status = stats.frames_processed;
+            last_status = Instant::now();
+        }
+    }
+    // A last status, then the token goes: subscribers see the robot leave.
+    let rate = stats.frames_processed as f64 / started.elapsed().as_secs_f64().max(1e-9);
+    if let Ok(bytes) = serde_json::to_vec(&status_of(config, &stats, &processor, last_pose, rate)) {
+        let _ = status_pub.put(bytes).wait();
+    }
+    let _ = token.undeclare().wait();
+    if let Some(r) = recorder {
+        r.finish().map_err(|e| NodeError::Record(e.to_string()))?;
+    }
+    Ok(stats)
+}
+
+fn status_of(
+    config: &AgentConfig,
+    stats: &AgentStats,
+    processor: &FrameProcessor,
+    pose: Option<Pose>,
+    rate: f64,
+) -> RobotStatus {
+    RobotStatus {
+        robot_id: config.robot_id.clone(),
+        stamp_ns: now_ns(),
+        pose,
+        frames_processed: stats.frames_processed,
+        frames_dropped: stats.frames_dropped,
+        observations_published: stats.observations_published,
+        frame_rate_hz: rate,
+        processing_ms_p50: stats.quantile_ms(0.5),
+        processing_ms_p99: stats.quantile_ms(0.99),
+        errors: stats.errors.clone(),
+        model_id: processor.model.model_id.clone(),
+        version: env!("CARGO_PKG_VERSION").to_string(),
+    }
+}
