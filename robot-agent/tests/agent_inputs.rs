@@ -205,3 +205,80 @@ fn frames_are_dropped_not_queued_and_the_status_says_so() {
         "{kinds:?}"
     );
 }
+
+#[test]
+fn a_zenoh_json5_file_configures_the_session() {
+    let dir = temp_dir("zenoh-config");
+    let endpoint = common::loopback_endpoint();
+    let file = dir.join("listener.json5");
+    std::fs::write(
+        &file,
+        format!(
+            "// Zenoh's own format, comments allowed\n{{\n  mode: \"peer\",\n  listen: {{ endpoints: [\"{endpoint}\"] }},\n  scouting: {{ multicast: {{ enabled: false }} }},\n}}\n"
+        ),
+    )
+    .unwrap();
+    let listener = ZenohArgs {
+        zenoh_config: Some(file),
+        ..ZenohArgs::default()
+    }
+    .open()
+    .unwrap();
+    let connector = ZenohArgs {
+        connect: vec![endpoint],
+        ..ZenohArgs::default()
+    }
+    .open()
+    .unwrap();
+    common::wait_connected(&connector);
+    common::wait_connected(&listener);
+    let bad = dir.join("bad.json5");
+    std::fs::write(&bad, "{ mode: ").unwrap();
+    let e = ZenohArgs {
+        zenoh_config: Some(bad),
+        ..ZenohArgs::default()
+    }
+    .config()
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("bad.json5"), "{e}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn ctrl_c_stops_the_agent_cleanly() {
+    let dir = temp_dir("ctrl-c");
+    let model = dir.join("model.json");
+    common::sim_model().save(&model).unwrap();
+    let recording = dir.join("run.mcap");
+    let child = Command::new(env!("CARGO_BIN_EXE_robot-agent"))
+        .args(["run", "--robot-id", "r7", "--rate", "5", "--model"])
+        .arg(&model)
+        .arg("--record")
+        .arg(&recording)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_secs(3));
+    Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stats: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(stats["frames_processed"].as_u64().unwrap() >= 3, "{stats}");
+    // The recording was finished: it reads back whole.
+    let r = robot_agent::record::Recording::read(&recording).unwrap();
+    assert_eq!(
+        r.frames.len() as u64,
+        stats["frames_processed"].as_u64().unwrap()
+    );
+    assert_eq!(r.bad_messages, 0);
+    std::fs::remove_dir_all(&dir).ok();
+}
