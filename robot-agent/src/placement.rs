@@ -181,4 +181,46 @@ mod tests {
         let q = yaw_quaternion(std::f64::consts::FRAC_PI_2);
         assert!((q[2] - std::f64::consts::FRAC_1_SQRT_2).abs() < 1e-12);
     }
+
+    fn object_at(z: f64) -> DetectedObject {
+        let cloud = crate::PointCloud::unorganized(
+            (0..50)
+                .flat_map(|i| (0..50).map(move |j| [i as f32 * 0.004, j as f32 * 0.004, z as f32]))
+                .collect(),
+            vec![[200, 30, 30]; 2500],
+        );
+        let indices: Vec<u32> = (0..2500).collect();
+        let f = crate::features::extract(&cloud, &indices).unwrap_or_else(|| panic!("features"));
+        let a = f.axes;
+        DetectedObject {
+            point_count: f.point_count,
+            centroid: [f.centroid.x, f.centroid.y, f.centroid.z],
+            axes: [0, 1, 2].map(|k| [a[(0, k)], a[(1, k)], a[(2, k)]]),
+            features: f.features,
+            indices,
+        }
+    }
+
+    #[test]
+    fn the_covariance_is_symmetric_positive_and_grows_with_range() {
+        let rc = Extrinsic {
+            xyz: [0.0, 0.0, 0.35],
+            rpy: [0.0, 0.26, 0.0],
+        }
+        .robot_from_camera();
+        let m = map_from_robot(2.0, 1.0, 0.3);
+        let c = PlacementConfig::default();
+        let near = place(&object_at(1.0), &m, &rc, &c);
+        let far = place(&object_at(4.0), &m, &rc, &c);
+        for p in [&near, &far] {
+            let cov = nalgebra::Matrix3::from_fn(|i, j| p.covariance[i][j]);
+            assert!((cov - cov.transpose()).norm() < 1e-12);
+            assert!(cov.symmetric_eigenvalues().iter().all(|&e| e > 0.0));
+        }
+        let trace = |p: &Placed| p.covariance[0][0] + p.covariance[1][1] + p.covariance[2][2];
+        assert!(trace(&far) > 1.5 * trace(&near), "{} vs {}", trace(&far), trace(&near));
+        // At least the localisation's own variance on each horizontal axis.
+        assert!(near.covariance[0][0] >= 0.05 * 0.05 && near.covariance[1][1] >= 0.05 * 0.05);
+        assert!((near.size[0] - 0.196).abs() < 1e-3);
+    }
 }
