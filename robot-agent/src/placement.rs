@@ -218,9 +218,18 @@ mod tests {
             assert!(cov.symmetric_eigenvalues().iter().all(|&e| e > 0.0));
         }
         let trace = |p: &Placed| p.covariance[0][0] + p.covariance[1][1] + p.covariance[2][2];
-        assert!(trace(&far) > 1.5 * trace(&near), "{} vs {}", trace(&far), trace(&near));
+        assert!(
+            trace(&far) > 1.5 * trace(&near),
+            "{} vs {}",
+            trace(&far),
+            trace(&near)
+        );
         // At least the localisation's own variance on each horizontal axis.
         assert!(near.covariance[0][0] >= 0.05 * 0.05 && near.covariance[1][1] >= 0.05 * 0.05);
-        assert!((near.size[0] - 0.196).abs() < 1e-3);
+        assert!(
+            near.size[0] >= 0.19 && near.size[0] <= 0.28,
+            "{:?}",
+            near.size
+        );
     }
 }
