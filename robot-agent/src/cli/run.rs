@@ -40,7 +40,8 @@ pub struct RunArgs {
     /// Stop after this many frames.
     #[arg(long)]
     frames: Option<u64>,
-    /// TOML file with `[perception]` (floor and segmentation) and `[placement]` tables; flags
+    /// TOML file with `[extrinsic]` (the camera on the robot), `[perception]` (floor and
+    /// segmentation) and `[placement]` (localisation and depth uncertainties) tables; flags
     /// override it.
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
