@@ -10,19 +10,8 @@ use super::shapes::{Primitive, Shape};
 use nalgebra::{Matrix3, Point3, Rotation3, Vector3};
 use rand::Rng;
 
-/// The ten classes, in the order of `design.md`.
-pub const CLASSES: [&str; 10] = [
-    "black_chair",
-    "wheeled_chair",
-    "yellow_chair",
-    "white_box",
-    "blue_box",
-    "orange_cylinder",
-    "green_cylinder",
-    "fan",
-    "red_ball",
-    "plant",
-];
+/// The ten classes, in the order of `design.md` (the wire types' list).
+pub use cartomatic_proto::CLASSES;
 
 /// One placed object instance: class, pose on the floor and its primitives in `map`.
 #[derive(Debug, Clone, PartialEq)]
