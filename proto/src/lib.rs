@@ -42,6 +42,7 @@ pub const CLASSES: [&str; 10] = [
 
 /// A pose in `map`: position (m) and orientation as a quaternion `[x, y, z, w]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct Pose {
     /// Position in `map` (m).
     pub position: [f64; 3],
@@ -51,6 +52,7 @@ pub struct Pose {
 
 /// One class of a candidate set.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct Candidate {
     /// Class name (one of [`CLASSES`] for the thesis's models).
     pub class: String,
@@ -62,6 +64,7 @@ pub struct Candidate {
 
 /// One object seen by one robot in one frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct Observation {
     /// The robot, matching `[a-z0-9_-]{1,32}` and the key it was published under.
     pub robot_id: String,
@@ -94,6 +97,7 @@ pub struct Observation {
 
 /// A robot's health report, published at 1 Hz.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct RobotStatus {
     /// The robot.
     pub robot_id: String,
@@ -123,6 +127,7 @@ pub struct RobotStatus {
 
 /// Where the server is with one object.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum ObjectStatus {
     /// Seen once (or by one robot only once): not yet confirmed.
@@ -135,6 +140,7 @@ pub enum ObjectStatus {
 
 /// One class of a fused object's posterior.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct ClassProbability {
     /// Class name.
     pub class: String,
@@ -144,6 +150,7 @@ pub struct ClassProbability {
 
 /// The server's view of one object.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct FusedObject {
     /// Stable object id.
     pub id: String,

@@ -1,0 +1,205 @@
+#!/usr/bin/env bash
+# Load benchmark of the fusion server, in one run on loopback:
+#
+#   (a) raw Zenoh: `cartomatic-loadgen sink` (a plain subscriber that only counts) receives N
+#       observations from `cartomatic-loadgen publish --raw` (plain publishers, same payloads);
+#   (b) server: `server serve` with validation, association, fusion and MCAP logging on receives
+#       N observations from 100 simulated robots (advanced publishers, as the agent publishes)
+#       while `cartomatic-loadgen poll` GETs /api/v1/objects every 20 ms;
+#
+# and prints a Markdown table row: raw rate, server rate, their ratio, GET latency.
+#
+# How the rates are measured:
+#   raw     the sink's receive rate: samples after the first / time from first to last sample;
+#   server  the rise of `cartomatic_observations_accepted_total` (GET /metrics, scraped every
+#           50 ms by `cartomatic-loadgen metrics`) between the first scrape that saw it rise and
+#           the last, divided by the time between those two scrapes. That is the rate at which
+#           the server accepted observations while it was busy, measured at the server: if it
+#           queues behind Zenoh it is lower than the publisher's rate, and the publisher's rate
+#           (also printed) is not used for it. The end-to-end figure (accepted / time from the
+#           first put to the last scrape that saw the counter rise) is printed beside it.
+#   GET     latency of full responses (status and body read) during the publish only: the
+#           poller starts when the first observation is put and stops when the publisher exits.
+#           Before it, a warm-up publish (WARMUP observations) creates the objects, so the GETs
+#           answer the full object list.
+#
+# Settings (environment): N (default 2000000), ROBOTS (100), OBJECTS (1000), RATE (0: as fast as
+# possible, else total observations/s), SESSIONS (4), SEED (1), WARMUP (20000), ZENOH_PORT (7447),
+# RAW_PORT (7448), HTTP (127.0.0.1:18080), POLL_INTERVAL_MS (20), RAW_ONLY (1: part (a) only),
+# KEEP_TMP (1: keep the work folder with every JSON summary and log), SERVER (the server binary,
+# default target/release/server).
+#
+# Needs: cargo, curl, jq. Run from anywhere; it works from the repository root.
+set -euo pipefail
+
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+
+N=${N:-2000000}
+ROBOTS=${ROBOTS:-100}
+OBJECTS=${OBJECTS:-1000}
+RATE=${RATE:-0}
+SESSIONS=${SESSIONS:-4}
+SEED=${SEED:-1}
+WARMUP=${WARMUP:-20000}
+ZENOH_PORT=${ZENOH_PORT:-7447}
+RAW_PORT=${RAW_PORT:-7448}
+HTTP=${HTTP:-127.0.0.1:18080}
+POLL_INTERVAL_MS=${POLL_INTERVAL_MS:-20}
+RAW_ONLY=${RAW_ONLY:-0}
+KEEP_TMP=${KEEP_TMP:-0}
+
+LOADGEN=target/release/cartomatic-loadgen
+SERVER=${SERVER:-target/release/server}
+
+die() {
+    echo "load.sh: $*" >&2
+    exit 1
+}
+
+for tool in cargo curl jq; do
+    command -v "$tool" >/dev/null || die "$tool is needed"
+done
+
+echo "load.sh: building (cargo build --release -p cartomatic-server --bins)" >&2
+cargo build --release -p cartomatic-server --bins >&2
+
+[[ -x $LOADGEN ]] || die "$LOADGEN was not built"
+if [[ $RAW_ONLY != 1 && ! -x $SERVER ]]; then
+    die "$SERVER does not exist: the server binary (\`server serve\`) is not built yet; RAW_ONLY=1 runs the raw Zenoh part alone"
+fi
+
+TMP=$(mktemp -d "${TMPDIR:-/tmp}/cartomatic-load.XXXXXX")
+PIDS=()
+cleanup() {
+    local status=$?
+    for pid in "${PIDS[@]}"; do
+        kill -TERM "$pid" 2>/dev/null || true
+    done
+    for pid in "${PIDS[@]}"; do
+        wait "$pid" 2>/dev/null || true
+    done
+    if [[ $status -ne 0 || $KEEP_TMP == 1 ]]; then
+        echo "load.sh: logs and summaries kept in $TMP" >&2
+    else
+        rm -rf "$TMP"
+    fi
+}
+trap cleanup EXIT
+
+# Waits (up to $2 s) for the file $1 to contain the text $3.
+wait_for_line() {
+    local file=$1 timeout=$2 text=$3
+    local deadline=$((SECONDS + timeout))
+    until grep -q "$text" "$file" 2>/dev/null; do
+        ((SECONDS < deadline)) || return 1
+        sleep 0.05
+    done
+}
+
+common=(--robots "$ROBOTS" --objects "$OBJECTS" --sessions "$SESSIONS" --seed "$SEED")
+
+# ---- (a) raw Zenoh ----------------------------------------------------------------------------
+echo "load.sh: (a) raw Zenoh: $N observations, plain publishers -> plain subscriber" >&2
+"$LOADGEN" sink --listen "tcp/127.0.0.1:$RAW_PORT" --expect "$N" --timeout 600 \
+    >"$TMP/raw-sink.json" 2>"$TMP/raw-sink.log" &
+sink_pid=$!
+PIDS+=("$sink_pid")
+wait_for_line "$TMP/raw-sink.log" 30 "sink ready" || die "the sink did not start (see $TMP/raw-sink.log)"
+"$LOADGEN" publish --raw --connect "tcp/127.0.0.1:$RAW_PORT" --count "$N" --rate "$RATE" "${common[@]}" \
+    >"$TMP/raw-publish.json" 2>"$TMP/raw-publish.log" ||
+    die "the raw publisher failed (see $TMP/raw-publish.log)"
+wait "$sink_pid" || die "the sink did not receive every sample (see $TMP/raw-sink.json)"
+raw_rate=$(jq -r '.rate_per_s' "$TMP/raw-sink.json")
+raw_received=$(jq -r '.received' "$TMP/raw-sink.json")
+echo "load.sh: raw: $(cat "$TMP/raw-sink.json")" >&2
+
+if [[ $RAW_ONLY == 1 ]]; then
+    echo "| observations | robots | raw Zenoh (obs/s) | raw MB/s |"
+    echo "|---:|---:|---:|---:|"
+    printf '| %d | %d | %.0f | %.0f |\n' "$raw_received" "$ROBOTS" "$raw_rate" \
+        "$(jq -r '.mb_per_s' "$TMP/raw-sink.json")"
+    exit 0
+fi
+
+# ---- (b) server -------------------------------------------------------------------------------
+echo "load.sh: (b) server: $SERVER serve on tcp/127.0.0.1:$ZENOH_PORT, HTTP $HTTP" >&2
+mkdir -p "$TMP/logs"
+"$SERVER" serve --listen "tcp/127.0.0.1:$ZENOH_PORT" --http "$HTTP" --log-dir "$TMP/logs" \
+    --config bench/load-server.toml >"$TMP/server.log" 2>&1 &
+server_pid=$!
+PIDS+=("$server_pid")
+deadline=$((SECONDS + 60))
+until [[ $(curl -s -o /dev/null -w '%{http_code}' "http://$HTTP/api/v1/health" || true) == 200 ]]; do
+    if ! kill -0 "$server_pid" 2>/dev/null; then
+        tail -n 20 "$TMP/server.log" >&2 || true
+        die "the server exited before answering GET /api/v1/health (is \`server serve\` implemented?)"
+    fi
+    ((SECONDS < deadline)) || die "GET http://$HTTP/api/v1/health did not answer 200 within 60 s"
+    sleep 0.1
+done
+
+echo "load.sh: warm-up: $WARMUP observations so that every object exists" >&2
+"$LOADGEN" publish --connect "tcp/127.0.0.1:$ZENOH_PORT" --count "$WARMUP" "${common[@]}" \
+    >"$TMP/warmup-publish.json" 2>"$TMP/warmup-publish.log" ||
+    die "the warm-up publisher failed (see $TMP/warmup-publish.log)"
+"$LOADGEN" metrics --url "http://$HTTP/metrics" --until "$WARMUP" --stall-secs 5 --timeout 120 \
+    >"$TMP/warmup-metrics.json" 2>"$TMP/warmup-metrics.log" ||
+    die "could not read cartomatic_observations_accepted_total (see $TMP/warmup-metrics.log)"
+warm_objects=$(curl -fsS "http://$HTTP/api/v1/objects" | jq '.objects | length')
+echo "load.sh: after warm-up: $(jq -c '{final, cartomatic}' "$TMP/warmup-metrics.json"), $warm_objects objects" >&2
+if [[ $warm_objects -lt $OBJECTS ]]; then
+    echo "load.sh: warning: the server holds $warm_objects objects after the warm-up, not $OBJECTS" >&2
+fi
+
+echo "load.sh: publishing $N observations from $ROBOTS robots, polling /api/v1/objects" >&2
+"$LOADGEN" metrics --url "http://$HTTP/metrics" --increase "$N" --stall-secs 10 --interval-ms 50 \
+    --timeout 900 >"$TMP/metrics.json" 2>"$TMP/metrics.log" &
+metrics_pid=$!
+PIDS+=("$metrics_pid")
+"$LOADGEN" poll --url "http://$HTTP/api/v1/objects" --interval-ms "$POLL_INTERVAL_MS" \
+    --start-file "$TMP/started" --start-timeout 120 >"$TMP/poll.json" 2>"$TMP/poll.log" &
+poll_pid=$!
+PIDS+=("$poll_pid")
+# Frames after the warm-up's: the server treats a repeated (robot, frame, object) as a duplicate.
+"$LOADGEN" publish --connect "tcp/127.0.0.1:$ZENOH_PORT" --count "$N" --rate "$RATE" "${common[@]}" \
+    --seq-start 1000000 --started-file "$TMP/started" \
+    >"$TMP/publish.json" 2>"$TMP/publish.log" ||
+    die "the publisher failed (see $TMP/publish.log)"
+kill -TERM "$poll_pid"
+wait "$poll_pid" || die "the poller failed (see $TMP/poll.log)"
+# It fails when the counter fell short of N (rejected or lost observations): reported below.
+wait "$metrics_pid" || echo "load.sh: warning: $(tail -n 1 "$TMP/metrics.log")" >&2
+[[ -s $TMP/metrics.json ]] || die "the metrics watcher printed nothing (see $TMP/metrics.log)"
+kill -TERM "$server_pid"
+for _ in $(seq 100); do
+    kill -0 "$server_pid" 2>/dev/null || break
+    sleep 0.1
+done
+kill -KILL "$server_pid" 2>/dev/null || true
+wait "$server_pid" 2>/dev/null || true
+
+echo "load.sh: publish: $(cat "$TMP/publish.json")" >&2
+echo "load.sh: poll:    $(cat "$TMP/poll.json")" >&2
+echo "load.sh: metrics: $(cat "$TMP/metrics.json")" >&2
+
+accepted=$(jq -r '.increase' "$TMP/metrics.json")
+server_rate=$(jq -r '.rate_per_s // 0' "$TMP/metrics.json")
+# End to end: accepted / (first put .. last scrape that saw the counter rise).
+e2e_rate=$(jq -n --slurpfile p "$TMP/publish.json" --slurpfile m "$TMP/metrics.json" \
+    '($m[0].last_change_unix_ns // 0) as $end | (($end - $p[0].start_unix_ns) / 1e9) as $s
+     | if $s > 0 then $m[0].increase / $s else 0 end')
+pub_rate=$(jq -r '.rate_per_s' "$TMP/publish.json")
+ratio=$(jq -n --argjson s "$server_rate" --argjson r "$raw_rate" 'if $r > 0 then $s / $r else 0 end')
+read -r p50 p99 pmax requests errors objects < <(jq -r \
+    '[.p50_ms // -1, .p99_ms // -1, .max_ms // -1, .requests, .errors, .last_objects // -1] | @tsv' \
+    "$TMP/poll.json")
+if [[ $accepted != "$N" ]]; then
+    echo "load.sh: warning: the server accepted $accepted of the $N observations (see $TMP/metrics.json)" >&2
+fi
+
+echo
+echo "| observations | robots | raw Zenoh (obs/s) | server (obs/s) | server / raw | end to end (obs/s) | publisher (obs/s) | GET p50 (ms) | GET p99 (ms) | GET max (ms) | GETs (errors) | objects |"
+echo "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+printf '| %.0f | %d | %.0f | %.0f | %.2f | %.0f | %.0f | %.2f | %.2f | %.2f | %d (%d) | %d |\n' \
+    "$accepted" "$ROBOTS" "$raw_rate" "$server_rate" "$ratio" "$e2e_rate" "$pub_rate" \
+    "$p50" "$p99" "$pmax" "$requests" "$errors" "$objects"

@@ -1,0 +1,209 @@
+//! The whole server, started in-process: replay, core thread, HTTP and Zenoh. Used by the
+//! `server serve` command, the tests and the demo, so they all run the same code.
+
+use crate::config::ServerConfig;
+use crate::core::{self, CoreReport};
+use crate::ingest::{self, ZenohIngest};
+use crate::log::LogWriter;
+use crate::replay::{ReplayReport, replay_dir};
+use crate::service::{Input, Shared};
+use crate::world::World;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+use zenoh::Wait;
+
+/// Why the server could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum StartError {
+    /// Configuration or model problem.
+    #[error("configuration: {0}")]
+    Config(String),
+    /// The log folder could not be replayed or written.
+    #[error("log: {0}")]
+    Log(#[from] crate::log::LogError),
+    /// The HTTP address could not be bound.
+    #[error("HTTP bind {addr}: {source}")]
+    Bind {
+        /// Address.
+        addr: String,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// Zenoh could not start.
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+    /// A thread could not start.
+    #[error("thread: {0}")]
+    Thread(#[from] std::io::Error),
+}
+
+/// What to start.
+#[derive(Debug)]
+pub struct ServeOptions {
+    /// `server.toml`.
+    pub config: ServerConfig,
+    /// Zenoh configuration (listen/connect endpoints).
+    pub zenoh: zenoh::Config,
+    /// Rebuild the state from the log folder first.
+    pub replay: bool,
+    /// Write a log (off only for tests and benchmarks that want to measure without it).
+    pub log: bool,
+}
+
+/// A running server.
+#[allow(missing_debug_implementations)]
+pub struct Running {
+    /// Shared state (world, metrics, events).
+    pub shared: Arc<Shared>,
+    /// The HTTP address actually bound.
+    pub http_addr: SocketAddr,
+    /// What the start-up replay found.
+    pub replayed: ReplayReport,
+    zenoh: ZenohIngest,
+    core: std::thread::JoinHandle<CoreReport>,
+    http: tokio::task::JoinHandle<std::io::Result<()>>,
+    stop_http: tokio::sync::oneshot::Sender<()>,
+}
+
+impl Running {
+    /// The Zenoh session (for its id and peers).
+    pub fn session(&self) -> &zenoh::Session {
+        &self.zenoh.session
+    }
+
+    /// Stops Zenoh, drains the queue into the log, finishes it and stops HTTP.
+    pub async fn shutdown(self) -> CoreReport {
+        self.zenoh.close().await;
+        let _ = self.shared.input.send_async(Input::Shutdown).await;
+        let core = self.core;
+        let report = tokio::task::spawn_blocking(move || core.join())
+            .await
+            .ok()
+            .and_then(Result::ok)
+            .unwrap_or_default();
+        let _ = self.stop_http.send(());
+        let _ = self.http.await;
+        report
+    }
+}
+
+/// Loads the models named in the configuration into `world`.
+pub fn load_models(world: &mut World, paths: &[PathBuf]) -> Result<(), StartError> {
+    for p in paths {
+        let model = robot_agent::classify::model::Model::load(p)
+            .map_err(|e| StartError::Config(e.to_string()))?;
+        world
+            .add_model(&model)
+            .map_err(|e| StartError::Config(format!("{}: {e}", p.display())))?;
+        tracing::info!(
+            "calibration of {} loaded from {}",
+            model.model_id,
+            p.display()
+        );
+    }
+    Ok(())
+}
+
+/// Starts the server: binds HTTP (answering `starting` at once), replays the log folder,
+/// opens a new log file, starts the core thread, then Zenoh, then reports ready.
+pub async fn start(opts: ServeOptions) -> Result<Running, StartError> {
+    let cfg = opts.config;
+    cfg.validate().map_err(StartError::Config)?;
+    let token = cfg.http.load_token().map_err(StartError::Config)?;
+    if token.is_none() {
+        tracing::warn!(
+            "no admin token ({} unset, no [http].admin_token_file): admin routes disabled",
+            cfg.http.admin_token_env
+        );
+    }
+    let mut world = World::new(cfg.core());
+    load_models(&mut world, &cfg.fusion.models)?;
+    let (shared, rx) = Shared::new(world, token, cfg.ingest.queue);
+
+    let listener = tokio::net::TcpListener::bind(&cfg.http.bind)
+        .await
+        .map_err(|source| StartError::Bind {
+            addr: cfg.http.bind.clone(),
+            source,
+        })?;
+    let http_addr = listener.local_addr()?;
+    let app = crate::http::router(Arc::clone(&shared), &cfg.http);
+    let (stop_http, stopped) = tokio::sync::oneshot::channel::<()>();
+    let http = tokio::spawn(crate::http::serve(listener, app, async move {
+        let _ = stopped.await;
+    }));
+    tracing::info!("HTTP on http://{http_addr}");
+
+    let replayed = if opts.replay {
+        let s = Arc::clone(&shared);
+        let dir = cfg.log.dir.clone();
+        tokio::task::spawn_blocking(move || replay_dir(&mut s.world(), &dir))
+            .await
+            .map_err(|e| StartError::Config(format!("replay task: {e}")))??
+    } else {
+        ReplayReport::default()
+    };
+    if !replayed.files.is_empty() {
+        tracing::info!(
+            "replayed {} files: {} observations, {} admin actions, {} objects ({} truncated files)",
+            replayed.files.len(),
+            replayed.observations,
+            replayed.admin_actions,
+            shared.world().len(),
+            replayed.truncated.len()
+        );
+    }
+    let log = if opts.log {
+        Some(LogWriter::create(&cfg.log)?)
+    } else {
+        None
+    };
+    if let Some(l) = &log {
+        tracing::info!("logging to {}", l.path().display());
+    }
+    let core = core::spawn(Arc::clone(&shared), rx, log, cfg.core_options())?;
+    let session = zenoh::open(opts.zenoh)
+        .await
+        .map_err(|e| StartError::Zenoh(e.to_string()))?;
+    let zenoh = ingest::start(Arc::clone(&shared), session)
+        .await
+        .map_err(|e| StartError::Zenoh(e.to_string()))?;
+    shared.set_ready(true);
+    tracing::info!("ready: zenoh session {}", zenoh.session.zid());
+    Ok(Running {
+        shared,
+        http_addr,
+        replayed,
+        zenoh,
+        core,
+        http,
+        stop_http,
+    })
+}
+
+/// A Zenoh configuration listening on `endpoints`, multicast scouting off.
+pub fn zenoh_listening(endpoints: &[String]) -> Result<zenoh::Config, String> {
+    let mut c = zenoh::Config::default();
+    c.insert_json5("scouting/multicast/enabled", "false")
+        .map_err(|e| e.to_string())?;
+    c.insert_json5(
+        "listen/endpoints",
+        &serde_json::json!(endpoints).to_string(),
+    )
+    .map_err(|e| e.to_string())?;
+    Ok(c)
+}
+
+/// Waits (up to `timeout`) until `session` has a peer or router.
+pub fn wait_for_peer(session: &zenoh::Session, timeout: std::time::Duration) -> bool {
+    let start = std::time::Instant::now();
+    while start.elapsed() < timeout {
+        let info = session.info();
+        if info.peers_zid().wait().next().is_some() || info.routers_zid().wait().next().is_some() {
+            return true;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    false
+}

@@ -1,0 +1,572 @@
+//! Association: which observations are the same object (issue #6). Pure.
+//!
+//! A track keeps its position in information form (`Σ Rᵢ⁻¹`, `Σ Rᵢ⁻¹ xᵢ`), so its mean and
+//! covariance do not depend on the order in which the same observations arrive. Each
+//! observation's covariance `Rᵢ` is the agent's `position_covariance` plus a *viewpoint* term
+//! in the floor plane, `(view_factor · wᵢ)²`, where `wᵢ` is the object's second principal
+//! extent (a robust footprint width: the first is often the height): the centroid of the
+//! visible surface moves with the viewpoint by up to about `0.64 r` for a cylinder seen from
+//! one side (thesis §2.1 segments only what the camera sees), so views from opposite sides of
+//! one object differ by more than the sensor noise says.
+//!
+//! An observation joins the track that minimises `d² − 2a`, where `d²` is the Mahalanobis
+//! distance in the floor plane with innovation covariance `P + R` (gated at `gate_chi2`,
+//! 99.7 % for 2 degrees of freedom, and at `max_gate_radius_m`), and `a` is the class affinity
+//! ([`crate::fusion::class_affinity`]); a track whose posterior makes the observation's set
+//! `e^class_veto` times less likely than a new object does is not a candidate, which keeps close
+//! objects of different classes apart. At most one observation per track from one frame: two
+//! objects of the same frame are two objects. With no candidate a new track starts.
+//!
+//! A uniform grid of `cell_m` ≥ `max_gate_radius_m` indexes the tracks, so an observation
+//! looks at 9 cells whatever the map size. After each update, tracks that have converged onto
+//! the updated one (within the gate of each other, compatible classes, never seen in one frame)
+//! merge into the older one.
+
+use crate::fusion::{ClassVector, K, posterior};
+use cartomatic_proto::Observation;
+use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
+use serde::{Deserialize, Serialize};
+use std::collections::{HashMap, VecDeque};
+
+/// The `[association]` table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AssociationConfig {
+    /// Gate on the squared Mahalanobis distance in the floor plane (χ²₂ 99.7 % = 11.83).
+    pub gate_chi2: f64,
+    /// Never associate farther than this (m).
+    pub max_gate_radius_m: f64,
+    /// Viewpoint spread as a share of the object's footprint width.
+    pub view_factor: f64,
+    /// Floor on each observation's position standard deviation (m).
+    pub min_sigma_m: f64,
+    /// An observation whose candidate set a track explains `e^class_veto` times worse than a
+    /// new object does is not associated with it (ln 100).
+    pub class_veto: f64,
+    /// Spatial-index cell (m); raised to `max_gate_radius_m` if smaller.
+    pub cell_m: f64,
+    /// Recent observations kept per track (for `GET /api/v1/objects/{id}`).
+    pub recent_observations: usize,
+    /// Merge tracks that converge onto one object.
+    pub merge: bool,
+}
+
+impl Default for AssociationConfig {
+    fn default() -> Self {
+        Self {
+            gate_chi2: 11.83,
+            max_gate_radius_m: 1.0,
+            view_factor: 0.3,
+            min_sigma_m: 0.02,
+            class_veto: 100f64.ln(),
+            cell_m: 1.0,
+            recent_observations: 20,
+            merge: true,
+        }
+    }
+}
+
+impl AssociationConfig {
+    /// Checks the parameters.
+    pub fn validate(&self) -> Result<(), String> {
+        for (name, v) in [
+            ("gate_chi2", self.gate_chi2),
+            ("max_gate_radius_m", self.max_gate_radius_m),
+            ("min_sigma_m", self.min_sigma_m),
+            ("cell_m", self.cell_m),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("association.{name} = {v}: must be > 0"));
+            }
+        }
+        if !(self.view_factor.is_finite() && self.view_factor >= 0.0) {
+            return Err("association.view_factor must be ≥ 0".into());
+        }
+        if !(self.class_veto.is_finite() && self.class_veto > 0.0) {
+            return Err("association.class_veto must be > 0".into());
+        }
+        Ok(())
+    }
+}
+
+/// Frames remembered per track for the one-observation-per-frame rule.
+const FRAME_RING: usize = 16;
+
+/// One object as the tracker knows it.
+#[derive(Debug, Clone)]
+pub struct Track {
+    /// Id, increasing with creation.
+    pub id: u64,
+    info: Matrix3<f64>,
+    info_mean: Vector3<f64>,
+    /// Fused position (m).
+    pub mean: Vector3<f64>,
+    /// Its covariance (m²).
+    pub cov: Matrix3<f64>,
+    size_sum: [f64; 3],
+    /// Observations fused.
+    pub observations: u64,
+    /// Summed log-likelihoods over classes.
+    pub evidence: ClassVector,
+    frames: VecDeque<(u32, u64)>,
+    distinct_frames: u64,
+    /// Robots that saw it (sorted).
+    pub robots: Vec<String>,
+    /// First / last observation stamp (ns).
+    pub first_seen_ns: u64,
+    /// Last observation stamp (ns).
+    pub last_seen_ns: u64,
+    /// The most recent observations, newest last.
+    pub recent: VecDeque<Observation>,
+    /// Class set by hand (admin), if any.
+    pub class_override: Option<usize>,
+    cell: (i32, i32),
+}
+
+impl Track {
+    /// Mean size (m).
+    pub fn size(&self) -> [f64; 3] {
+        let n = self.observations.max(1) as f64;
+        self.size_sum.map(|s| s / n)
+    }
+
+    /// Seen in two frames at least (by one robot twice or by two robots).
+    pub fn confirmed(&self) -> bool {
+        self.distinct_frames >= 2
+    }
+
+    fn has_frame(&self, f: (u32, u64)) -> bool {
+        self.frames.contains(&f)
+    }
+
+    fn xy(&self) -> Vector2<f64> {
+        Vector2::new(self.mean.x, self.mean.y)
+    }
+
+    fn cov_xy(&self) -> Matrix2<f64> {
+        self.cov.fixed_view::<2, 2>(0, 0).into_owned()
+    }
+
+    fn refresh(&mut self) {
+        if let Some(c) = self.info.try_inverse() {
+            self.cov = c;
+            self.mean = c * self.info_mean;
+        }
+    }
+}
+
+/// Result of [`Tracker::associate`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Association {
+    /// The track the observation joined (after merges: the surviving one).
+    pub track: u64,
+    /// True when the observation started the track.
+    pub created: bool,
+    /// Tracks absorbed by merges this step.
+    pub absorbed: Vec<u64>,
+}
+
+/// The tracks and their spatial index.
+#[derive(Debug, Clone)]
+pub struct Tracker {
+    cfg: AssociationConfig,
+    cell: f64,
+    tracks: HashMap<u64, Track>,
+    grid: HashMap<(i32, i32), Vec<u64>>,
+    robot_index: HashMap<String, u32>,
+    next_id: u64,
+    merges: u64,
+}
+
+fn sym2_inverse(m: &Matrix2<f64>) -> Option<Matrix2<f64>> {
+    m.try_inverse()
+}
+
+impl Tracker {
+    /// An empty map.
+    pub fn new(cfg: AssociationConfig) -> Self {
+        let cell = cfg.cell_m.max(cfg.max_gate_radius_m);
+        Self {
+            cfg,
+            cell,
+            tracks: HashMap::new(),
+            grid: HashMap::new(),
+            robot_index: HashMap::new(),
+            next_id: 1,
+            merges: 0,
+        }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &AssociationConfig {
+        &self.cfg
+    }
+
+    /// Number of tracks.
+    pub fn len(&self) -> usize {
+        self.tracks.len()
+    }
+
+    /// True with no track.
+    pub fn is_empty(&self) -> bool {
+        self.tracks.is_empty()
+    }
+
+    /// Merges performed since start.
+    pub fn merges(&self) -> u64 {
+        self.merges
+    }
+
+    /// One track.
+    pub fn get(&self, id: u64) -> Option<&Track> {
+        self.tracks.get(&id)
+    }
+
+    /// One track, mutable (admin corrections).
+    pub fn get_mut(&mut self, id: u64) -> Option<&mut Track> {
+        self.tracks.get_mut(&id)
+    }
+
+    /// Track ids in increasing order.
+    pub fn ids(&self) -> Vec<u64> {
+        let mut ids: Vec<u64> = self.tracks.keys().copied().collect();
+        ids.sort_unstable();
+        ids
+    }
+
+    /// The id the next new track will get.
+    pub fn next_id(&self) -> u64 {
+        self.next_id
+    }
+
+    fn cell_of(&self, x: f64, y: f64) -> (i32, i32) {
+        // Positions are validated to lie in the arena, so the casts cannot saturate in use;
+        // `as` saturates anyway.
+        (
+            (x / self.cell).floor() as i32,
+            (y / self.cell).floor() as i32,
+        )
+    }
+
+    fn neighbours(&self, c: (i32, i32)) -> Vec<u64> {
+        let mut out = Vec::new();
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                if let Some(v) = self
+                    .grid
+                    .get(&(c.0.saturating_add(dx), c.1.saturating_add(dy)))
+                {
+                    out.extend_from_slice(v);
+                }
+            }
+        }
+        out.sort_unstable();
+        out
+    }
+
+    fn grid_remove(&mut self, id: u64, c: (i32, i32)) {
+        if let Some(v) = self.grid.get_mut(&c) {
+            v.retain(|&t| t != id);
+            if v.is_empty() {
+                self.grid.remove(&c);
+            }
+        }
+    }
+
+    fn robot(&mut self, id: &str) -> u32 {
+        if let Some(&i) = self.robot_index.get(id) {
+            return i;
+        }
+        let i = u32::try_from(self.robot_index.len()).unwrap_or(u32::MAX);
+        self.robot_index.insert(id.to_owned(), i);
+        i
+    }
+
+    /// The observation's position covariance with the viewpoint term and the floor.
+    fn effective_cov(&self, obs: &Observation) -> Matrix3<f64> {
+        let c = &obs.position_covariance;
+        let mut r = Matrix3::from_fn(|i, j| c[i][j]);
+        let width = obs.size[1].max(0.0);
+        let view = (self.cfg.view_factor * width).powi(2);
+        let floor = self.cfg.min_sigma_m.powi(2);
+        r[(0, 0)] += view + floor;
+        r[(1, 1)] += view + floor;
+        r[(2, 2)] += floor;
+        r
+    }
+
+    /// Associates one observation (already validated and de-duplicated) whose candidate set
+    /// has log-likelihoods `obs_ll`, updating or creating a track, then merging.
+    pub fn associate(&mut self, obs: &Observation, obs_ll: &ClassVector) -> Association {
+        let robot = self.robot(&obs.robot_id);
+        let frame = (robot, obs.frame_seq);
+        let r = self.effective_cov(obs);
+        let r_xy = r.fixed_view::<2, 2>(0, 0).into_owned();
+        let z = Vector2::new(obs.position[0], obs.position[1]);
+        let cell = self.cell_of(z.x, z.y);
+        let mut best: Option<(f64, u64)> = None;
+        for id in self.neighbours(cell) {
+            let Some(t) = self.tracks.get(&id) else {
+                continue;
+            };
+            if t.has_frame(frame) {
+                continue;
+            }
+            let delta = z - t.xy();
+            if delta.norm() > self.cfg.max_gate_radius_m {
+                continue;
+            }
+            let Some(s_inv) = sym2_inverse(&(t.cov_xy() + r_xy)) else {
+                continue;
+            };
+            let d2 = (delta.transpose() * s_inv * delta)[(0, 0)];
+            if d2 > self.cfg.gate_chi2 {
+                continue;
+            }
+            let a = match t.class_override {
+                Some(_) => 0.0,
+                None => crate::fusion::class_affinity(&t.evidence, obs_ll),
+            };
+            if a < -self.cfg.class_veto {
+                continue;
+            }
+            let cost = d2 - 2.0 * a;
+            if best.is_none_or(|(c, _)| cost < c) {
+                best = Some((cost, id));
+            }
+        }
+        let (id, created) = match best {
+            Some((_, id)) => (id, false),
+            None => (self.create(cell), true),
+        };
+        let info_r = r.try_inverse().unwrap_or_else(Matrix3::identity);
+        let x = Vector3::from(obs.position);
+        let keep = self.cfg.recent_observations;
+        let old_cell;
+        {
+            let Some(t) = self.tracks.get_mut(&id) else {
+                return Association {
+                    track: id,
+                    created,
+                    absorbed: Vec::new(),
+                };
+            };
+            t.info += info_r;
+            t.info_mean += info_r * x;
+            t.refresh();
+            for k in 0..3 {
+                t.size_sum[k] += obs.size[k];
+            }
+            t.observations += 1;
+            for k in 0..K {
+                t.evidence[k] += obs_ll[k];
+            }
+            if !t.has_frame(frame) {
+                t.distinct_frames += 1;
+                t.frames.push_back(frame);
+                if t.frames.len() > FRAME_RING {
+                    t.frames.pop_front();
+                }
+            }
+            if let Err(i) = t.robots.binary_search(&obs.robot_id) {
+                t.robots.insert(i, obs.robot_id.clone());
+            }
+            if t.observations == 1 {
+                t.first_seen_ns = obs.stamp_ns;
+                t.last_seen_ns = obs.stamp_ns;
+            } else {
+                t.first_seen_ns = t.first_seen_ns.min(obs.stamp_ns);
+                t.last_seen_ns = t.last_seen_ns.max(obs.stamp_ns);
+            }
+            if keep > 0 {
+                if t.recent.len() >= keep {
+                    t.recent.pop_front();
+                }
+                t.recent.push_back(obs.clone());
+            }
+            old_cell = t.cell;
+        }
+        self.move_in_grid(id, old_cell);
+        let mut absorbed = Vec::new();
+        let mut survivor = id;
+        if self.cfg.merge {
+            while let Some(other) = self.merge_candidate(survivor) {
+                let (keep, gone) = (survivor.min(other), survivor.max(other));
+                self.merge(keep, gone);
+                absorbed.push(gone);
+                survivor = keep;
+            }
+        }
+        Association {
+            track: survivor,
+            created,
+            absorbed,
+        }
+    }
+
+    fn create(&mut self, cell: (i32, i32)) -> u64 {
+        let id = self.next_id;
+        self.next_id += 1;
+        self.tracks.insert(
+            id,
+            Track {
+                id,
+                info: Matrix3::zeros(),
+                info_mean: Vector3::zeros(),
+                mean: Vector3::zeros(),
+                cov: Matrix3::identity(),
+                size_sum: [0.0; 3],
+                observations: 0,
+                evidence: [0.0; K],
+                frames: VecDeque::new(),
+                distinct_frames: 0,
+                robots: Vec::new(),
+                first_seen_ns: 0,
+                last_seen_ns: 0,
+                recent: VecDeque::new(),
+                class_override: None,
+                cell,
+            },
+        );
+        self.grid.entry(cell).or_default().push(id);
+        id
+    }
+
+    fn move_in_grid(&mut self, id: u64, old: (i32, i32)) {
+        let Some(t) = self.tracks.get(&id) else {
+            return;
+        };
+        let new = self.cell_of(t.mean.x, t.mean.y);
+        if new != old {
+            self.grid_remove(id, old);
+            self.grid.entry(new).or_default().push(id);
+            if let Some(t) = self.tracks.get_mut(&id) {
+                t.cell = new;
+            }
+        }
+    }
+
+    /// A track that has converged onto `id`, if any (the nearest by Mahalanobis distance).
+    fn merge_candidate(&self, id: u64) -> Option<u64> {
+        let t = self.tracks.get(&id)?;
+        let width = t.size()[1].max(0.0);
+        let view = (self.cfg.view_factor * width).powi(2) + self.cfg.min_sigma_m.powi(2);
+        let post_t = posterior(&t.evidence);
+        let mut best: Option<(f64, u64)> = None;
+        for other in self.neighbours(t.cell) {
+            if other == id {
+                continue;
+            }
+            let Some(o) = self.tracks.get(&other) else {
+                continue;
+            };
+            let delta = o.xy() - t.xy();
+            if delta.norm() > self.cfg.max_gate_radius_m {
+                continue;
+            }
+            // Seen as two objects in one frame: two objects.
+            if o.frames.iter().any(|f| t.has_frame(*f)) {
+                continue;
+            }
+            let s = t.cov_xy() + o.cov_xy() + Matrix2::identity() * view;
+            let Some(s_inv) = sym2_inverse(&s) else {
+                continue;
+            };
+            let d2 = (delta.transpose() * s_inv * delta)[(0, 0)];
+            if d2 > self.cfg.gate_chi2 {
+                continue;
+            }
+            if t.class_override.is_none() && o.class_override.is_none() {
+                // ln (K Σ p q): 0 for uninformative posteriors, ln K for identical certain
+                // ones, very negative for disjoint ones.
+                let post_o = posterior(&o.evidence);
+                let overlap: f64 = (0..K).map(|k| post_t[k] * post_o[k]).sum();
+                if (K as f64 * overlap).ln() < -self.cfg.class_veto {
+                    continue;
+                }
+            } else if t.class_override.is_some()
+                && o.class_override.is_some()
+                && t.class_override != o.class_override
+            {
+                continue;
+            }
+            if best.is_none_or(|(c, _)| d2 < c) {
+                best = Some((d2, other));
+            }
+        }
+        best.map(|(_, o)| o)
+    }
+
+    /// Merges track `gone` into `keep` (also the admin merge). Returns false if either is
+    /// missing or they are the same.
+    pub fn merge(&mut self, keep: u64, gone: u64) -> bool {
+        if keep == gone || !self.tracks.contains_key(&keep) {
+            return false;
+        }
+        let Some(g) = self.tracks.remove(&gone) else {
+            return false;
+        };
+        self.grid_remove(gone, g.cell);
+        let keep_recent = self.cfg.recent_observations;
+        let old_cell;
+        {
+            let Some(t) = self.tracks.get_mut(&keep) else {
+                return false;
+            };
+            old_cell = t.cell;
+            t.info += g.info;
+            t.info_mean += g.info_mean;
+            t.refresh();
+            for k in 0..3 {
+                t.size_sum[k] += g.size_sum[k];
+            }
+            for k in 0..K {
+                t.evidence[k] += g.evidence[k];
+            }
+            if t.observations == 0 {
+                t.first_seen_ns = g.first_seen_ns;
+            }
+            t.first_seen_ns = t.first_seen_ns.min(g.first_seen_ns);
+            t.last_seen_ns = t.last_seen_ns.max(g.last_seen_ns);
+            t.observations += g.observations;
+            t.distinct_frames += g.distinct_frames;
+            for f in g.frames {
+                if !t.has_frame(f) {
+                    t.frames.push_back(f);
+                }
+            }
+            while t.frames.len() > FRAME_RING {
+                t.frames.pop_front();
+            }
+            for r in g.robots {
+                if let Err(i) = t.robots.binary_search(&r) {
+                    t.robots.insert(i, r);
+                }
+            }
+            t.recent.extend(g.recent);
+            t.recent
+                .make_contiguous()
+                .sort_by_key(|o| (o.stamp_ns, o.frame_seq, o.object_index));
+            while t.recent.len() > keep_recent {
+                t.recent.pop_front();
+            }
+            if t.class_override.is_none() {
+                t.class_override = g.class_override;
+            }
+        }
+        self.move_in_grid(keep, old_cell);
+        self.merges += 1;
+        true
+    }
+
+    /// Removes a track (admin delete).
+    pub fn remove(&mut self, id: u64) -> bool {
+        match self.tracks.remove(&id) {
+            Some(t) => {
+                self.grid_remove(id, t.cell);
+                true
+            }
+            None => false,
+        }
+    }
+}

@@ -1,0 +1,143 @@
+//! `server.toml`: every table optional, unknown keys refused. Zenoh's own configuration is a
+//! separate JSON5 file (`--zenoh-config`), in Zenoh's format.
+
+use crate::associate::AssociationConfig;
+use crate::core::CoreOptions;
+use crate::fusion::FusionConfig;
+use crate::http::HttpConfig;
+use crate::log::LogConfig;
+use crate::validate::{ArenaBounds, Limits};
+use crate::world::{CoreConfig, DEFAULT_DEDUP_WINDOW};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use std::time::Duration;
+
+/// The `[ingest]` table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct IngestConfig {
+    /// Largest payload accepted (bytes).
+    pub max_payload_bytes: usize,
+    /// Largest object extent (m).
+    pub max_size_m: f64,
+    /// Largest position variance (m²).
+    pub max_variance_m2: f64,
+    /// Most points in an object.
+    pub max_point_count: u64,
+    /// Capacity of the ingest queue (messages). When full, Zenoh's reliable channel pushes
+    /// back on the publishers; nothing is dropped.
+    pub queue: usize,
+    /// Duplicate-detection window per robot (frames).
+    pub dedup_window_frames: u64,
+    /// Period of change events (ms).
+    pub tick_ms: u64,
+    /// Period of `/objects` + `/scene` snapshots in the log (ms).
+    pub snapshot_ms: u64,
+}
+
+impl Default for IngestConfig {
+    fn default() -> Self {
+        let l = Limits::default();
+        Self {
+            max_payload_bytes: l.max_payload_bytes,
+            max_size_m: l.max_size_m,
+            max_variance_m2: l.max_variance_m2,
+            max_point_count: l.point_count.1,
+            queue: 65_536,
+            dedup_window_frames: DEFAULT_DEDUP_WINDOW,
+            tick_ms: 100,
+            snapshot_ms: 1000,
+        }
+    }
+}
+
+/// The whole of `server.toml`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ServerConfig {
+    /// Arena bounds.
+    pub arena: ArenaBounds,
+    /// Ingest limits and queues.
+    pub ingest: IngestConfig,
+    /// Association.
+    pub association: AssociationConfig,
+    /// Evidence fusion.
+    pub fusion: FusionConfig,
+    /// The MCAP log.
+    pub log: LogConfig,
+    /// The HTTP server.
+    pub http: HttpConfig,
+}
+
+impl ServerConfig {
+    /// Reads and checks a TOML file.
+    pub fn load(path: &Path) -> Result<Self, String> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        Self::parse(&text).map_err(|e| format!("{}: {e}", path.display()))
+    }
+
+    /// Parses and checks TOML text.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let cfg: Self = toml::from_str(text).map_err(|e| e.to_string())?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Checks the parameters.
+    pub fn validate(&self) -> Result<(), String> {
+        self.association.validate()?;
+        self.fusion.validate()?;
+        for a in 0..3 {
+            if !(self.arena.min[a].is_finite()
+                && self.arena.max[a].is_finite()
+                && self.arena.min[a] < self.arena.max[a])
+            {
+                return Err(format!(
+                    "arena: min {:?} must be below max {:?}",
+                    self.arena.min, self.arena.max
+                ));
+            }
+        }
+        if !(self.arena.margin_m.is_finite() && self.arena.margin_m >= 0.0) {
+            return Err("arena.margin_m must be ≥ 0".into());
+        }
+        if self.ingest.queue == 0 || self.ingest.dedup_window_frames == 0 {
+            return Err("ingest.queue and ingest.dedup_window_frames must be > 0".into());
+        }
+        Ok(())
+    }
+
+    /// Validation bounds.
+    pub fn limits(&self) -> Limits {
+        Limits {
+            arena_min: self.arena.min,
+            arena_max: self.arena.max,
+            margin_m: self.arena.margin_m,
+            max_payload_bytes: self.ingest.max_payload_bytes,
+            max_size_m: self.ingest.max_size_m,
+            max_variance_m2: self.ingest.max_variance_m2,
+            point_count: (1, self.ingest.max_point_count),
+            ..Limits::default()
+        }
+    }
+
+    /// The fusion core's parameters.
+    pub fn core(&self) -> CoreConfig {
+        CoreConfig {
+            association: self.association.clone(),
+            fusion: self.fusion.clone(),
+            dedup_window: self.ingest.dedup_window_frames,
+        }
+    }
+
+    /// The core thread's options.
+    pub fn core_options(&self) -> CoreOptions {
+        CoreOptions {
+            limits: self.limits(),
+            tick: Duration::from_millis(self.ingest.tick_ms.max(1)),
+            snapshot_period: Duration::from_millis(self.ingest.snapshot_ms.max(1)),
+            ..CoreOptions::default()
+        }
+    }
+}

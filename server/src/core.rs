@@ -1,0 +1,455 @@
+//! The core thread: the only writer of the world and of the log.
+//!
+//! It takes inputs from the ingest queue in batches, validates them without holding the world
+//! lock, applies them to the [`World`] in arrival order under one lock per batch, then writes
+//! them to the MCAP log in that same order. Because the log order is the apply order, replaying
+//! the log ([`crate::replay`]) rebuilds the same world with the same object ids.
+//!
+//! Every `tick` (100 ms) it publishes the objects changed since the last tick on
+//! [`Shared::events`] (one event per object however many observations it got: at 100,000
+//! observations a second the stream stays readable); every `snapshot_period` (1 s) it logs the
+//! changed objects on `/objects`, a `foxglove.SceneUpdate` on `/scene`, and flushes the log.
+
+use crate::log::{Channel, LogWriter, frame_transform, log_message, scene_update};
+use crate::records::{AdminRecord, REJECTED_PAYLOAD_KEEP, RejectedRecord};
+use crate::service::{Input, ObjectEvent, Shared, now_ns};
+use crate::validate::{self, Limits, Reason, Rejection};
+use crate::world::{AdminError, Ingested};
+use cartomatic_proto::{FusedObject, Observation, RobotStatus};
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// Timing of the core thread.
+#[derive(Debug, Clone)]
+pub struct CoreOptions {
+    /// Validation bounds.
+    pub limits: Limits,
+    /// Period of the change events.
+    pub tick: Duration,
+    /// Period of `/objects` and `/scene` snapshots in the log.
+    pub snapshot_period: Duration,
+    /// Most inputs applied under one lock.
+    pub batch: usize,
+}
+
+impl Default for CoreOptions {
+    fn default() -> Self {
+        Self {
+            limits: Limits::default(),
+            tick: Duration::from_millis(100),
+            snapshot_period: Duration::from_secs(1),
+            batch: 512,
+        }
+    }
+}
+
+/// What the core thread did, returned when it stops.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct CoreReport {
+    /// Observations fused.
+    pub fused: u64,
+    /// Messages rejected (duplicates included).
+    pub rejected: u64,
+    /// Log write errors.
+    pub log_errors: u64,
+}
+
+enum Checked {
+    Observation(Box<Observation>, Vec<u8>, u64, Instant),
+    Status(Box<RobotStatus>, Vec<u8>, u64),
+    Rejected(RejectedRecord, Reason),
+    Alive(String, bool),
+    Admin(
+        crate::records::AdminAction,
+        String,
+        tokio::sync::oneshot::Sender<Result<Option<FusedObject>, AdminError>>,
+    ),
+    Flush(tokio::sync::oneshot::Sender<()>),
+    Shutdown,
+}
+
+fn rejected(key: &str, payload: &[u8], received_ns: u64, r: &Rejection) -> RejectedRecord {
+    let keep = payload.len().min(REJECTED_PAYLOAD_KEEP);
+    RejectedRecord {
+        key: key.chars().take(256).collect(),
+        reason: r.reason.label().to_owned(),
+        detail: r.detail.chars().take(1024).collect(),
+        received_ns,
+        payload_bytes: payload.len() as u64,
+        payload: String::from_utf8_lossy(&payload[..keep]).into_owned(),
+    }
+}
+
+fn check(input: Input, limits: &Limits) -> Checked {
+    match input {
+        Input::Observation {
+            key,
+            payload,
+            received_ns,
+            received,
+        } => match validate::observation(&key, &payload, limits) {
+            Ok(o) => Checked::Observation(Box::new(o), payload, received_ns, received),
+            Err(r) => Checked::Rejected(rejected(&key, &payload, received_ns, &r), r.reason),
+        },
+        Input::Status {
+            key,
+            payload,
+            received_ns,
+        } => match validate::status(&key, &payload, limits) {
+            Ok(s) => Checked::Status(Box::new(s), payload, received_ns),
+            Err(r) => Checked::Rejected(rejected(&key, &payload, received_ns, &r), r.reason),
+        },
+        Input::Alive { robot_id, alive } => Checked::Alive(robot_id, alive),
+        Input::Admin {
+            action,
+            actor,
+            reply,
+        } => Checked::Admin(action, actor, reply),
+        Input::Flush { done } => Checked::Flush(done),
+        Input::Shutdown => Checked::Shutdown,
+    }
+}
+
+/// Log writes of one batch, in apply order.
+enum Entry {
+    Raw(Channel, u64, Vec<u8>),
+    Json(Channel, u64, serde_json::Value),
+}
+
+struct Core {
+    shared: Arc<Shared>,
+    log: Option<LogWriter>,
+    opts: CoreOptions,
+    report: CoreReport,
+    /// Objects changed since the last snapshot (latest version), and removed ids.
+    snapshot_updated: BTreeMap<String, FusedObject>,
+    snapshot_removed: Vec<String>,
+    last_tick: Instant,
+    last_snapshot: Instant,
+}
+
+impl Core {
+    fn write(&mut self, e: Entry) {
+        let Some(log) = self.log.as_mut() else {
+            return;
+        };
+        let before = log.bytes_written();
+        let r = match &e {
+            Entry::Raw(ch, t, bytes) => log.write(*ch, *t, bytes),
+            Entry::Json(ch, t, v) => match serde_json::to_vec(v) {
+                Ok(bytes) => log.write(*ch, *t, &bytes),
+                Err(err) => {
+                    tracing::warn!("log record not serialisable: {err}");
+                    Ok(())
+                }
+            },
+        };
+        match r {
+            Ok(()) => {
+                self.shared
+                    .metrics
+                    .log_bytes
+                    .inc_by(log.bytes_written().saturating_sub(before));
+            }
+            Err(err) => {
+                self.report.log_errors += 1;
+                self.shared.metrics.log_errors.inc();
+                if self.report.log_errors.is_power_of_two() {
+                    tracing::error!(
+                        "MCAP log write failed ({} so far): {err}",
+                        self.report.log_errors
+                    );
+                }
+            }
+        }
+    }
+
+    fn flush_log(&mut self) {
+        if let Some(log) = self.log.as_mut()
+            && let Err(err) = log.flush()
+        {
+            self.report.log_errors += 1;
+            self.shared.metrics.log_errors.inc();
+            tracing::error!("MCAP log flush failed: {err}");
+        }
+    }
+
+    /// Applies one batch; returns false on shutdown.
+    fn batch(&mut self, inputs: Vec<Input>) -> bool {
+        let checked: Vec<Checked> = inputs
+            .into_iter()
+            .map(|i| check(i, &self.opts.limits))
+            .collect();
+        let mut entries = Vec::with_capacity(checked.len());
+        let mut replies = Vec::new();
+        let mut flushes = Vec::new();
+        let mut admin_done = false;
+        let mut keep_running = true;
+        {
+            let shared = Arc::clone(&self.shared);
+            let mut world = shared.world();
+            for c in checked {
+                match c {
+                    Checked::Observation(obs, payload, received_ns, received) => {
+                        shared.metrics.received_observation();
+                        match world.ingest(&obs) {
+                            Ingested::Fused(_) => {
+                                self.report.fused += 1;
+                                shared.metrics.accepted.inc();
+                                shared
+                                    .metrics
+                                    .ingest_latency
+                                    .observe(received.elapsed().as_secs_f64());
+                                entries.push(Entry::Raw(
+                                    Channel::Observations,
+                                    received_ns,
+                                    payload,
+                                ));
+                            }
+                            Ingested::Duplicate => {
+                                self.report.rejected += 1;
+                                shared.metrics.reject(Reason::Duplicate);
+                            }
+                            Ingested::Stale => {
+                                self.report.rejected += 1;
+                                shared.metrics.reject(Reason::Stale);
+                                let r = Rejection {
+                                    reason: Reason::Stale,
+                                    detail: format!(
+                                        "frame {} older than the duplicate window",
+                                        obs.frame_seq
+                                    ),
+                                };
+                                let key = cartomatic_proto::keys::observations(&obs.robot_id)
+                                    .unwrap_or_default();
+                                let rec = rejected(&key, &payload, received_ns, &r);
+                                entries.push(Entry::Json(
+                                    Channel::Rejected,
+                                    received_ns,
+                                    serde_json::to_value(rec).unwrap_or_default(),
+                                ));
+                            }
+                        }
+                    }
+                    Checked::Status(st, payload, received_ns) => {
+                        shared.metrics.received_status();
+                        if let Some(pose) = &st.pose {
+                            entries.push(Entry::Json(
+                                Channel::Tf,
+                                received_ns,
+                                frame_transform(&st.robot_id, pose, st.stamp_ns),
+                            ));
+                        }
+                        world.robot_status(*st);
+                        entries.push(Entry::Raw(Channel::RobotStatus, received_ns, payload));
+                    }
+                    Checked::Rejected(rec, reason) => {
+                        self.report.rejected += 1;
+                        shared.metrics.reject(reason);
+                        if rec.key.ends_with("/status") {
+                            shared.metrics.received_status();
+                        } else {
+                            shared.metrics.received_observation();
+                        }
+                        let t = rec.received_ns;
+                        entries.push(Entry::Json(
+                            Channel::Rejected,
+                            t,
+                            serde_json::to_value(rec).unwrap_or_default(),
+                        ));
+                    }
+                    Checked::Alive(robot, alive) => {
+                        world.robot_alive(&robot, alive);
+                        let online = world.robots().iter().filter(|r| r.online).count();
+                        shared
+                            .metrics
+                            .robots_online
+                            .set(i64::try_from(online).unwrap_or(i64::MAX));
+                        let t = now_ns();
+                        let text = if alive { "online" } else { "offline" };
+                        entries.push(Entry::Json(
+                            Channel::Log,
+                            t,
+                            log_message(2, "presence", &format!("robot {robot} {text}"), t),
+                        ));
+                    }
+                    Checked::Admin(action, actor, reply) => {
+                        let result = world.admin(&action);
+                        let t = now_ns();
+                        match &result {
+                            Ok(_) => {
+                                tracing::info!(%actor, ?action, "admin action applied");
+                                let rec = AdminRecord {
+                                    stamp_ns: t,
+                                    actor,
+                                    action,
+                                };
+                                entries.push(Entry::Json(
+                                    Channel::Admin,
+                                    t,
+                                    serde_json::to_value(rec).unwrap_or_default(),
+                                ));
+                                admin_done = true;
+                            }
+                            Err(e) => tracing::info!(%actor, ?action, "admin action refused: {e}"),
+                        }
+                        replies.push((reply, result));
+                    }
+                    Checked::Flush(done) => flushes.push(done),
+                    Checked::Shutdown => {
+                        keep_running = false;
+                        break;
+                    }
+                }
+            }
+        }
+        for e in entries {
+            self.write(e);
+        }
+        if admin_done {
+            // An acknowledged admin action is on disk.
+            self.flush_log();
+        }
+        for (reply, result) in replies {
+            let _ = reply.send(result);
+        }
+        if !flushes.is_empty() {
+            self.tick(true);
+            self.snapshot(true);
+            for done in flushes {
+                let _ = done.send(());
+            }
+        }
+        keep_running
+    }
+
+    /// Publishes the changes since the last tick.
+    fn tick(&mut self, force: bool) {
+        if !force && self.last_tick.elapsed() < self.opts.tick {
+            return;
+        }
+        self.last_tick = Instant::now();
+        let changes = self.shared.world().take_changes();
+        self.shared
+            .metrics
+            .queue_depth
+            .set(i64::try_from(self.shared.input.len()).unwrap_or(i64::MAX));
+        for o in changes.updated {
+            self.snapshot_removed.retain(|id| *id != o.id);
+            self.snapshot_updated.insert(o.id.clone(), o.clone());
+            let _ = self.shared.events.send(Arc::new(ObjectEvent::Updated(o)));
+        }
+        for id in changes.removed {
+            self.snapshot_updated.remove(&id);
+            self.snapshot_removed.push(id.clone());
+            let _ = self.shared.events.send(Arc::new(ObjectEvent::Removed(id)));
+        }
+    }
+
+    /// Logs the objects changed since the last snapshot and flushes.
+    fn snapshot(&mut self, force: bool) {
+        if !force && self.last_snapshot.elapsed() < self.opts.snapshot_period {
+            if let Some(log) = self.log.as_mut()
+                && let Err(err) = log.maybe_flush()
+            {
+                self.report.log_errors += 1;
+                tracing::error!("MCAP log flush failed: {err}");
+            }
+            return;
+        }
+        self.last_snapshot = Instant::now();
+        let t = now_ns();
+        let updated: Vec<FusedObject> = std::mem::take(&mut self.snapshot_updated)
+            .into_values()
+            .collect();
+        let removed = std::mem::take(&mut self.snapshot_removed);
+        if !updated.is_empty() || !removed.is_empty() {
+            let scene = scene_update(&updated, &removed, t);
+            for o in &updated {
+                match serde_json::to_vec(o) {
+                    Ok(bytes) => self.write(Entry::Raw(Channel::Objects, t, bytes)),
+                    Err(e) => tracing::warn!("object not serialisable: {e}"),
+                }
+            }
+            self.write(Entry::Json(Channel::Scene, t, scene));
+        }
+        let counts = self.shared.world().counts();
+        self.shared
+            .metrics
+            .set_tracks(counts.tentative, counts.ambiguous, counts.resolved);
+        self.flush_log();
+    }
+}
+
+/// Runs the core loop on the calling thread until [`Input::Shutdown`] or until every sender
+/// is gone; finishes the log.
+pub fn run(
+    shared: Arc<Shared>,
+    rx: flume::Receiver<Input>,
+    log: Option<LogWriter>,
+    opts: CoreOptions,
+) -> CoreReport {
+    if let Some(l) = &log {
+        *shared
+            .log_path
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner) = Some(l.path().to_owned());
+    }
+    let mut core = Core {
+        shared,
+        log,
+        report: CoreReport::default(),
+        snapshot_updated: BTreeMap::new(),
+        snapshot_removed: Vec::new(),
+        last_tick: Instant::now(),
+        last_snapshot: Instant::now(),
+        opts,
+    };
+    loop {
+        let wait = core.opts.tick.saturating_sub(core.last_tick.elapsed());
+        let first = match rx.recv_timeout(wait.max(Duration::from_millis(1))) {
+            Ok(i) => Some(i),
+            Err(flume::RecvTimeoutError::Timeout) => None,
+            Err(flume::RecvTimeoutError::Disconnected) => break,
+        };
+        let mut running = true;
+        if let Some(first) = first {
+            let mut inputs = Vec::with_capacity(core.opts.batch);
+            inputs.push(first);
+            while inputs.len() < core.opts.batch {
+                match rx.try_recv() {
+                    Ok(i) => inputs.push(i),
+                    Err(_) => break,
+                }
+            }
+            running = core.batch(inputs);
+        }
+        core.tick(false);
+        core.snapshot(false);
+        if !running {
+            break;
+        }
+    }
+    core.tick(true);
+    core.snapshot(true);
+    if let Some(log) = core.log.take()
+        && let Err(e) = log.finish()
+    {
+        core.report.log_errors += 1;
+        tracing::error!("MCAP log finish failed: {e}");
+    }
+    core.report
+}
+
+/// Starts [`run`] on its own thread.
+pub fn spawn(
+    shared: Arc<Shared>,
+    rx: flume::Receiver<Input>,
+    log: Option<LogWriter>,
+    opts: CoreOptions,
+) -> std::io::Result<std::thread::JoinHandle<CoreReport>> {
+    std::thread::Builder::new()
+        .name("cartomatic-core".into())
+        .spawn(move || run(shared, rx, log, opts))
+}

@@ -1,0 +1,244 @@
+//! The Zenoh side of the server: subscribers feeding the core thread, the objects queryable
+//! and the updates publisher (design.md, Zenoh key space).
+//!
+//! - `cartomatic/v1/robots/*/observations`: a zenoh-ext *advanced subscriber* with history
+//!   (late-joining publishers' caches are fetched, so a restarted server gets what it missed)
+//!   and recovery (sample-miss detection by heartbeat, retransmission from the cache).
+//! - `cartomatic/v1/robots/*/status`: a plain subscriber.
+//! - `cartomatic/v1/robots/*/alive`: a liveliness subscriber with history: presence.
+//! - `cartomatic/v1/server/objects`: a queryable answering the object list JSON
+//!   (`{"objects": [...]}`, as `GET /api/v1/objects`).
+//! - `cartomatic/v1/server/updates`: a `FusedObject` JSON put on each change (coalesced per
+//!   core tick), and a delete with the object id as attachment when an object goes.
+//!
+//! Callbacks only copy the payload into the core queue. When the queue is full the callback
+//! blocks, which makes Zenoh's reliable, blocking congestion control push back on the
+//! publishers rather than drop.
+
+use crate::service::{Input, ObjectEvent, Shared, now_ns};
+use crate::world::ObjectFilter;
+use cartomatic_proto::keys;
+use std::sync::Arc;
+use std::time::Instant;
+use zenoh::Wait;
+use zenoh::sample::SampleKind;
+use zenoh_ext::{AdvancedSubscriberBuilderExt, HistoryConfig, RecoveryConfig};
+
+/// Errors of the Zenoh side.
+#[derive(Debug, thiserror::Error)]
+pub enum IngestError {
+    /// A Zenoh call failed.
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+}
+
+fn z(e: impl std::fmt::Display) -> IngestError {
+    IngestError::Zenoh(e.to_string())
+}
+
+/// The live Zenoh entities; dropping it undeclares them.
+#[allow(missing_debug_implementations)]
+pub struct ZenohIngest {
+    /// The session.
+    pub session: zenoh::Session,
+    _observations: Arc<std::sync::Mutex<Option<zenoh_ext::AdvancedSubscriber<()>>>>,
+    resync: tokio::task::JoinHandle<()>,
+    _status: zenoh::pubsub::Subscriber<()>,
+    _alive: zenoh::pubsub::Subscriber<()>,
+    _objects: zenoh::query::Queryable<()>,
+    updates: tokio::task::JoinHandle<()>,
+}
+
+impl ZenohIngest {
+    /// Stops the updates task and closes the session.
+    pub async fn close(self) {
+        self.updates.abort();
+        self.resync.abort();
+        let _ = self.session.close().await;
+    }
+}
+
+fn send(shared: &Shared, input: Input) {
+    // Blocks when the queue is full (back-pressure); fails only when the core has stopped.
+    if shared.input.send(input).is_err() {
+        tracing::debug!("core stopped; message dropped at shutdown");
+    }
+}
+
+/// Objects list JSON, as served over HTTP.
+pub fn objects_json(shared: &Shared) -> Vec<u8> {
+    let objects = shared.world().objects(&ObjectFilter::default());
+    serde_json::to_vec(&serde_json::json!({ "objects": objects })).unwrap_or_default()
+}
+
+async fn observations_subscriber(
+    shared: &Arc<Shared>,
+    session: &zenoh::Session,
+) -> Result<zenoh_ext::AdvancedSubscriber<()>, IngestError> {
+    let s = Arc::clone(shared);
+    session
+        .declare_subscriber(keys::ALL_OBSERVATIONS)
+        .history(HistoryConfig::default().detect_late_publishers())
+        .recovery(RecoveryConfig::default().heartbeat())
+        .subscriber_detection()
+        .callback(move |sample| {
+            send(
+                &s,
+                Input::Observation {
+                    key: sample.key_expr().as_str().to_owned(),
+                    payload: sample.payload().to_bytes().into_owned(),
+                    received_ns: now_ns(),
+                    received: Instant::now(),
+                },
+            );
+        })
+        .await
+        .map_err(z)
+}
+
+/// How often the peer set is checked for new peers.
+const PEER_POLL: std::time::Duration = std::time::Duration::from_millis(500);
+/// How long after a new peer appears the history is fetched again.
+const RESYNC_DELAY: std::time::Duration = std::time::Duration::from_secs(1);
+
+/// Declares everything on `session`.
+///
+/// History re-sync: the advanced subscriber fetches a publisher's cache when it first detects
+/// it, but when a whole session reconnects (the server restarted, the Wi-Fi came back) the
+/// publisher's liveliness token can arrive before the route to its cache, and that one query
+/// then finds nothing. So whenever a new peer or router appears, a second advanced subscriber
+/// is declared [`RESYNC_DELAY`] later, fetches every cache again and replaces the first (they
+/// overlap, so nothing falls between); de-duplication drops what was already fused.
+pub async fn start(
+    shared: Arc<Shared>,
+    session: zenoh::Session,
+) -> Result<ZenohIngest, IngestError> {
+    let observations = Arc::new(std::sync::Mutex::new(Some(
+        observations_subscriber(&shared, &session).await?,
+    )));
+    let resync = {
+        let (shared, session, slot) = (
+            Arc::clone(&shared),
+            session.clone(),
+            Arc::clone(&observations),
+        );
+        tokio::spawn(async move {
+            let mut known = std::collections::BTreeSet::new();
+            loop {
+                tokio::time::sleep(PEER_POLL).await;
+                let info = session.info();
+                let mut now: std::collections::BTreeSet<String> =
+                    info.peers_zid().await.map(|z| z.to_string()).collect();
+                now.extend(info.routers_zid().await.map(|z| z.to_string()));
+                let fresh = now.difference(&known).count();
+                known = now;
+                if fresh == 0 {
+                    continue;
+                }
+                tokio::time::sleep(RESYNC_DELAY).await;
+                match observations_subscriber(&shared, &session).await {
+                    Ok(sub) => {
+                        let old = slot
+                            .lock()
+                            .unwrap_or_else(std::sync::PoisonError::into_inner)
+                            .replace(sub);
+                        drop(old);
+                        tracing::info!(
+                            "{fresh} new Zenoh peer(s): publication caches fetched again"
+                        );
+                    }
+                    Err(e) => tracing::warn!("history re-sync failed: {e}"),
+                }
+            }
+        })
+    };
+    let s = Arc::clone(&shared);
+    let status = session
+        .declare_subscriber(keys::ALL_STATUS)
+        .callback(move |sample| {
+            send(
+                &s,
+                Input::Status {
+                    key: sample.key_expr().as_str().to_owned(),
+                    payload: sample.payload().to_bytes().into_owned(),
+                    received_ns: now_ns(),
+                },
+            );
+        })
+        .await
+        .map_err(z)?;
+    let s = Arc::clone(&shared);
+    let alive = session
+        .liveliness()
+        .declare_subscriber(keys::ALL_ALIVE)
+        .history(true)
+        .callback(move |sample| {
+            let key = sample.key_expr().as_str();
+            match keys::robot_of(key) {
+                Some(robot) if keys::check_robot_id(robot).is_ok() => send(
+                    &s,
+                    Input::Alive {
+                        robot_id: robot.to_owned(),
+                        alive: sample.kind() == SampleKind::Put,
+                    },
+                ),
+                _ => tracing::warn!("liveliness token on an unexpected key: {key}"),
+            }
+        })
+        .await
+        .map_err(z)?;
+    let s = Arc::clone(&shared);
+    let objects = session
+        .declare_queryable(keys::SERVER_OBJECTS)
+        .callback(move |query| {
+            let body = objects_json(&s);
+            if let Err(e) = query
+                .reply(keys::SERVER_OBJECTS, body)
+                .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
+                .wait()
+            {
+                tracing::warn!("objects query reply failed: {e}");
+            }
+        })
+        .await
+        .map_err(z)?;
+    let publisher = session
+        .declare_publisher(keys::SERVER_UPDATES)
+        .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
+        .await
+        .map_err(z)?;
+    let mut events = shared.events.subscribe();
+    let updates = tokio::spawn(async move {
+        loop {
+            match events.recv().await {
+                Ok(ev) => {
+                    let r = match &*ev {
+                        ObjectEvent::Updated(o) => match serde_json::to_vec(o) {
+                            Ok(bytes) => publisher.put(bytes).await,
+                            Err(_) => continue,
+                        },
+                        ObjectEvent::Removed(id) => {
+                            publisher.delete().attachment(id.as_str()).await
+                        }
+                    };
+                    if let Err(e) = r {
+                        tracing::warn!("update publish failed: {e}");
+                    }
+                }
+                Err(tokio::sync::broadcast::error::RecvError::Lagged(n)) => {
+                    tracing::warn!("updates publisher lagged: {n} changes skipped");
+                }
+                Err(tokio::sync::broadcast::error::RecvError::Closed) => break,
+            }
+        }
+    });
+    Ok(ZenohIngest {
+        session,
+        _observations: observations,
+        resync,
+        _status: status,
+        _alive: alive,
+        _objects: objects,
+        updates,
+    })
+}

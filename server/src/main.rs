@@ -1,0 +1,296 @@
+//! `server`: the Cartomatic fusion server (`serve`) and the offline re-fusion of its logs
+//! (`replay`).
+
+use anyhow::{Context, Result, bail};
+use cartomatic_server::app::{self, ServeOptions};
+use cartomatic_server::config::ServerConfig;
+use cartomatic_server::log::log_files;
+use cartomatic_server::replay::replay_files;
+use cartomatic_server::world::{ObjectFilter, World};
+use clap::{Parser, Subcommand, ValueEnum};
+use robot_agent::node::ZenohArgs;
+use std::path::PathBuf;
+
+/// Cartomatic fusion server: associates the robots' observations of the same object, fuses
+/// their candidate sets, serves the object map over HTTP and Zenoh, logs everything to MCAP.
+#[derive(Debug, Parser)]
+#[command(name = "server", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run the server: replay the log folder, then ingest live observations over Zenoh.
+    Serve(ServeArgs),
+    /// Re-run the fusion offline over MCAP logs (files or folders) and print the objects.
+    Replay(ReplayArgs),
+    /// Print the default configuration as TOML (a starting `server.toml`).
+    DefaultConfig,
+}
+
+#[derive(Debug, clap::Args)]
+struct ServeArgs {
+    /// Configuration file (TOML; every table optional). Flags below override it.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// HTTP listen address [default: 127.0.0.1:8080, or [http].bind].
+    #[arg(long, value_name = "ADDR")]
+    http: Option<String>,
+    /// Log folder [default: ./logs, or [log].dir].
+    #[arg(long, value_name = "DIR")]
+    log_dir: Option<PathBuf>,
+    /// Model file whose calibration table the fusion uses (repeatable; adds to
+    /// [fusion].models).
+    #[arg(long, value_name = "FILE")]
+    model: Vec<PathBuf>,
+    /// Start empty: do not replay the log folder.
+    #[arg(long)]
+    no_replay: bool,
+    /// With no Zenoh configuration file and no --listen/--connect, the server listens on
+    /// tcp/127.0.0.1:7447.
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum Format {
+    Table,
+    Json,
+    Csv,
+}
+
+#[derive(Debug, clap::Args)]
+struct ReplayArgs {
+    /// MCAP log files, or folders of them (read in name order).
+    #[arg(required = true, value_name = "FILES")]
+    files: Vec<PathBuf>,
+    /// Configuration file (its [association] and [fusion] tables); flags override it.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Model calibration to use (repeatable).
+    #[arg(long, value_name = "FILE")]
+    model: Vec<PathBuf>,
+    /// Association gate on the squared Mahalanobis distance.
+    #[arg(long)]
+    gate_chi2: Option<f64>,
+    /// Viewpoint spread as a share of the footprint width.
+    #[arg(long)]
+    view_factor: Option<f64>,
+    /// Largest association distance (m).
+    #[arg(long)]
+    max_gate_radius: Option<f64>,
+    /// Posterior probability at which an object is resolved.
+    #[arg(long)]
+    resolve_confidence: Option<f64>,
+    /// Weight of each observation's evidence (0, 1].
+    #[arg(long)]
+    evidence_weight: Option<f64>,
+    /// Do not merge converging tracks.
+    #[arg(long)]
+    no_merge: bool,
+    /// Output format.
+    #[arg(long, value_enum, default_value = "table")]
+    format: Format,
+}
+
+fn load_config(path: Option<&PathBuf>) -> Result<ServerConfig> {
+    match path {
+        Some(p) => ServerConfig::load(p).map_err(anyhow::Error::msg),
+        None => Ok(ServerConfig::default()),
+    }
+}
+
+async fn serve(a: ServeArgs) -> Result<()> {
+    let mut cfg = load_config(a.config.as_ref())?;
+    if let Some(h) = a.http {
+        cfg.http.bind = h;
+    }
+    if let Some(d) = a.log_dir {
+        cfg.log.dir = d;
+    }
+    cfg.fusion.models.extend(a.model);
+    let mut zargs = a.zenoh;
+    if zargs.zenoh_config.is_none() && zargs.listen.is_empty() && zargs.connect.is_empty() {
+        zargs.listen.push("tcp/127.0.0.1:7447".to_owned());
+    }
+    let zenoh = zargs.config().context("zenoh configuration")?;
+    let running = app::start(ServeOptions {
+        config: cfg,
+        zenoh,
+        replay: !a.no_replay,
+        log: true,
+    })
+    .await
+    .context("starting the server")?;
+    eprintln!(
+        "server ready: HTTP on http://{}  (Ctrl-C to stop)",
+        running.http_addr
+    );
+    shutdown_signal().await;
+    tracing::info!("stopping");
+    let report = running.shutdown().await;
+    tracing::info!(
+        "stopped: {} observations fused, {} rejected, {} log errors",
+        report.fused,
+        report.rejected,
+        report.log_errors
+    );
+    Ok(())
+}
+
+async fn shutdown_signal() {
+    let ctrl_c = tokio::signal::ctrl_c();
+    #[cfg(unix)]
+    {
+        let mut term =
+            match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+                Ok(t) => t,
+                Err(_) => {
+                    let _ = ctrl_c.await;
+                    return;
+                }
+            };
+        tokio::select! {
+            _ = ctrl_c => {}
+            _ = term.recv() => {}
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = ctrl_c.await;
+    }
+}
+
+fn replay(a: ReplayArgs) -> Result<()> {
+    let mut cfg = load_config(a.config.as_ref())?;
+    if let Some(v) = a.gate_chi2 {
+        cfg.association.gate_chi2 = v;
+    }
+    if let Some(v) = a.view_factor {
+        cfg.association.view_factor = v;
+    }
+    if let Some(v) = a.max_gate_radius {
+        cfg.association.max_gate_radius_m = v;
+    }
+    if let Some(v) = a.resolve_confidence {
+        cfg.fusion.resolve_confidence = v;
+    }
+    if let Some(v) = a.evidence_weight {
+        cfg.fusion.evidence_weight = v;
+    }
+    if a.no_merge {
+        cfg.association.merge = false;
+    }
+    cfg.fusion.models.extend(a.model);
+    cfg.validate().map_err(anyhow::Error::msg)?;
+    let mut files = Vec::new();
+    for f in &a.files {
+        if f.is_dir() {
+            files.extend(log_files(f).with_context(|| format!("listing {}", f.display()))?);
+        } else if f.exists() {
+            files.push(f.clone());
+        } else {
+            bail!("{}: no such file or folder", f.display());
+        }
+    }
+    let mut world = World::new(cfg.core());
+    app::load_models(&mut world, &cfg.fusion.models)?;
+    let bar = indicatif::ProgressBar::new(files.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} files {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let report = replay_files(&mut world, &files, |f, n| {
+        bar.set_message(format!("{} ({n} messages)", f.display()));
+        bar.inc(1);
+    })
+    .context("replaying")?;
+    bar.finish_and_clear();
+    let objects = world.objects(&ObjectFilter::default());
+    eprintln!(
+        "{} files ({} truncated), {} observations, {} admin actions, {} bad records → {} objects",
+        report.files.len(),
+        report.truncated.len(),
+        report.observations,
+        report.admin_actions,
+        report.bad_records,
+        objects.len()
+    );
+    match a.format {
+        Format::Json => {
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&serde_json::json!({ "objects": objects }))?
+            );
+        }
+        Format::Csv => {
+            println!("id,class,status,confidence,x,y,z,observations,robots");
+            for o in &objects {
+                println!(
+                    "{},{},{},{:.4},{:.3},{:.3},{:.3},{},{}",
+                    o.id,
+                    o.class.as_deref().unwrap_or(""),
+                    serde_json::to_value(o.status)?.as_str().unwrap_or(""),
+                    o.confidence,
+                    o.position[0],
+                    o.position[1],
+                    o.position[2],
+                    o.observations,
+                    o.robots.join(" ")
+                );
+            }
+        }
+        Format::Table => {
+            println!(
+                "{:<11} {:<16} {:<10} {:>6} {:>8} {:>8} {:>6} {:>5}  robots",
+                "id", "class", "status", "conf", "x", "y", "z", "obs"
+            );
+            for o in &objects {
+                println!(
+                    "{:<11} {:<16} {:<10} {:>6.3} {:>8.3} {:>8.3} {:>6.3} {:>5}  {}",
+                    o.id,
+                    o.class.as_deref().unwrap_or("-"),
+                    serde_json::to_value(o.status)?.as_str().unwrap_or(""),
+                    o.confidence,
+                    o.position[0],
+                    o.position[1],
+                    o.position[2],
+                    o.observations,
+                    o.robots.join(",")
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
+fn main() -> std::process::ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Serve(a) => tokio::runtime::Builder::new_multi_thread()
+            .enable_all()
+            .build()
+            .context("tokio runtime")
+            .and_then(|rt| rt.block_on(serve(a))),
+        Command::Replay(a) => replay(a),
+        Command::DefaultConfig => toml::to_string_pretty(&ServerConfig::default())
+            .context("serialising the default configuration")
+            .map(|t| print!("{t}")),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

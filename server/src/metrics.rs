@@ -1,0 +1,221 @@
+//! Prometheus metrics (`GET /metrics`), with the `prometheus-client` crate.
+
+use crate::validate::Reason;
+use prometheus_client::encoding::EncodeLabelSet;
+use prometheus_client::metrics::counter::Counter;
+use prometheus_client::metrics::family::Family;
+use prometheus_client::metrics::gauge::Gauge;
+use prometheus_client::metrics::histogram::{Histogram, exponential_buckets};
+use prometheus_client::registry::Registry;
+
+/// Label of a message kind.
+#[derive(Debug, Clone, Hash, PartialEq, Eq, EncodeLabelSet)]
+pub struct KindLabel {
+    /// `observation` or `status`.
+    pub kind: String,
+}
+
+/// Label of a rejection reason.
+#[derive(Debug, Clone, Hash, PartialEq, Eq, EncodeLabelSet)]
+pub struct ReasonLabel {
+    /// [`Reason::label`].
+    pub reason: String,
+}
+
+/// Label of a track status.
+#[derive(Debug, Clone, Hash, PartialEq, Eq, EncodeLabelSet)]
+pub struct StatusLabel {
+    /// `tentative`, `ambiguous` or `resolved`.
+    pub status: String,
+}
+
+/// Labels of an HTTP request.
+#[derive(Debug, Clone, Hash, PartialEq, Eq, EncodeLabelSet)]
+pub struct HttpLabel {
+    /// Route template (`/api/v1/objects/{id}`).
+    pub route: String,
+    /// Method.
+    pub method: String,
+    /// Status code.
+    pub code: String,
+}
+
+/// Every metric of the server.
+#[derive(Debug)]
+pub struct Metrics {
+    registry: Registry,
+    /// Messages received, by kind.
+    pub received: Family<KindLabel, Counter>,
+    /// Observations fused.
+    pub accepted: Counter,
+    /// Messages rejected, by reason (duplicates included as `duplicate`).
+    pub rejected: Family<ReasonLabel, Counter>,
+    /// Tracks by status.
+    pub tracks: Family<StatusLabel, Gauge>,
+    /// Receive-to-fused latency (s).
+    pub ingest_latency: Histogram,
+    /// HTTP request latency (s).
+    pub http_latency: Family<HttpLabel, Histogram>,
+    /// Bytes written to the MCAP log.
+    pub log_bytes: Counter,
+    /// Log write errors.
+    pub log_errors: Counter,
+    /// Messages waiting in the ingest queue.
+    pub queue_depth: Gauge,
+    /// Robots online.
+    pub robots_online: Gauge,
+}
+
+impl Default for Metrics {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Metrics {
+    /// Registers everything under the `cartomatic` prefix.
+    pub fn new() -> Self {
+        let mut registry = Registry::with_prefix("cartomatic");
+        let received = Family::<KindLabel, Counter>::default();
+        let accepted = Counter::default();
+        let rejected = Family::<ReasonLabel, Counter>::default();
+        let tracks = Family::<StatusLabel, Gauge>::default();
+        let ingest_latency = Histogram::new(exponential_buckets(1e-5, 2.0, 20));
+        let http_latency: Family<HttpLabel, Histogram> =
+            Family::new_with_constructor(|| Histogram::new(exponential_buckets(1e-4, 2.0, 16)));
+        let log_bytes = Counter::default();
+        let log_errors = Counter::default();
+        let queue_depth = Gauge::default();
+        let robots_online = Gauge::default();
+        registry.register(
+            "messages_received",
+            "Messages received from robots, by kind",
+            received.clone(),
+        );
+        registry.register(
+            "observations_accepted",
+            "Observations validated, de-duplicated and fused",
+            accepted.clone(),
+        );
+        registry.register(
+            "messages_rejected",
+            "Messages refused, by reason",
+            rejected.clone(),
+        );
+        registry.register("tracks", "Tracks by status", tracks.clone());
+        registry.register(
+            "ingest_latency_seconds",
+            "Time from receiving an observation to having fused it",
+            ingest_latency.clone(),
+        );
+        registry.register(
+            "http_request_duration_seconds",
+            "HTTP request latency by route, method and status",
+            http_latency.clone(),
+        );
+        registry.register(
+            "log_written_bytes",
+            "Bytes written to the MCAP log",
+            log_bytes.clone(),
+        );
+        registry.register("log_errors", "MCAP log write errors", log_errors.clone());
+        registry.register(
+            "ingest_queue_depth",
+            "Messages waiting to be processed",
+            queue_depth.clone(),
+        );
+        registry.register(
+            "robots_online",
+            "Robots whose liveliness token is present",
+            robots_online.clone(),
+        );
+        for r in Reason::ALL {
+            rejected
+                .get_or_create(&ReasonLabel {
+                    reason: r.label().to_owned(),
+                })
+                .inc_by(0);
+        }
+        for kind in ["observation", "status"] {
+            received
+                .get_or_create(&KindLabel {
+                    kind: kind.to_owned(),
+                })
+                .inc_by(0);
+        }
+        Self {
+            registry,
+            received,
+            accepted,
+            rejected,
+            tracks,
+            ingest_latency,
+            http_latency,
+            log_bytes,
+            log_errors,
+            queue_depth,
+            robots_online,
+        }
+    }
+
+    /// Counts a rejection.
+    pub fn reject(&self, reason: Reason) {
+        self.rejected
+            .get_or_create(&ReasonLabel {
+                reason: reason.label().to_owned(),
+            })
+            .inc();
+    }
+
+    /// Rejections so far for `reason`.
+    pub fn rejected_count(&self, reason: Reason) -> u64 {
+        self.rejected
+            .get_or_create(&ReasonLabel {
+                reason: reason.label().to_owned(),
+            })
+            .get()
+    }
+
+    /// Sets the track gauges.
+    pub fn set_tracks(&self, tentative: u64, ambiguous: u64, resolved: u64) {
+        for (s, v) in [
+            ("tentative", tentative),
+            ("ambiguous", ambiguous),
+            ("resolved", resolved),
+        ] {
+            self.tracks
+                .get_or_create(&StatusLabel {
+                    status: s.to_owned(),
+                })
+                .set(i64::try_from(v).unwrap_or(i64::MAX));
+        }
+    }
+
+    /// The Prometheus text exposition.
+    pub fn encode(&self) -> String {
+        let mut out = String::new();
+        // Writing to a String cannot fail.
+        let _ = prometheus_client::encoding::text::encode(&mut out, &self.registry);
+        out
+    }
+}
+
+impl Metrics {
+    /// Counts an observation message received.
+    pub fn received_observation(&self) {
+        self.received
+            .get_or_create(&KindLabel {
+                kind: "observation".to_owned(),
+            })
+            .inc();
+    }
+
+    /// Counts a status message received.
+    pub fn received_status(&self) {
+        self.received
+            .get_or_create(&KindLabel {
+                kind: "status".to_owned(),
+            })
+            .inc();
+    }
+}

@@ -1,0 +1,138 @@
+//! What the server's tasks share: the world behind a mutex, the metrics, the event stream and
+//! the ingest queue. The single core thread ([`crate::core`]) is the only writer of the world
+//! and the log, so the log order is the order in which inputs were applied.
+
+use crate::metrics::Metrics;
+use crate::records::AdminAction;
+use crate::world::{AdminError, World};
+use cartomatic_proto::FusedObject;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::Instant;
+
+/// One input of the core thread.
+#[derive(Debug)]
+pub enum Input {
+    /// An observation payload as received.
+    Observation {
+        /// Zenoh key.
+        key: String,
+        /// Payload bytes.
+        payload: Vec<u8>,
+        /// Receive time (ns since the Unix epoch).
+        received_ns: u64,
+        /// Receive instant (latency metric).
+        received: Instant,
+    },
+    /// A status payload as received.
+    Status {
+        /// Zenoh key.
+        key: String,
+        /// Payload bytes.
+        payload: Vec<u8>,
+        /// Receive time (ns since the Unix epoch).
+        received_ns: u64,
+    },
+    /// A robot's liveliness token appeared (true) or went (false).
+    Alive {
+        /// Robot id.
+        robot_id: String,
+        /// Present or gone.
+        alive: bool,
+    },
+    /// An admin action from HTTP.
+    Admin {
+        /// The action.
+        action: AdminAction,
+        /// Who asked.
+        actor: String,
+        /// Where the result goes.
+        reply: tokio::sync::oneshot::Sender<Result<Option<FusedObject>, AdminError>>,
+    },
+    /// Write the pending changes and flush the log now (tests, shutdown).
+    Flush {
+        /// Signalled when done.
+        done: tokio::sync::oneshot::Sender<()>,
+    },
+    /// Stop the core thread after finishing the log.
+    Shutdown,
+}
+
+/// A change of the object map, as streamed (`GET /api/v1/events`, Zenoh `server/updates`).
+#[derive(Debug, Clone, PartialEq)]
+pub enum ObjectEvent {
+    /// Created or updated.
+    Updated(FusedObject),
+    /// Merged into another object or deleted.
+    Removed(String),
+}
+
+/// State shared by the core thread, the HTTP server and the Zenoh tasks.
+#[derive(Debug)]
+pub struct Shared {
+    world: Mutex<World>,
+    /// Metrics.
+    pub metrics: Metrics,
+    /// Object changes, coalesced by the core thread (at most one per object per tick).
+    pub events: tokio::sync::broadcast::Sender<Arc<ObjectEvent>>,
+    /// The core thread's queue.
+    pub input: flume::Sender<Input>,
+    /// The admin bearer token; `None` disables the admin routes (they answer 503).
+    pub admin_token: Option<String>,
+    ready: AtomicBool,
+    /// When the server started.
+    pub started: Instant,
+    /// The log file being written, for `/health`.
+    pub log_path: Mutex<Option<std::path::PathBuf>>,
+}
+
+impl Shared {
+    /// Shared state around `world`; returns the receiving end of the ingest queue (bounded:
+    /// a full queue makes Zenoh's reliable channel push back on the publishers instead of
+    /// dropping).
+    pub fn new(
+        world: World,
+        admin_token: Option<String>,
+        queue: usize,
+    ) -> (Arc<Self>, flume::Receiver<Input>) {
+        let (tx, rx) = flume::bounded(queue.max(1));
+        let (events, _) = tokio::sync::broadcast::channel(4096);
+        let shared = Arc::new(Self {
+            world: Mutex::new(world),
+            metrics: Metrics::new(),
+            events,
+            input: tx,
+            admin_token,
+            ready: AtomicBool::new(false),
+            started: Instant::now(),
+            log_path: Mutex::new(None),
+        });
+        (shared, rx)
+    }
+
+    /// The world, locked. A panic while holding the lock does not poison it for readers: the
+    /// world is only mutated by whole operations.
+    pub fn world(&self) -> MutexGuard<'_, World> {
+        self.world
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    /// True once the log has been replayed and live ingest runs.
+    pub fn is_ready(&self) -> bool {
+        self.ready.load(Ordering::Acquire)
+    }
+
+    /// Marks the server ready.
+    pub fn set_ready(&self, ready: bool) {
+        self.ready.store(ready, Ordering::Release);
+    }
+}
+
+/// Nanoseconds since the Unix epoch, now.
+pub fn now_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
+        .unwrap_or(0)
+}

@@ -1,0 +1,385 @@
+//! The server's state: every accepted input applied in order (issue #6). Pure and
+//! deterministic: the same sequence of [`World::ingest`], [`World::admin`] calls gives the
+//! same objects with the same ids, which is how a restart rebuilds the state from the log.
+
+use crate::associate::{AssociationConfig, Track, Tracker};
+use crate::dedup::{Dedup, Seen};
+use crate::fusion::{FusionConfig, Likelihoods, decide, posterior};
+use crate::records::AdminAction;
+use crate::validate::class_index;
+use cartomatic_proto::{
+    CLASSES, ClassProbability, FusedObject, ObjectStatus, Observation, Pose, RobotStatus,
+};
+use serde::Serialize;
+use std::collections::{BTreeMap, BTreeSet};
+
+/// Duplicate window per robot (frames) unless configured.
+pub const DEFAULT_DEDUP_WINDOW: u64 = 16_384;
+
+/// What happened to one observation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ingested {
+    /// Fused into the track with this id.
+    Fused(u64),
+    /// A repeat of an observation already fused.
+    Duplicate,
+    /// Older than its robot's duplicate window.
+    Stale,
+}
+
+/// An admin action that cannot be applied.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum AdminError {
+    /// No such object.
+    #[error("no object {0}")]
+    NotFound(String),
+    /// Not a class name.
+    #[error("unknown class {0:?}")]
+    UnknownClass(String),
+    /// Merge of an object with itself.
+    #[error("cannot merge {0} with itself")]
+    SameObject(String),
+}
+
+/// A robot as the server knows it (`GET /api/v1/robots`).
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
+pub struct RobotInfo {
+    /// Robot id.
+    pub robot_id: String,
+    /// Its liveliness token is present.
+    pub online: bool,
+    /// Last known pose (from its status or its last observation).
+    pub pose: Option<Pose>,
+    /// Last message from it (its own stamp, ns).
+    pub last_seen_ns: u64,
+    /// Observations fused from it.
+    pub observations: u64,
+    /// Duplicates of its observations dropped.
+    pub duplicates: u64,
+    /// Its last status report.
+    pub status: Option<RobotStatus>,
+}
+
+/// Filters of `GET /api/v1/objects`.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ObjectFilter {
+    /// Only this class (resolved or hand-set).
+    pub class: Option<String>,
+    /// Only this status.
+    pub status: Option<ObjectStatus>,
+    /// Only objects at least this confident.
+    pub min_confidence: Option<f64>,
+}
+
+/// Objects changed since the last [`World::take_changes`].
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Changes {
+    /// Objects created or updated, by id order.
+    pub updated: Vec<FusedObject>,
+    /// Ids of objects gone (merged into another or deleted).
+    pub removed: Vec<String>,
+}
+
+/// The server's configuration of the fusion core.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct CoreConfig {
+    /// Association parameters.
+    pub association: AssociationConfig,
+    /// Fusion parameters.
+    pub fusion: FusionConfig,
+    /// Duplicate window (frames per robot); 0 means [`DEFAULT_DEDUP_WINDOW`].
+    pub dedup_window: u64,
+}
+
+/// Object id as served: `obj-` and the track number.
+pub fn object_id(track: u64) -> String {
+    format!("obj-{track:06}")
+}
+
+/// Track number of an object id.
+pub fn track_of(id: &str) -> Option<u64> {
+    id.strip_prefix("obj-")?.parse().ok()
+}
+
+/// Counters of the state (for metrics and `/health`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, utoipa::ToSchema)]
+pub struct WorldCounts {
+    /// Observations fused.
+    pub fused: u64,
+    /// Duplicates dropped.
+    pub duplicates: u64,
+    /// Stale observations dropped.
+    pub stale: u64,
+    /// Track merges (automatic and admin).
+    pub merges: u64,
+    /// Admin actions applied.
+    pub admin_actions: u64,
+    /// Tracks by status: tentative, ambiguous, resolved.
+    pub tentative: u64,
+    /// Confirmed tracks with several classes possible.
+    pub ambiguous: u64,
+    /// Resolved tracks.
+    pub resolved: u64,
+}
+
+/// The fused map and everything needed to extend it.
+#[derive(Debug)]
+pub struct World {
+    cfg: CoreConfig,
+    likelihoods: Likelihoods,
+    tracker: Tracker,
+    dedup: Dedup,
+    robots: BTreeMap<String, RobotInfo>,
+    dirty: BTreeSet<u64>,
+    removed: Vec<u64>,
+    counts: WorldCounts,
+}
+
+impl World {
+    /// An empty map.
+    pub fn new(cfg: CoreConfig) -> Self {
+        let window = if cfg.dedup_window == 0 {
+            DEFAULT_DEDUP_WINDOW
+        } else {
+            cfg.dedup_window
+        };
+        Self {
+            likelihoods: Likelihoods::new(&cfg.fusion),
+            tracker: Tracker::new(cfg.association.clone()),
+            dedup: Dedup::new(window),
+            robots: BTreeMap::new(),
+            dirty: BTreeSet::new(),
+            removed: Vec::new(),
+            counts: WorldCounts::default(),
+            cfg,
+        }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &CoreConfig {
+        &self.cfg
+    }
+
+    /// Adds a model's calibration table (see [`crate::fusion`]).
+    pub fn add_model(&mut self, model: &robot_agent::classify::model::Model) -> Result<(), String> {
+        self.likelihoods.add_model(model, &self.cfg.fusion)
+    }
+
+    /// Model ids with a calibration table.
+    pub fn models(&self) -> Vec<String> {
+        self.likelihoods.model_ids()
+    }
+
+    fn robot_entry(&mut self, id: &str) -> &mut RobotInfo {
+        self.robots
+            .entry(id.to_owned())
+            .or_insert_with(|| RobotInfo {
+                robot_id: id.to_owned(),
+                online: false,
+                pose: None,
+                last_seen_ns: 0,
+                observations: 0,
+                duplicates: 0,
+                status: None,
+            })
+    }
+
+    /// Applies one validated observation.
+    pub fn ingest(&mut self, obs: &Observation) -> Ingested {
+        match self
+            .dedup
+            .insert(&obs.robot_id, obs.frame_seq, obs.object_index, obs.stamp_ns)
+        {
+            Seen::New => {}
+            Seen::Duplicate => {
+                self.counts.duplicates += 1;
+                self.robot_entry(&obs.robot_id).duplicates += 1;
+                return Ingested::Duplicate;
+            }
+            Seen::Stale => {
+                self.counts.stale += 1;
+                return Ingested::Stale;
+            }
+        }
+        let ll = self.likelihoods.log_likelihood(obs);
+        let a = self.tracker.associate(obs, &ll);
+        self.counts.fused += 1;
+        self.counts.merges += a.absorbed.len() as u64;
+        self.dirty.insert(a.track);
+        for gone in a.absorbed {
+            self.dirty.remove(&gone);
+            self.removed.push(gone);
+        }
+        let r = self.robot_entry(&obs.robot_id);
+        r.observations += 1;
+        if obs.stamp_ns >= r.last_seen_ns {
+            r.last_seen_ns = obs.stamp_ns;
+            r.pose = Some(obs.robot_pose.clone());
+        }
+        Ingested::Fused(a.track)
+    }
+
+    /// Applies an admin action; returns the object it leaves (none for a delete).
+    pub fn admin(&mut self, action: &AdminAction) -> Result<Option<FusedObject>, AdminError> {
+        let find = |w: &Self, id: &str| {
+            track_of(id)
+                .filter(|t| w.tracker.get(*t).is_some())
+                .ok_or_else(|| AdminError::NotFound(id.to_owned()))
+        };
+        let out = match action {
+            AdminAction::SetClass { object_id, class } => {
+                let t = find(self, object_id)?;
+                let k =
+                    class_index(class).ok_or_else(|| AdminError::UnknownClass(class.clone()))?;
+                if let Some(track) = self.tracker.get_mut(t) {
+                    track.class_override = Some(k);
+                }
+                self.dirty.insert(t);
+                Some(t)
+            }
+            AdminAction::Merge { keep, absorb } => {
+                let (k, a) = (find(self, keep)?, find(self, absorb)?);
+                if k == a {
+                    return Err(AdminError::SameObject(keep.clone()));
+                }
+                self.tracker.merge(k, a);
+                self.counts.merges += 1;
+                self.dirty.remove(&a);
+                self.removed.push(a);
+                self.dirty.insert(k);
+                Some(k)
+            }
+            AdminAction::Delete { object_id } => {
+                let t = find(self, object_id)?;
+                self.tracker.remove(t);
+                self.dirty.remove(&t);
+                self.removed.push(t);
+                None
+            }
+        };
+        self.counts.admin_actions += 1;
+        Ok(out.and_then(|t| self.fused(t)))
+    }
+
+    /// Records a robot's status report.
+    pub fn robot_status(&mut self, st: RobotStatus) {
+        let r = self.robot_entry(&st.robot_id);
+        if st.stamp_ns >= r.last_seen_ns {
+            r.last_seen_ns = st.stamp_ns;
+            if st.pose.is_some() {
+                r.pose = st.pose.clone();
+            }
+        }
+        r.status = Some(st);
+    }
+
+    /// Records a robot's liveliness token appearing or going.
+    pub fn robot_alive(&mut self, robot_id: &str, alive: bool) {
+        self.robot_entry(robot_id).online = alive;
+    }
+
+    fn fused_from(&self, t: &Track) -> FusedObject {
+        let post = posterior(&t.evidence);
+        let (mut status, best, mut confidence) =
+            decide(&post, t.observations, t.confirmed(), &self.cfg.fusion);
+        let mut class = best.map(|k| CLASSES[k].to_owned());
+        if let Some(k) = t.class_override {
+            status = ObjectStatus::Resolved;
+            class = Some(CLASSES[k].to_owned());
+            confidence = 1.0;
+        }
+        let mut candidates: Vec<ClassProbability> = CLASSES
+            .iter()
+            .zip(post)
+            .map(|(c, p)| ClassProbability {
+                class: (*c).to_owned(),
+                probability: p,
+            })
+            .collect();
+        candidates.sort_by(|a, b| b.probability.total_cmp(&a.probability));
+        FusedObject {
+            id: object_id(t.id),
+            class,
+            confidence,
+            status,
+            candidates,
+            position: [t.mean.x, t.mean.y, t.mean.z],
+            position_covariance: std::array::from_fn(|i| std::array::from_fn(|j| t.cov[(i, j)])),
+            size: t.size(),
+            observations: t.observations,
+            robots: t.robots.clone(),
+            first_seen_ns: t.first_seen_ns,
+            last_seen_ns: t.last_seen_ns,
+        }
+    }
+
+    /// One object by track number.
+    pub fn fused(&self, track: u64) -> Option<FusedObject> {
+        self.tracker.get(track).map(|t| self.fused_from(t))
+    }
+
+    /// One object by id, with its recent observations (oldest first).
+    pub fn object(&self, id: &str) -> Option<(FusedObject, Vec<Observation>)> {
+        let t = self.tracker.get(track_of(id)?)?;
+        Some((self.fused_from(t), t.recent.iter().cloned().collect()))
+    }
+
+    /// Every object passing `filter`, by id.
+    pub fn objects(&self, filter: &ObjectFilter) -> Vec<FusedObject> {
+        self.tracker
+            .ids()
+            .into_iter()
+            .filter_map(|id| self.tracker.get(id))
+            .map(|t| self.fused_from(t))
+            .filter(|o| {
+                filter
+                    .class
+                    .as_ref()
+                    .is_none_or(|c| o.class.as_ref() == Some(c))
+                    && filter.status.is_none_or(|s| o.status == s)
+                    && filter.min_confidence.is_none_or(|m| o.confidence >= m)
+            })
+            .collect()
+    }
+
+    /// Robots, by id.
+    pub fn robots(&self) -> Vec<RobotInfo> {
+        self.robots.values().cloned().collect()
+    }
+
+    /// Objects changed since the last call.
+    pub fn take_changes(&mut self) -> Changes {
+        let dirty = std::mem::take(&mut self.dirty);
+        let removed = std::mem::take(&mut self.removed);
+        Changes {
+            updated: dirty.into_iter().filter_map(|t| self.fused(t)).collect(),
+            removed: removed.into_iter().map(object_id).collect(),
+        }
+    }
+
+    /// Counters, with the tracks counted by status.
+    pub fn counts(&self) -> WorldCounts {
+        let mut c = self.counts;
+        c.merges = c.merges.max(self.tracker.merges());
+        for id in self.tracker.ids() {
+            if let Some(o) = self.fused(id) {
+                match o.status {
+                    ObjectStatus::Tentative => c.tentative += 1,
+                    ObjectStatus::Ambiguous => c.ambiguous += 1,
+                    ObjectStatus::Resolved => c.resolved += 1,
+                }
+            }
+        }
+        c
+    }
+
+    /// Number of objects.
+    pub fn len(&self) -> usize {
+        self.tracker.len()
+    }
+
+    /// True with no object.
+    pub fn is_empty(&self) -> bool {
+        self.tracker.is_empty()
+    }
+}
