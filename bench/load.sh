@@ -186,7 +186,7 @@ accepted=$(jq -r '.increase' "$TMP/metrics.json")
 server_rate=$(jq -r '.rate_per_s // 0' "$TMP/metrics.json")
 # End to end: accepted / (first put .. last scrape that saw the counter rise).
 e2e_rate=$(jq -n --slurpfile p "$TMP/publish.json" --slurpfile m "$TMP/metrics.json" \
-    '($m[0].last_change_unix_ns // 0) as $end | (($end - $p[0].start_unix_ns) / 1e9) as $s
+    '($m[0].last_change_unix_ns // 0) as $stop | (($stop - $p[0].start_unix_ns) / 1e9) as $s
      | if $s > 0 then $m[0].increase / $s else 0 end')
 pub_rate=$(jq -r '.rate_per_s' "$TMP/publish.json")
 ratio=$(jq -n --argjson s "$server_rate" --argjson r "$raw_rate" 'if $r > 0 then $s / $r else 0 end')

@@ -127,6 +127,7 @@ struct Core {
     snapshot_removed: Vec<String>,
     last_tick: Instant,
     last_snapshot: Instant,
+    snapshot_made: bool,
 }
 
 impl Core {
@@ -330,7 +331,22 @@ impl Core {
             return;
         }
         self.last_tick = Instant::now();
-        let changes = self.shared.world().take_changes();
+        let (changes, all) = {
+            let mut world = self.shared.world();
+            let changes = world.take_changes();
+            let all =
+                (!changes.updated.is_empty() || !changes.removed.is_empty() || !self.snapshot_made)
+                    .then(|| world.objects(&crate::world::ObjectFilter::default()));
+            (changes, all)
+        };
+        match all {
+            // Serialised outside the world lock.
+            Some(objects) => {
+                self.shared.set_snapshot(objects);
+                self.snapshot_made = true;
+            }
+            None => self.shared.touch_snapshot(),
+        }
         self.shared
             .metrics
             .queue_depth
@@ -338,7 +354,10 @@ impl Core {
         for o in changes.updated {
             self.snapshot_removed.retain(|id| *id != o.id);
             self.snapshot_updated.insert(o.id.clone(), o.clone());
-            let _ = self.shared.events.send(Arc::new(ObjectEvent::Updated(o)));
+            let _ = self
+                .shared
+                .events
+                .send(Arc::new(ObjectEvent::Updated(Box::new(o))));
         }
         for id in changes.removed {
             self.snapshot_updated.remove(&id);
@@ -404,6 +423,7 @@ pub fn run(
         snapshot_removed: Vec::new(),
         last_tick: Instant::now(),
         last_snapshot: Instant::now(),
+        snapshot_made: false,
         opts,
     };
     loop {

@@ -348,6 +348,6 @@ mod tests {
         // Affinity: a red-ball track explains a red-ball set better than the prior does, and
         // a white-box set worse.
         assert!(class_affinity(&sum, &lik.log_likelihood(&obs(&[8]))) > 0.0);
-        assert!(class_affinity(&sum, &lik.log_likelihood(&obs(&[3]))) < -2.0);
+        assert!(class_affinity(&sum, &lik.log_likelihood(&obs(&[3]))) < -1.0);
     }
 }

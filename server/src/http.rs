@@ -527,6 +527,26 @@ async fn list_objects(
     ApiQuery(q): ApiQuery<ObjectsQuery>,
 ) -> Result<Response, ApiError> {
     let filter = parse_filter(q)?;
+    // The core thread's snapshot (at most 3 ticks old) when it runs: no world lock at all.
+    if let Some(snap) = shared.snapshot(crate::service::SNAPSHOT_MAX_AGE) {
+        if filter == crate::world::ObjectFilter::default() {
+            return Ok((
+                [(CONTENT_TYPE, HeaderValue::from_static("application/json"))],
+                axum::body::Bytes::from_owner(snap.json.clone()),
+            )
+                .into_response());
+        }
+        return off_runtime(move || {
+            let objects: Vec<_> = snap
+                .objects
+                .iter()
+                .filter(|o| filter.matches(o))
+                .cloned()
+                .collect();
+            json_bytes(&ObjectList { objects })
+        })
+        .await;
+    }
     off_runtime(move || {
         // The lock is held only while the list is built; serialisation happens outside it.
         let objects = shared.world().objects(&filter);

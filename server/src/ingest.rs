@@ -67,6 +67,9 @@ fn send(shared: &Shared, input: Input) {
 
 /// Objects list JSON, as served over HTTP.
 pub fn objects_json(shared: &Shared) -> Vec<u8> {
+    if let Some(s) = shared.snapshot(crate::service::SNAPSHOT_MAX_AGE) {
+        return s.json.to_vec();
+    }
     let objects = shared.world().objects(&ObjectFilter::default());
     serde_json::to_vec(&serde_json::json!({ "objects": objects })).unwrap_or_default()
 }

@@ -3,18 +3,18 @@
 //! The fusion core (`validate`, `associate`, `fusion`, `world`) is pure: no zenoh, tokio or
 //! axum, tested offline. `ingest`, `http` and `log` are the I/O around it.
 
-pub mod log;
-pub mod records;
+pub mod app;
 pub mod associate;
+pub mod config;
+pub mod core;
 pub mod dedup;
 pub mod fusion;
+pub mod http;
+pub mod ingest;
+pub mod log;
+pub mod metrics;
+pub mod records;
+pub mod replay;
+pub mod service;
 pub mod validate;
 pub mod world;
-pub mod metrics;
-pub mod service;
-pub mod http;
-pub mod core;
-pub mod replay;
-pub mod config;
-pub mod ingest;
-pub mod app;

@@ -64,6 +64,10 @@ pub struct Metrics {
     pub queue_depth: Gauge,
     /// Robots online.
     pub robots_online: Gauge,
+    /// `received{kind="observation"}`, resolved once (no label lookup per message).
+    received_observations: Counter,
+    /// `received{kind="status"}`.
+    received_status: Counter,
 }
 
 impl Default for Metrics {
@@ -143,7 +147,15 @@ impl Metrics {
                 })
                 .inc_by(0);
         }
+        let kind = |k: &str| {
+            received
+                .get_or_create(&KindLabel { kind: k.to_owned() })
+                .clone()
+        };
+        let (received_observations, received_status) = (kind("observation"), kind("status"));
         Self {
+            received_observations,
+            received_status,
             registry,
             received,
             accepted,
@@ -203,19 +215,11 @@ impl Metrics {
 impl Metrics {
     /// Counts an observation message received.
     pub fn received_observation(&self) {
-        self.received
-            .get_or_create(&KindLabel {
-                kind: "observation".to_owned(),
-            })
-            .inc();
+        self.received_observations.inc();
     }
 
     /// Counts a status message received.
     pub fn received_status(&self) {
-        self.received
-            .get_or_create(&KindLabel {
-                kind: "status".to_owned(),
-            })
-            .inc();
+        self.received_status.inc();
     }
 }

@@ -62,7 +62,7 @@ pub enum Input {
 #[derive(Debug, Clone, PartialEq)]
 pub enum ObjectEvent {
     /// Created or updated.
-    Updated(FusedObject),
+    Updated(Box<FusedObject>),
     /// Merged into another object or deleted.
     Removed(String),
 }
@@ -84,6 +84,20 @@ pub struct Shared {
     pub started: Instant,
     /// The log file being written, for `/health`.
     pub log_path: Mutex<Option<std::path::PathBuf>>,
+    snapshot: std::sync::RwLock<Option<Arc<ObjectsSnapshot>>>,
+}
+
+/// The object list as of the core's last tick, already serialised: `GET /api/v1/objects`
+/// and the Zenoh queryable answer from it without touching the world lock, so their latency
+/// does not depend on the ingest rate. At most one tick (100 ms) old.
+#[derive(Debug)]
+pub struct ObjectsSnapshot {
+    /// When it was known to be current.
+    pub checked: Instant,
+    /// The objects, by id.
+    pub objects: Arc<Vec<FusedObject>>,
+    /// `{"objects": [...]}` as JSON.
+    pub json: Arc<[u8]>,
 }
 
 impl Shared {
@@ -106,6 +120,7 @@ impl Shared {
             ready: AtomicBool::new(false),
             started: Instant::now(),
             log_path: Mutex::new(None),
+            snapshot: std::sync::RwLock::new(None),
         });
         (shared, rx)
     }
@@ -123,11 +138,57 @@ impl Shared {
         self.ready.load(Ordering::Acquire)
     }
 
+    /// Publishes a new object-list snapshot (the core thread, when objects changed).
+    pub fn set_snapshot(&self, objects: Vec<FusedObject>) {
+        let json =
+            serde_json::to_vec(&serde_json::json!({ "objects": &objects })).unwrap_or_default();
+        let snap = Arc::new(ObjectsSnapshot {
+            checked: Instant::now(),
+            objects: Arc::new(objects),
+            json: json.into(),
+        });
+        *self
+            .snapshot
+            .write()
+            .unwrap_or_else(std::sync::PoisonError::into_inner) = Some(snap);
+    }
+
+    /// Marks the snapshot current (the core thread, when nothing changed).
+    pub fn touch_snapshot(&self) {
+        let mut guard = self
+            .snapshot
+            .write()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        if let Some(old) = guard.as_ref() {
+            *guard = Some(Arc::new(ObjectsSnapshot {
+                checked: Instant::now(),
+                objects: Arc::clone(&old.objects),
+                json: Arc::clone(&old.json),
+            }));
+        }
+    }
+
+    /// The snapshot if it was current within `max_age` (none when no core thread runs).
+    pub fn snapshot(&self, max_age: std::time::Duration) -> Option<Arc<ObjectsSnapshot>> {
+        let guard = self
+            .snapshot
+            .read()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        guard
+            .as_ref()
+            .filter(|s| s.checked.elapsed() <= max_age)
+            .map(Arc::clone)
+    }
+
     /// Marks the server ready.
     pub fn set_ready(&self, ready: bool) {
         self.ready.store(ready, Ordering::Release);
     }
 }
+
+/// Oldest snapshot the HTTP handlers and the queryable serve (3 core ticks); older means the
+/// core thread is stalled, and they read the world instead.
+pub const SNAPSHOT_MAX_AGE: std::time::Duration = std::time::Duration::from_millis(300);
 
 /// Nanoseconds since the Unix epoch, now.
 pub fn now_ns() -> u64 {

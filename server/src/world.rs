@@ -71,6 +71,17 @@ pub struct ObjectFilter {
     pub min_confidence: Option<f64>,
 }
 
+impl ObjectFilter {
+    /// Whether `o` passes.
+    pub fn matches(&self, o: &FusedObject) -> bool {
+        self.class
+            .as_ref()
+            .is_none_or(|c| o.class.as_ref() == Some(c))
+            && self.status.is_none_or(|s| o.status == s)
+            && self.min_confidence.is_none_or(|m| o.confidence >= m)
+    }
+}
+
 /// Objects changed since the last [`World::take_changes`].
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Changes {

@@ -155,7 +155,7 @@ fn arrival_order_does_not_change_the_map() {
                 )
             })
             .collect();
-        v.sort_by(|a, b| a.0.cmp(&b.0));
+        v.sort_by_key(|x| x.0);
         v
     };
     let (sa, sb) = (summary(&a), summary(&b));

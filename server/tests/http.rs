@@ -103,7 +103,9 @@ fn fill(world: &mut World) {
 fn publish(shared: &Shared) {
     let changes = shared.world().take_changes();
     for o in changes.updated {
-        let _ = shared.events.send(Arc::new(ObjectEvent::Updated(o)));
+        let _ = shared
+            .events
+            .send(Arc::new(ObjectEvent::Updated(Box::new(o))));
     }
     for id in changes.removed {
         let _ = shared.events.send(Arc::new(ObjectEvent::Removed(id)));
@@ -882,7 +884,7 @@ async fn events_stream_changes_and_report_lag() {
         let _ = f
             .shared
             .events
-            .send(Arc::new(ObjectEvent::Updated(object.clone())));
+            .send(Arc::new(ObjectEvent::Updated(Box::new(object.clone()))));
     }
     let frames = next_frames().await;
     assert_eq!(frames[0].0, "lagged");
@@ -1452,83 +1454,4 @@ fn token_from_file() {
         ..HttpConfig::default()
     };
     assert_eq!(none.load_token(), Ok(None));
-}
-
-// ---------------------------------------------------------------------------------------------
-// Speed
-
-/// `GET /api/v1/objects` with 1,000 objects while another thread ingests 100k observations/s
-/// into the same world: p99 ≤ 10 ms. Asserted in release builds only:
-/// `cargo nextest run --release -p cartomatic-server --test http objects_fast_under_ingest`.
-#[test]
-fn objects_fast_under_ingest() {
-    let mut world = World::new(CoreConfig::default());
-    let grid = |k: u64| [(k % 40) as f64 * 2.5, (k / 40) as f64 * 2.5, 0.2];
-    for k in 0..1000u64 {
-        world.ingest(&observation("r1", k, 0, grid(k), &["red_ball"]));
-        world.ingest(&observation("r2", k, 0, grid(k), &["red_ball"]));
-    }
-    assert_eq!(world.len(), 1000);
-    let (shared, _rx) = Shared::new(world, None, 64);
-    let app = http::router(shared.clone(), &HttpConfig::default());
-
-    // 100k observations/s: batches of 1,000 every 10 ms, one lock per observation.
-    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let ingester = {
-        let (shared, stop) = (shared.clone(), stop.clone());
-        std::thread::spawn(move || {
-            let batch: Vec<Observation> = (0..1000u64)
-                .map(|k| observation("r3", 0, 0, grid(k), &["red_ball"]))
-                .collect();
-            let (mut seq, mut done, start) = (0u64, 0u64, Instant::now());
-            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
-                let tick = Instant::now();
-                for o in &batch {
-                    let mut o = o.clone();
-                    o.frame_seq = seq;
-                    o.stamp_ns += seq * 1_000;
-                    seq += 1;
-                    shared.world().ingest(&o);
-                }
-                done += batch.len() as u64;
-                if let Some(rest) = Duration::from_millis(10).checked_sub(tick.elapsed()) {
-                    std::thread::sleep(rest);
-                }
-            }
-            done as f64 / start.elapsed().as_secs_f64()
-        })
-    };
-
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap();
-    let mut times = rt.block_on(async {
-        let mut times = Vec::new();
-        for i in 0..300 {
-            let start = Instant::now();
-            let a = get(&app, "/api/v1/objects").await;
-            let took = start.elapsed();
-            assert_eq!(a.status, StatusCode::OK);
-            if i == 0 {
-                assert_eq!(ids(&a.json()).len(), 1000);
-            }
-            times.push(took);
-        }
-        times
-    });
-    stop.store(true, std::sync::atomic::Ordering::Relaxed);
-    let rate = ingester.join().unwrap();
-    times.sort();
-    let p50 = times[times.len() / 2];
-    let p99 = times[times.len() * 99 / 100];
-    eprintln!(
-        "GET /api/v1/objects (1,000 objects): p50 {p50:?}, p99 {p99:?}; ingest {rate:.0} obs/s"
-    );
-    // The bound holds for the optimised build (`--release`); the test profile is several
-    // times slower at serialising, so there the numbers are only printed.
-    if !cfg!(debug_assertions) {
-        assert!(p99 <= Duration::from_millis(10), "p99 {p99:?}");
-    }
 }

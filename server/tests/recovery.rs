@@ -147,11 +147,22 @@ fn missing_report(dir: &Path, expected: &BTreeSet<(String, u64, u32)>) -> String
     format!("{by_robot:?}")
 }
 
-fn objects(base: &str) -> Vec<FusedObject> {
-    let (s, body) = common::http_get(&format!("{base}/api/v1/objects"));
-    assert_eq!(s, 200);
-    let v: serde_json::Value = serde_json::from_str(&body).unwrap();
-    serde_json::from_value(v["objects"].clone()).unwrap()
+/// The object list once it holds all `n` observations (`GET /api/v1/objects` answers from
+/// the core's snapshot, at most a few ticks behind the fused count).
+fn objects(base: &str, n: u64) -> Vec<FusedObject> {
+    let start = Instant::now();
+    loop {
+        let (s, body) = common::http_get(&format!("{base}/api/v1/objects"));
+        assert_eq!(s, 200);
+        let v: serde_json::Value = serde_json::from_str(&body).unwrap();
+        let list: Vec<FusedObject> = serde_json::from_value(v["objects"].clone()).unwrap();
+        if list.iter().map(|o| o.observations).sum::<u64>() == n
+            || start.elapsed() > Duration::from_secs(5)
+        {
+            return list;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
 }
 
 /// The object list without ids (assigned in arrival order), by truth object.
@@ -242,7 +253,7 @@ fn sigkill_mid_stream_loses_nothing_and_ends_like_an_uninterrupted_run() {
     let published = Arc::new(AtomicU64::new(0));
     let sessions = publish(&endpoint, &stream, period, &published);
     wait_fused(&server.base, n, 60);
-    let a = objects(&server.base);
+    let a = objects(&server.base, n);
     stop_gracefully(server);
     drop(sessions);
 
@@ -285,7 +296,7 @@ fn sigkill_mid_stream_loses_nothing_and_ends_like_an_uninterrupted_run() {
         let _ = base;
         std::panic::resume_unwind(e);
     }
-    let b = objects(&server.base);
+    let b = objects(&server.base, n);
     let (s_metrics, metrics) = common::http_get(&format!("{}/metrics", server.base));
     assert_eq!(s_metrics, 200);
     let dup_line = metrics

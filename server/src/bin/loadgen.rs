@@ -68,7 +68,12 @@ struct PublishArgs {
     #[arg(long, default_value_t = 0.0)]
     rate: f64,
     /// Publish for this many seconds.
-    #[arg(long, value_name = "SECS", required_unless_present = "count", conflicts_with = "count")]
+    #[arg(
+        long,
+        value_name = "SECS",
+        required_unless_present = "count",
+        conflicts_with = "count"
+    )]
     duration: Option<f64>,
     /// Publish this many observations in total.
     #[arg(long, value_name = "N")]
@@ -626,7 +631,9 @@ fn publish(a: &PublishArgs) -> Result<()> {
     );
     let sessions = a.sessions.min(a.robots);
     let mut zenoh_args = a.zenoh.clone();
-    if zenoh_args.zenoh_config.is_none() && zenoh_args.connect.is_empty() && zenoh_args.listen.is_empty()
+    if zenoh_args.zenoh_config.is_none()
+        && zenoh_args.connect.is_empty()
+        && zenoh_args.listen.is_empty()
     {
         zenoh_args.connect = vec!["tcp/127.0.0.1:7447".to_string()];
     }
@@ -679,7 +686,8 @@ fn publish(a: &PublishArgs) -> Result<()> {
     for (k, s) in opened.iter().enumerate() {
         loop {
             let info = s.info();
-            if info.peers_zid().wait().next().is_some() || info.routers_zid().wait().next().is_some()
+            if info.peers_zid().wait().next().is_some()
+                || info.routers_zid().wait().next().is_some()
             {
                 break;
             }
@@ -761,7 +769,11 @@ fn publish(a: &PublishArgs) -> Result<()> {
         let seq_start = a.seq_start;
         let handle = std::thread::Builder::new()
             .name(format!("publish-{k}"))
-            .spawn(move || run_worker(w, &world, &progress, &barrier, run_for, per_frame, seq_start))
+            .spawn(move || {
+                run_worker(
+                    w, &world, &progress, &barrier, run_for, per_frame, seq_start,
+                )
+            })
             .context("starting a publishing thread")?;
         handles.push(handle);
     }
@@ -855,8 +867,7 @@ fn run_worker(
     let n = world.walk.len();
     'run: loop {
         for (robot, publisher) in w.robots.iter_mut().zip(&w.publishers) {
-            if w.quota.is_some_and(|q| sent >= q) || run_for.is_some_and(|d| start.elapsed() >= d)
-            {
+            if w.quota.is_some_and(|q| sent >= q) || run_for.is_some_and(|d| start.elapsed() >= d) {
                 break 'run;
             }
             let spot = world.walk[(robot.start + robot.frames as usize) % n];
@@ -935,7 +946,9 @@ struct SinkSummary {
 fn sink(a: &SinkArgs) -> Result<()> {
     let stop = stop_on_signal()?;
     let mut zenoh_args = a.zenoh.clone();
-    if zenoh_args.zenoh_config.is_none() && zenoh_args.connect.is_empty() && zenoh_args.listen.is_empty()
+    if zenoh_args.zenoh_config.is_none()
+        && zenoh_args.connect.is_empty()
+        && zenoh_args.listen.is_empty()
     {
         zenoh_args.listen = vec!["tcp/127.0.0.1:7448".to_string()];
     }
@@ -1109,12 +1122,18 @@ fn http_agent(timeout: Duration) -> ureq::Agent {
 fn poll(a: &PollArgs) -> Result<()> {
     let stop = stop_on_signal()?;
     if let Some(path) = &a.start_file {
-        wait_for_file(path, Duration::from_secs_f64(a.start_timeout.max(0.0)), &stop)?;
+        wait_for_file(
+            path,
+            Duration::from_secs_f64(a.start_timeout.max(0.0)),
+            &stop,
+        )?;
     }
     let agent = http_agent(Duration::from_millis(a.request_timeout_ms.max(1)));
     let interval = Duration::from_millis(a.interval_ms);
     let start = Instant::now();
-    let end = a.duration.map(|d| start + Duration::from_secs_f64(d.max(0.0)));
+    let end = a
+        .duration
+        .map(|d| start + Duration::from_secs_f64(d.max(0.0)));
     let mut latencies = Vec::new();
     let (mut requests, mut errors) = (0u64, 0u64);
     let mut last_ok: Option<Vec<u8>> = None;
@@ -1152,7 +1171,8 @@ fn poll(a: &PollArgs) -> Result<()> {
         }
     }
     let elapsed = start.elapsed().as_secs_f64();
-    let mean = (!latencies.is_empty()).then(|| latencies.iter().sum::<f64>() / latencies.len() as f64);
+    let mean =
+        (!latencies.is_empty()).then(|| latencies.iter().sum::<f64>() / latencies.len() as f64);
     latencies.sort_by(f64::total_cmp);
     let last_objects = last_ok.as_ref().and_then(|b| {
         serde_json::from_slice::<serde_json::Value>(b)
@@ -1219,7 +1239,10 @@ fn parse_prometheus(text: &str) -> BTreeMap<String, f64> {
         } else {
             rest
         };
-        let Some(value) = rest.split_whitespace().next().and_then(|v| v.parse::<f64>().ok())
+        let Some(value) = rest
+            .split_whitespace()
+            .next()
+            .and_then(|v| v.parse::<f64>().ok())
         else {
             continue;
         };
@@ -1357,10 +1380,7 @@ fn metrics(a: &MetricsArgs) -> Result<()> {
     if let Some(target) = target
         && value < target
     {
-        bail!(
-            "{} reached {value}, not {target} ({reason})",
-            a.name
-        );
+        bail!("{} reached {value}, not {target} ({reason})", a.name);
     }
     Ok(())
 }
@@ -1395,7 +1415,10 @@ mod tests {
             let object = k / w.variants;
             write_observation(&mut buf, "load-042", 17, 3, 123, &w.poses[object], body);
             let o: Observation = serde_json::from_slice(&buf).unwrap();
-            assert_eq!((o.robot_id.as_str(), o.frame_seq, o.object_index), ("load-042", 17, 3));
+            assert_eq!(
+                (o.robot_id.as_str(), o.frame_seq, o.object_index),
+                ("load-042", 17, 3)
+            );
             assert_eq!(o.stamp_ns, 123);
             assert_eq!(o.features.len(), 12);
             assert_eq!(o.candidates.len(), CLASSES.len());
