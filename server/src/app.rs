@@ -166,7 +166,8 @@ pub async fn start(opts: ServeOptions) -> Result<Running, StartError> {
     let session = zenoh::open(opts.zenoh)
         .await
         .map_err(|e| StartError::Zenoh(e.to_string()))?;
-    let zenoh = ingest::start(Arc::clone(&shared), session)
+    let resync = std::time::Duration::from_secs(cfg.ingest.resync_window_s);
+    let zenoh = ingest::start(Arc::clone(&shared), session, cfg.limits(), resync)
         .await
         .map_err(|e| StartError::Zenoh(e.to_string()))?;
     shared.set_ready(true);

@@ -33,6 +33,9 @@ pub struct IngestConfig {
     pub tick_ms: u64,
     /// Period of `/objects` + `/scene` snapshots in the log (ms).
     pub snapshot_ms: u64,
+    /// For this long after start, new Zenoh peers make the server fetch the publication caches
+    /// again (see `ingest::start`); 0 turns it off (s).
+    pub resync_window_s: u64,
 }
 
 impl Default for IngestConfig {
@@ -47,6 +50,7 @@ impl Default for IngestConfig {
             dedup_window_frames: DEFAULT_DEDUP_WINDOW,
             tick_ms: 100,
             snapshot_ms: 1000,
+            resync_window_s: 30,
         }
     }
 }

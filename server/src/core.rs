@@ -55,6 +55,22 @@ pub struct CoreReport {
     pub log_errors: u64,
 }
 
+/// An input already validated off the core thread ([`precheck`]).
+#[derive(Debug)]
+pub struct Prechecked(Checked);
+
+/// Validates an observation or status input (the Zenoh callbacks call this, so decoding runs
+/// in parallel with the core thread); other inputs pass through.
+pub fn precheck(input: Input, limits: &Limits) -> Input {
+    match input {
+        Input::Observation { .. } | Input::Status { .. } => {
+            Input::Checked(Box::new(Prechecked(check(input, limits))))
+        }
+        other => other,
+    }
+}
+
+#[derive(Debug)]
 enum Checked {
     Observation(Box<Observation>, Vec<u8>, u64, Instant),
     Status(Box<RobotStatus>, Vec<u8>, u64),
@@ -107,6 +123,7 @@ fn check(input: Input, limits: &Limits) -> Checked {
             reply,
         } => Checked::Admin(action, actor, reply),
         Input::Flush { done } => Checked::Flush(done),
+        Input::Checked(p) => p.0,
         Input::Shutdown => Checked::Shutdown,
     }
 }

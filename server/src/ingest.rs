@@ -16,6 +16,7 @@
 //! publishers rather than drop.
 
 use crate::service::{Input, ObjectEvent, Shared, now_ns};
+use crate::validate::Limits;
 use crate::world::ObjectFilter;
 use cartomatic_proto::keys;
 use std::sync::Arc;
@@ -77,23 +78,25 @@ pub fn objects_json(shared: &Shared) -> Vec<u8> {
 async fn observations_subscriber(
     shared: &Arc<Shared>,
     session: &zenoh::Session,
+    limits: &Arc<Limits>,
 ) -> Result<zenoh_ext::AdvancedSubscriber<()>, IngestError> {
     let s = Arc::clone(shared);
+    let limits = Arc::clone(limits);
     session
         .declare_subscriber(keys::ALL_OBSERVATIONS)
         .history(HistoryConfig::default().detect_late_publishers())
         .recovery(RecoveryConfig::default().heartbeat())
         .subscriber_detection()
         .callback(move |sample| {
-            send(
-                &s,
-                Input::Observation {
-                    key: sample.key_expr().as_str().to_owned(),
-                    payload: sample.payload().to_bytes().into_owned(),
-                    received_ns: now_ns(),
-                    received: Instant::now(),
-                },
-            );
+            // Decoded and validated here, on Zenoh's receive threads, in parallel with the
+            // core thread, which then only applies and logs.
+            let input = Input::Observation {
+                key: sample.key_expr().as_str().to_owned(),
+                payload: sample.payload().to_bytes().into_owned(),
+                received_ns: now_ns(),
+                received: Instant::now(),
+            };
+            send(&s, crate::core::precheck(input, &limits));
         })
         .await
         .map_err(z)
@@ -101,45 +104,57 @@ async fn observations_subscriber(
 
 /// How often the peer set is checked for new peers.
 const PEER_POLL: std::time::Duration = std::time::Duration::from_millis(500);
-/// How long after a new peer appears the history is fetched again.
-const RESYNC_DELAY: std::time::Duration = std::time::Duration::from_secs(1);
+/// How long the peer set must be stable before the history is fetched again.
+const RESYNC_SETTLE: std::time::Duration = std::time::Duration::from_secs(1);
 
 /// Declares everything on `session`.
 ///
-/// History re-sync: the advanced subscriber fetches a publisher's cache when it first detects
-/// it, but when a whole session reconnects (the server restarted, the Wi-Fi came back) the
+/// Start-up history re-sync: the advanced subscriber fetches a publisher's cache when it
+/// first detects it, but when whole sessions connect to a freshly (re)started server, a
 /// publisher's liveliness token can arrive before the route to its cache, and that one query
-/// then finds nothing. So whenever a new peer or router appears, a second advanced subscriber
-/// is declared [`RESYNC_DELAY`] later, fetches every cache again and replaces the first (they
-/// overlap, so nothing falls between); de-duplication drops what was already fused.
+/// then finds nothing. So during the first `resync_window` after start, whenever new peers have
+/// appeared and the peer set has then been stable for [`RESYNC_SETTLE`], a second advanced
+/// subscriber is declared, fetches every cache again and replaces the first (they overlap, so
+/// nothing falls between); de-duplication drops what was already fused. After the window,
+/// new publishers are found by the subscriber's late-publisher detection and gaps of known ones
+/// by its heartbeat recovery. A zero window turns the re-sync off.
 pub async fn start(
     shared: Arc<Shared>,
     session: zenoh::Session,
+    limits: Limits,
+    resync_window: std::time::Duration,
 ) -> Result<ZenohIngest, IngestError> {
+    let limits = Arc::new(limits);
     let observations = Arc::new(std::sync::Mutex::new(Some(
-        observations_subscriber(&shared, &session).await?,
+        observations_subscriber(&shared, &session, &limits).await?,
     )));
     let resync = {
-        let (shared, session, slot) = (
+        let (shared, session, slot, limits) = (
             Arc::clone(&shared),
             session.clone(),
             Arc::clone(&observations),
+            Arc::clone(&limits),
         );
         tokio::spawn(async move {
-            let mut known = std::collections::BTreeSet::new();
-            loop {
+            let started = Instant::now();
+            let mut seen = std::collections::BTreeSet::new();
+            let mut pending = 0usize;
+            let mut stable_since = Instant::now();
+            while started.elapsed() < resync_window {
                 tokio::time::sleep(PEER_POLL).await;
                 let info = session.info();
-                let mut now: std::collections::BTreeSet<String> =
-                    info.peers_zid().await.map(|z| z.to_string()).collect();
+                let mut now: Vec<String> = info.peers_zid().await.map(|z| z.to_string()).collect();
                 now.extend(info.routers_zid().await.map(|z| z.to_string()));
-                let fresh = now.difference(&known).count();
-                known = now;
-                if fresh == 0 {
+                let fresh = now.into_iter().filter(|z| seen.insert(z.clone())).count();
+                if fresh > 0 {
+                    pending += fresh;
+                    stable_since = Instant::now();
                     continue;
                 }
-                tokio::time::sleep(RESYNC_DELAY).await;
-                match observations_subscriber(&shared, &session).await {
+                if pending == 0 || stable_since.elapsed() < RESYNC_SETTLE {
+                    continue;
+                }
+                match observations_subscriber(&shared, &session, &limits).await {
                     Ok(sub) => {
                         let old = slot
                             .lock()
@@ -147,8 +162,9 @@ pub async fn start(
                             .replace(sub);
                         drop(old);
                         tracing::info!(
-                            "{fresh} new Zenoh peer(s): publication caches fetched again"
+                            "{pending} new Zenoh peer(s) since start: publication caches fetched again"
                         );
+                        pending = 0;
                     }
                     Err(e) => tracing::warn!("history re-sync failed: {e}"),
                 }

@@ -54,6 +54,8 @@ pub enum Input {
         /// Signalled when done.
         done: tokio::sync::oneshot::Sender<()>,
     },
+    /// An observation or status validated off the core thread ([`crate::core::precheck`]).
+    Checked(Box<crate::core::Prechecked>),
     /// Stop the core thread after finishing the log.
     Shutdown,
 }

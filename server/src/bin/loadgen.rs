@@ -34,7 +34,7 @@ use zenoh_ext::{AdvancedPublisherBuilderExt, CacheConfig, MissDetectionConfig};
 /// Cartomatic load benchmark (bench/load.sh). Each command prints one JSON summary line on
 /// stdout.
 #[derive(Debug, Parser)]
-#[command(name = "cartomatic-loadgen", version, about, long_about = None)]
+#[command(name = "cartomatic-loadgen", version)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -105,12 +105,19 @@ struct PublishArgs {
     #[arg(long, default_value_t = 15.0)]
     match_timeout: f64,
     /// Pause after matching (advanced mode only) so that advanced subscribers detect the
-    /// publishers before the first sample (ms).
-    #[arg(long, default_value_t = 500)]
+    /// publishers, and fetch their (still empty) caches, before the first sample (ms). The
+    /// server fetches every cache again about 1.5 s after a new peer appears.
+    #[arg(long, default_value_t = 2500)]
     settle_ms: u64,
     /// Keep the sessions open this long after the last put so queued samples are delivered (ms).
     #[arg(long, default_value_t = 1000)]
     linger_ms: u64,
+    /// How long a put may stay blocked on a full queue before Zenoh closes the transport (s;
+    /// Zenoh's `transport/link/tx/queue/congestion_control/block/wait_before_close`, 5 s by
+    /// default). A slow subscriber then slows the publisher down instead of losing samples to a
+    /// closed transport. Default: 60 s unless a --zenoh-config file is given.
+    #[arg(long, value_name = "SECS")]
+    block_timeout: Option<f64>,
     /// Create this file when publishing starts (for `poll --start-file`).
     #[arg(long, value_name = "FILE")]
     started_file: Option<PathBuf>,
@@ -637,7 +644,23 @@ fn publish(a: &PublishArgs) -> Result<()> {
     {
         zenoh_args.connect = vec!["tcp/127.0.0.1:7447".to_string()];
     }
-    let config = zenoh_args.config().context("zenoh configuration")?;
+    let mut config = zenoh_args.config().context("zenoh configuration")?;
+    let block_timeout = a
+        .block_timeout
+        .or(a.zenoh.zenoh_config.is_none().then_some(60.0));
+    if let Some(secs) = block_timeout {
+        if !(secs > 0.0 && secs.is_finite()) {
+            bail!("--block-timeout must be a positive number of seconds");
+        }
+        let micros = (secs * 1e6).round() as i64;
+        config
+            .insert_json5(
+                "transport/link/tx/queue/congestion_control/block/wait_before_close",
+                &micros.to_string(),
+            )
+            .map_err(|e| anyhow::anyhow!("{e}"))
+            .context("setting the block timeout")?;
+    }
     let mut workers: Vec<Worker> = (0..sessions)
         .map(|_| Worker {
             robots: Vec::new(),
