@@ -24,8 +24,10 @@
 #           answer the full object list.
 #
 # Settings (environment): N (default 2000000), ROBOTS (100), OBJECTS (1000), RATE (0: as fast as
-# possible, else total observations/s), SESSIONS (4), SEED (1), WARMUP (20000), ZENOH_PORT (7447),
-# RAW_PORT (7448), HTTP (127.0.0.1:18080), POLL_INTERVAL_MS (20), RAW_ONLY (1: part (a) only),
+# possible, else total observations/s offered to the server; the raw run is always unpaced),
+# SESSIONS (4), SEED (1), WARMUP (20000 observations before the measured run, at WARMUP_RATE
+# 5000/s), MAX_PUBLISH_SECS (300: the measured publish stops there even if N are not out, e.g.
+# when the server pushes back), ZENOH_PORT (7447), RAW_PORT (7448), HTTP (127.0.0.1:18080), POLL_INTERVAL_MS (20), RAW_ONLY (1: part (a) only),
 # KEEP_TMP (1: keep the work folder with every JSON summary and log), SERVER (the server binary,
 # default target/release/server).
 #
@@ -41,6 +43,8 @@ RATE=${RATE:-0}
 SESSIONS=${SESSIONS:-4}
 SEED=${SEED:-1}
 WARMUP=${WARMUP:-20000}
+WARMUP_RATE=${WARMUP_RATE:-5000}
+MAX_PUBLISH_SECS=${MAX_PUBLISH_SECS:-300}
 ZENOH_PORT=${ZENOH_PORT:-7447}
 RAW_PORT=${RAW_PORT:-7448}
 HTTP=${HTTP:-127.0.0.1:18080}
@@ -67,6 +71,19 @@ cargo build --release -p cartomatic-server --bins >&2
 if [[ $RAW_ONLY != 1 && ! -x $SERVER ]]; then
     die "$SERVER does not exist: the server binary (\`server serve\`) is not built yet; RAW_ONLY=1 runs the raw Zenoh part alone"
 fi
+
+# Something already listening (another run of this script?) would receive our samples, or answer
+# our health checks in place of our server: refuse to start.
+port_in_use() {
+    (exec 3<>"/dev/tcp/127.0.0.1/$1") 2>/dev/null
+}
+ports=("$RAW_PORT")
+[[ $RAW_ONLY == 1 ]] || ports+=("$ZENOH_PORT" "${HTTP##*:}")
+for port in "${ports[@]}"; do
+    if port_in_use "$port"; then
+        die "port $port on 127.0.0.1 is in use (another benchmark running?); set ZENOH_PORT, RAW_PORT or HTTP"
+    fi
+done
 
 TMP=$(mktemp -d "${TMPDIR:-/tmp}/cartomatic-load.XXXXXX")
 PIDS=()
@@ -105,7 +122,8 @@ echo "load.sh: (a) raw Zenoh: $N observations, plain publishers -> plain subscri
 sink_pid=$!
 PIDS+=("$sink_pid")
 wait_for_line "$TMP/raw-sink.log" 30 "sink ready" || die "the sink did not start (see $TMP/raw-sink.log)"
-"$LOADGEN" publish --raw --connect "tcp/127.0.0.1:$RAW_PORT" --count "$N" --rate "$RATE" "${common[@]}" \
+# Always as fast as possible: the raw figure is Zenoh's capacity, whatever RATE the server gets.
+"$LOADGEN" publish --raw --connect "tcp/127.0.0.1:$RAW_PORT" --count "$N" "${common[@]}" \
     >"$TMP/raw-publish.json" 2>"$TMP/raw-publish.log" ||
     die "the raw publisher failed (see $TMP/raw-publish.log)"
 wait "$sink_pid" || die "the sink did not receive every sample (see $TMP/raw-sink.json)"
@@ -129,7 +147,8 @@ mkdir -p "$TMP/logs"
 server_pid=$!
 PIDS+=("$server_pid")
 deadline=$((SECONDS + 60))
-until [[ $(curl -s -o /dev/null -w '%{http_code}' "http://$HTTP/api/v1/health" || true) == 200 ]]; do
+until [[ $(curl -s -o /dev/null -w '%{http_code}' "http://$HTTP/api/v1/health" || true) == 200 ]] &&
+    kill -0 "$server_pid" 2>/dev/null; do
     if ! kill -0 "$server_pid" 2>/dev/null; then
         tail -n 20 "$TMP/server.log" >&2 || true
         die "the server exited before answering GET /api/v1/health (is \`server serve\` implemented?)"
@@ -139,7 +158,8 @@ until [[ $(curl -s -o /dev/null -w '%{http_code}' "http://$HTTP/api/v1/health" |
 done
 
 echo "load.sh: warm-up: $WARMUP observations so that every object exists" >&2
-"$LOADGEN" publish --connect "tcp/127.0.0.1:$ZENOH_PORT" --count "$WARMUP" "${common[@]}" \
+"$LOADGEN" publish --connect "tcp/127.0.0.1:$ZENOH_PORT" --count "$WARMUP" --rate "$WARMUP_RATE" \
+    "${common[@]}" \
     >"$TMP/warmup-publish.json" 2>"$TMP/warmup-publish.log" ||
     die "the warm-up publisher failed (see $TMP/warmup-publish.log)"
 "$LOADGEN" metrics --url "http://$HTTP/metrics" --until "$WARMUP" --stall-secs 5 --timeout 120 \
@@ -162,15 +182,17 @@ poll_pid=$!
 PIDS+=("$poll_pid")
 # Frames after the warm-up's: the server treats a repeated (robot, frame, object) as a duplicate.
 "$LOADGEN" publish --connect "tcp/127.0.0.1:$ZENOH_PORT" --count "$N" --rate "$RATE" "${common[@]}" \
-    --seq-start 1000000 --started-file "$TMP/started" \
+    --duration "$MAX_PUBLISH_SECS" --seq-start 1000000 --started-file "$TMP/started" \
     >"$TMP/publish.json" 2>"$TMP/publish.log" ||
     die "the publisher failed (see $TMP/publish.log)"
-kill -TERM "$poll_pid"
+kill -TERM "$poll_pid" 2>/dev/null || true
 wait "$poll_pid" || die "the poller failed (see $TMP/poll.log)"
 # It fails when the counter fell short of N (rejected or lost observations): reported below.
 wait "$metrics_pid" || echo "load.sh: warning: $(tail -n 1 "$TMP/metrics.log")" >&2
 [[ -s $TMP/metrics.json ]] || die "the metrics watcher printed nothing (see $TMP/metrics.log)"
-kill -TERM "$server_pid"
+if ! kill -TERM "$server_pid" 2>/dev/null; then
+    echo "load.sh: warning: the server had already exited (see $TMP/server.log)" >&2
+fi
 for _ in $(seq 100); do
     kill -0 "$server_pid" 2>/dev/null || break
     sleep 0.1
@@ -193,6 +215,14 @@ ratio=$(jq -n --argjson s "$server_rate" --argjson r "$raw_rate" 'if $r > 0 then
 read -r p50 p99 pmax requests errors objects < <(jq -r \
     '[.p50_ms // -1, .p99_ms // -1, .max_ms // -1, .requests, .errors, .last_objects // -1] | @tsv' \
     "$TMP/poll.json")
+published=$(jq -r '.published' "$TMP/publish.json")
+if [[ $published != "$N" ]]; then
+    echo "load.sh: warning: only $published of the $N observations went out within MAX_PUBLISH_SECS=$MAX_PUBLISH_SECS" >&2
+fi
+disconnects=$(jq -r '.disconnects' "$TMP/publish.json")
+if [[ $disconnects != 0 ]]; then
+    echo "load.sh: warning: the publisher's sessions lost the server $disconnects time(s) (Zenoh closed a transport that stayed blocked; see $TMP/publish.log)" >&2
+fi
 if [[ $accepted != "$N" ]]; then
     echo "load.sh: warning: the server accepted $accepted of the $N observations (see $TMP/metrics.json)" >&2
 fi

@@ -297,7 +297,20 @@ impl Tracker {
 
     /// Associates one observation (already validated and de-duplicated) whose candidate set
     /// has log-likelihoods `obs_ll`, updating or creating a track, then merging.
-    pub fn associate(&mut self, obs: &Observation, obs_ll: &ClassVector) -> Association {
+    pub fn associate(&mut self, obs: Observation, obs_ll: &ClassVector) -> Association {
+        let a = self.associate_ref(&obs, obs_ll);
+        if self.cfg.recent_observations > 0
+            && let Some(t) = self.tracks.get_mut(&a.track)
+        {
+            if t.recent.len() >= self.cfg.recent_observations {
+                t.recent.pop_front();
+            }
+            t.recent.push_back(obs);
+        }
+        a
+    }
+
+    fn associate_ref(&mut self, obs: &Observation, obs_ll: &ClassVector) -> Association {
         let robot = self.robot(&obs.robot_id);
         let frame = (robot, obs.frame_seq);
         let r = self.effective_cov(obs);
@@ -341,7 +354,6 @@ impl Tracker {
         };
         let info_r = r.try_inverse().unwrap_or_else(Matrix3::identity);
         let x = Vector3::from(obs.position);
-        let keep = self.cfg.recent_observations;
         let old_cell;
         {
             let Some(t) = self.tracks.get_mut(&id) else {
@@ -377,12 +389,6 @@ impl Tracker {
             } else {
                 t.first_seen_ns = t.first_seen_ns.min(obs.stamp_ns);
                 t.last_seen_ns = t.last_seen_ns.max(obs.stamp_ns);
-            }
-            if keep > 0 {
-                if t.recent.len() >= keep {
-                    t.recent.pop_front();
-                }
-                t.recent.push_back(obs.clone());
             }
             old_cell = t.cell;
         }

@@ -24,8 +24,8 @@ pub struct IngestConfig {
     pub max_variance_m2: f64,
     /// Most points in an object.
     pub max_point_count: u64,
-    /// Capacity of the ingest queue (messages). When full, Zenoh's reliable channel pushes
-    /// back on the publishers; nothing is dropped.
+    /// Ingest queue depth above which the server warns that it is falling behind (the queue
+    /// itself is unbounded: Zenoh callbacks never block).
     pub queue: usize,
     /// Duplicate-detection window per robot (frames).
     pub dedup_window_frames: u64,
@@ -141,6 +141,7 @@ impl ServerConfig {
             limits: self.limits(),
             tick: Duration::from_millis(self.ingest.tick_ms.max(1)),
             snapshot_period: Duration::from_millis(self.ingest.snapshot_ms.max(1)),
+            queue_warn: self.ingest.queue,
             ..CoreOptions::default()
         }
     }

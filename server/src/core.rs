@@ -31,6 +31,8 @@ pub struct CoreOptions {
     pub snapshot_period: Duration,
     /// Most inputs applied under one lock.
     pub batch: usize,
+    /// Queue depth above which the core warns (at most every 10 s).
+    pub queue_warn: usize,
 }
 
 impl Default for CoreOptions {
@@ -40,6 +42,7 @@ impl Default for CoreOptions {
             tick: Duration::from_millis(100),
             snapshot_period: Duration::from_secs(1),
             batch: 512,
+            queue_warn: 65_536,
         }
     }
 }
@@ -145,6 +148,7 @@ struct Core {
     last_tick: Instant,
     last_snapshot: Instant,
     snapshot_made: bool,
+    last_queue_warn: Instant,
 }
 
 impl Core {
@@ -211,7 +215,8 @@ impl Core {
                 match c {
                     Checked::Observation(obs, payload, received_ns, received) => {
                         shared.metrics.received_observation();
-                        match world.ingest(&obs) {
+                        let (frame_seq, robot_id) = (obs.frame_seq, obs.robot_id.clone());
+                        match world.ingest_owned(*obs) {
                             Ingested::Fused(_) => {
                                 self.report.fused += 1;
                                 shared.metrics.accepted.inc();
@@ -235,11 +240,10 @@ impl Core {
                                 let r = Rejection {
                                     reason: Reason::Stale,
                                     detail: format!(
-                                        "frame {} older than the duplicate window",
-                                        obs.frame_seq
+                                        "frame {frame_seq} older than the duplicate window"
                                     ),
                                 };
-                                let key = cartomatic_proto::keys::observations(&obs.robot_id)
+                                let key = cartomatic_proto::keys::observations(&robot_id)
                                     .unwrap_or_default();
                                 let rec = rejected(&key, &payload, received_ns, &r);
                                 entries.push(Entry::Json(
@@ -350,11 +354,12 @@ impl Core {
         self.last_tick = Instant::now();
         let (changes, all) = {
             let mut world = self.shared.world();
-            let changes = world.take_changes();
-            let all =
-                (!changes.updated.is_empty() || !changes.removed.is_empty() || !self.snapshot_made)
-                    .then(|| world.objects(&crate::world::ObjectFilter::default()));
-            (changes, all)
+            if world.has_changes() || !self.snapshot_made {
+                let (changes, all) = world.take_changes_and_objects();
+                (changes, Some(all))
+            } else {
+                (crate::world::Changes::default(), None)
+            }
         };
         match all {
             // Serialised outside the world lock.
@@ -364,10 +369,16 @@ impl Core {
             }
             None => self.shared.touch_snapshot(),
         }
+        let depth = self.shared.input.len();
         self.shared
             .metrics
             .queue_depth
-            .set(i64::try_from(self.shared.input.len()).unwrap_or(i64::MAX));
+            .set(i64::try_from(depth).unwrap_or(i64::MAX));
+        if depth > self.opts.queue_warn && self.last_queue_warn.elapsed() > Duration::from_secs(10)
+        {
+            self.last_queue_warn = Instant::now();
+            tracing::warn!("ingest queue at {depth} messages: the core thread is falling behind");
+        }
         for o in changes.updated {
             self.snapshot_removed.retain(|id| *id != o.id);
             self.snapshot_updated.insert(o.id.clone(), o.clone());
@@ -441,6 +452,7 @@ pub fn run(
         last_tick: Instant::now(),
         last_snapshot: Instant::now(),
         snapshot_made: false,
+        last_queue_warn: Instant::now(),
         opts,
     };
     loop {

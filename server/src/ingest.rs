@@ -82,6 +82,7 @@ async fn observations_subscriber(
 ) -> Result<zenoh_ext::AdvancedSubscriber<()>, IngestError> {
     let s = Arc::clone(shared);
     let limits = Arc::clone(limits);
+    let keys = KeyDeclarer::new(session);
     session
         .declare_subscriber(keys::ALL_OBSERVATIONS)
         .history(HistoryConfig::default().detect_late_publishers())
@@ -90,6 +91,7 @@ async fn observations_subscriber(
         .callback(move |sample| {
             // Decoded and validated here, on Zenoh's receive threads, in parallel with the
             // core thread, which then only applies and logs.
+            keys.saw(sample.key_expr().as_str());
             let input = Input::Observation {
                 key: sample.key_expr().as_str().to_owned(),
                 payload: sample.payload().to_bytes().into_owned(),
@@ -100,6 +102,49 @@ async fn observations_subscriber(
         })
         .await
         .map_err(z)
+}
+
+/// Declares each robot's observation key on the server's session, once, off the callback
+/// thread. A wildcard subscriber otherwise has Zenoh compute the route of every sample afresh
+/// (a concrete per-robot key never exists on the receiving side); with the key declared, the
+/// route is cached: a plain sink went from about 90,000 to 435,000 samples/s of advanced
+/// publishers on the 2-core machine.
+#[derive(Clone)]
+struct KeyDeclarer {
+    seen: Arc<std::sync::Mutex<std::collections::HashSet<String>>>,
+    tx: tokio::sync::mpsc::UnboundedSender<String>,
+}
+
+impl KeyDeclarer {
+    fn new(session: &zenoh::Session) -> Self {
+        let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel::<String>();
+        let session = session.clone();
+        tokio::spawn(async move {
+            let mut declared = Vec::new();
+            while let Some(key) = rx.recv().await {
+                match session.declare_keyexpr(key.clone()).await {
+                    Ok(k) => declared.push(k),
+                    Err(e) => tracing::debug!("declaring {key}: {e}"),
+                }
+            }
+        });
+        Self {
+            seen: Arc::new(std::sync::Mutex::new(std::collections::HashSet::new())),
+            tx,
+        }
+    }
+
+    fn saw(&self, key: &str) {
+        let mut seen = self
+            .seen
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        // Bounded: robot ids are validated later; keys past the 4,096th are not declared.
+        if seen.len() < 4096 && !seen.contains(key) {
+            seen.insert(key.to_owned());
+            let _ = self.tx.send(key.to_owned());
+        }
+    }
 }
 
 /// How often the peer set is checked for new peers.
@@ -160,7 +205,8 @@ pub async fn start(
                             .lock()
                             .unwrap_or_else(std::sync::PoisonError::into_inner)
                             .replace(sub);
-                        drop(old);
+                        // Undeclaring waits on Zenoh: not on a runtime worker.
+                        let _ = tokio::task::spawn_blocking(move || drop(old)).await;
                         tracing::info!(
                             "{pending} new Zenoh peer(s) since start: publication caches fetched again"
                         );

@@ -103,15 +103,18 @@ pub struct ObjectsSnapshot {
 }
 
 impl Shared {
-    /// Shared state around `world`; returns the receiving end of the ingest queue (bounded:
-    /// a full queue makes Zenoh's reliable channel push back on the publishers instead of
-    /// dropping).
+    /// Shared state around `world`; returns the receiving end of the ingest queue.
     pub fn new(
         world: World,
         admin_token: Option<String>,
         queue: usize,
     ) -> (Arc<Self>, flume::Receiver<Input>) {
-        let (tx, rx) = flume::bounded(queue.max(1));
+        // Unbounded: the Zenoh callbacks must never block. A callback blocked on a full queue
+        // holds the advanced subscriber's state lock, its history and recovery queries then
+        // time out behind full links, and the publishers stall (seen under load). The depth
+        // is a metric, and the core warns when it passes `queue`.
+        let _ = queue;
+        let (tx, rx) = flume::unbounded();
         let (events, _) = tokio::sync::broadcast::channel(4096);
         let shared = Arc::new(Self {
             world: Mutex::new(world),
@@ -142,8 +145,11 @@ impl Shared {
 
     /// Publishes a new object-list snapshot (the core thread, when objects changed).
     pub fn set_snapshot(&self, objects: Vec<FusedObject>) {
-        let json =
-            serde_json::to_vec(&serde_json::json!({ "objects": &objects })).unwrap_or_default();
+        #[derive(serde::Serialize)]
+        struct List<'a> {
+            objects: &'a [FusedObject],
+        }
+        let json = serde_json::to_vec(&List { objects: &objects }).unwrap_or_default();
         let snap = Arc::new(ObjectsSnapshot {
             checked: Instant::now(),
             objects: Arc::new(objects),

@@ -197,6 +197,12 @@ impl World {
 
     /// Applies one validated observation.
     pub fn ingest(&mut self, obs: &Observation) -> Ingested {
+        self.ingest_owned(obs.clone())
+    }
+
+    /// [`World::ingest`] for an observation the caller gives away (no copy for the track's
+    /// recent observations).
+    pub fn ingest_owned(&mut self, obs: Observation) -> Ingested {
         match self
             .dedup
             .insert(&obs.robot_id, obs.frame_seq, obs.object_index, obs.stamp_ns)
@@ -212,7 +218,10 @@ impl World {
                 return Ingested::Stale;
             }
         }
-        let ll = self.likelihoods.log_likelihood(obs);
+        let ll = self.likelihoods.log_likelihood(&obs);
+        let stamp = obs.stamp_ns;
+        let pose = obs.robot_pose.clone();
+        let robot = obs.robot_id.clone();
         let a = self.tracker.associate(obs, &ll);
         self.counts.fused += 1;
         self.counts.merges += a.absorbed.len() as u64;
@@ -221,11 +230,11 @@ impl World {
             self.dirty.remove(&gone);
             self.removed.push(gone);
         }
-        let r = self.robot_entry(&obs.robot_id);
+        let r = self.robot_entry(&robot);
         r.observations += 1;
-        if obs.stamp_ns >= r.last_seen_ns {
-            r.last_seen_ns = obs.stamp_ns;
-            r.pose = Some(obs.robot_pose.clone());
+        if stamp >= r.last_seen_ns {
+            r.last_seen_ns = stamp;
+            r.pose = Some(pose);
         }
         Ingested::Fused(a.track)
     }
@@ -366,6 +375,30 @@ impl World {
             updated: dirty.into_iter().filter_map(|t| self.fused(t)).collect(),
             removed: removed.into_iter().map(object_id).collect(),
         }
+    }
+
+    /// Objects changed since the last call, and the whole list, computing each object once.
+    pub fn take_changes_and_objects(&mut self) -> (Changes, Vec<FusedObject>) {
+        let dirty = std::mem::take(&mut self.dirty);
+        let removed = std::mem::take(&mut self.removed);
+        let all = self.objects(&ObjectFilter::default());
+        let updated = all
+            .iter()
+            .filter(|o| track_of(&o.id).is_some_and(|t| dirty.contains(&t)))
+            .cloned()
+            .collect();
+        (
+            Changes {
+                updated,
+                removed: removed.into_iter().map(object_id).collect(),
+            },
+            all,
+        )
+    }
+
+    /// Whether anything changed since the last [`World::take_changes`].
+    pub fn has_changes(&self) -> bool {
+        !self.dirty.is_empty() || !self.removed.is_empty()
     }
 
     /// Counters, with the tracks counted by status.

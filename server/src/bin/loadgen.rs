@@ -67,15 +67,10 @@ struct PublishArgs {
     /// Total observations per second over all robots; 0 publishes as fast as possible.
     #[arg(long, default_value_t = 0.0)]
     rate: f64,
-    /// Publish for this many seconds.
-    #[arg(
-        long,
-        value_name = "SECS",
-        required_unless_present = "count",
-        conflicts_with = "count"
-    )]
+    /// Publish for this many seconds (with --count: whichever ends first).
+    #[arg(long, value_name = "SECS", required_unless_present = "count")]
     duration: Option<f64>,
-    /// Publish this many observations in total.
+    /// Publish this many observations in total (with --duration: whichever ends first).
     #[arg(long, value_name = "N")]
     count: Option<u64>,
     /// Seed of the world (classes, sizes, noise) and of the robots' choices.
@@ -587,6 +582,16 @@ struct Progress {
     published: AtomicU64,
     bytes: AtomicU64,
     errors: AtomicU64,
+    /// Times a session lost a peer or router it had when publishing started.
+    disconnects: AtomicU64,
+}
+
+/// The peers and routers `session` is connected to.
+fn neighbours_of(session: &zenoh::Session) -> BTreeSet<String> {
+    let info = session.info();
+    let mut out: BTreeSet<String> = info.peers_zid().wait().map(|z| z.to_string()).collect();
+    out.extend(info.routers_zid().wait().map(|z| z.to_string()));
+    out
 }
 
 /// The JSON summary of `publish`.
@@ -599,6 +604,9 @@ struct PublishSummary {
     sessions: usize,
     published: u64,
     errors: u64,
+    /// Times a session lost a peer it had at the start (a closed transport: samples put
+    /// meanwhile are lost unless recovered from the cache).
+    disconnects: u64,
     bytes: u64,
     mean_payload_bytes: f64,
     elapsed_s: f64,
@@ -741,9 +749,13 @@ fn publish(a: &PublishArgs) -> Result<()> {
                 Publisher::Advanced(
                     builder
                         .cache(CacheConfig::default().max_samples(a.cache_samples.max(1)))
-                        .sample_miss_detection(
-                            MissDetectionConfig::default().heartbeat(Duration::from_millis(500)),
-                        )
+                        // No heartbeat here (the agent has one, at 5 Hz it is harmless): under
+                        // sustained Block congestion, zenoh 1.10's heartbeat task and blocked
+                        // puts deadlock in the transport pipeline (seen with gdb: the
+                        // heartbeat waits on StageIn, the TX task on Current). With a
+                        // continuous stream, gaps are detected from the next sample's
+                        // sequence number instead.
+                        .sample_miss_detection(MissDetectionConfig::default())
                         .publisher_detection()
                         .wait()
                         .map_err(|e| anyhow::anyhow!("{e}"))
@@ -810,7 +822,11 @@ fn publish(a: &PublishArgs) -> Result<()> {
     let reporter_done = Arc::new(AtomicBool::new(false));
     let reporter = {
         let (progress, done) = (progress.clone(), reporter_done.clone());
-        std::thread::spawn(move || report_progress(&progress, &done, start))
+        let watched: Vec<(zenoh::Session, BTreeSet<String>)> = opened
+            .iter()
+            .map(|s| (s.clone(), neighbours_of(s)))
+            .collect();
+        std::thread::spawn(move || report_progress(&progress, &done, start, &watched))
     };
     let mut end = start;
     for h in handles {
@@ -830,6 +846,7 @@ fn publish(a: &PublishArgs) -> Result<()> {
     let published = progress.published.load(Ordering::SeqCst);
     let bytes = progress.bytes.load(Ordering::SeqCst);
     let errors = progress.errors.load(Ordering::SeqCst);
+    let disconnects = progress.disconnects.load(Ordering::SeqCst);
     print_json(&PublishSummary {
         command: "publish",
         mode: if a.raw { "raw" } else { "advanced" },
@@ -838,6 +855,7 @@ fn publish(a: &PublishArgs) -> Result<()> {
         sessions,
         published,
         errors,
+        disconnects,
         bytes,
         mean_payload_bytes: bytes as f64 / published.max(1) as f64,
         elapsed_s: elapsed,
@@ -853,11 +871,29 @@ fn publish(a: &PublishArgs) -> Result<()> {
     Ok(())
 }
 
-/// Logs the progress once a second until `done`.
-fn report_progress(progress: &Progress, done: &AtomicBool, start: Instant) {
+/// Logs the progress once a second until `done`, and counts the sessions' lost peers.
+fn report_progress(
+    progress: &Progress,
+    done: &AtomicBool,
+    start: Instant,
+    sessions: &[(zenoh::Session, BTreeSet<String>)],
+) {
     let mut last = (Instant::now(), 0u64);
+    let mut lost = vec![false; sessions.len()];
     while !done.load(Ordering::SeqCst) {
         std::thread::sleep(Duration::from_millis(100));
+        for (k, (session, initial)) in sessions.iter().enumerate() {
+            let now = neighbours_of(session);
+            let missing = !initial.is_subset(&now);
+            if missing && !lost[k] {
+                progress.disconnects.fetch_add(1, Ordering::Relaxed);
+                tracing::warn!(
+                    session = k,
+                    "lost a peer: samples put now are not delivered"
+                );
+            }
+            lost[k] = missing;
+        }
         if last.0.elapsed() >= Duration::from_secs(1) {
             let n = progress.published.load(Ordering::Relaxed);
             let rate = (n - last.1) as f64 / last.0.elapsed().as_secs_f64();
