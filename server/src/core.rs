@@ -149,6 +149,7 @@ struct Core {
     last_snapshot: Instant,
     snapshot_made: bool,
     last_queue_warn: Instant,
+    last_build: Duration,
 }
 
 impl Core {
@@ -348,7 +349,10 @@ impl Core {
 
     /// Publishes the changes since the last tick.
     fn tick(&mut self, force: bool) {
-        if !force && self.last_tick.elapsed() < self.opts.tick {
+        // The period stretches so that building the object list costs at most a tenth of this
+        // thread: at 100 robots × 1,000 objects a build takes tens of ms.
+        let period = self.opts.tick.max(self.last_build * 9);
+        if !force && self.last_tick.elapsed() < period {
             return;
         }
         self.last_tick = Instant::now();
@@ -369,6 +373,7 @@ impl Core {
             }
             None => self.shared.touch_snapshot(),
         }
+        self.last_build = self.last_tick.elapsed();
         let depth = self.shared.input.len();
         self.shared
             .metrics
@@ -453,10 +458,15 @@ pub fn run(
         last_snapshot: Instant::now(),
         snapshot_made: false,
         last_queue_warn: Instant::now(),
+        last_build: Duration::ZERO,
         opts,
     };
     loop {
-        let wait = core.opts.tick.saturating_sub(core.last_tick.elapsed());
+        let wait = core
+            .opts
+            .tick
+            .max(core.last_build * 9)
+            .saturating_sub(core.last_tick.elapsed());
         let first = match rx.recv_timeout(wait.max(Duration::from_millis(1))) {
             Ok(i) => Some(i),
             Err(flume::RecvTimeoutError::Timeout) => None,

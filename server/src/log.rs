@@ -142,6 +142,9 @@ pub struct LogConfig {
     pub zstd: bool,
     /// zstd worker threads; 0 (the default) compresses on the writing thread.
     pub zstd_threads: u32,
+    /// zstd level (1, the default, is the fastest; 0 is zstd's own default, 3). Measured in
+    /// the load benchmark: the log write was a quarter of the core thread at level 3.
+    pub zstd_level: u32,
 }
 
 impl Default for LogConfig {
@@ -153,6 +156,7 @@ impl Default for LogConfig {
             chunk_size: 1024 * 1024,
             zstd: true,
             zstd_threads: 0,
+            zstd_level: 1,
         }
     }
 }
@@ -603,6 +607,7 @@ fn open_log(cfg: &LogConfig) -> Result<OpenLog, LogError> {
     let options = WriteOptions::new()
         .compression(cfg.zstd.then_some(Compression::Zstd))
         .compression_threads(cfg.zstd_threads)
+        .compression_level(cfg.zstd_level)
         .chunk_size(Some(cfg.chunk_size))
         .disable_seeking(true)
         .library(format!(

@@ -194,9 +194,10 @@ impl Shared {
     }
 }
 
-/// Oldest snapshot the HTTP handlers and the queryable serve (3 core ticks); older means the
-/// core thread is stalled, and they read the world instead.
-pub const SNAPSHOT_MAX_AGE: std::time::Duration = std::time::Duration::from_millis(300);
+/// Oldest snapshot the HTTP handlers and the queryable serve; older means the core thread is
+/// stalled, and they read the world instead. Under heavy load the core stretches its tick
+/// (see `core`), so this is well above the 100 ms tick.
+pub const SNAPSHOT_MAX_AGE: std::time::Duration = std::time::Duration::from_secs(1);
 
 /// Nanoseconds since the Unix epoch, now.
 pub fn now_ns() -> u64 {
