@@ -1,11 +1,14 @@
-//! The core thread: the only writer of the world and of the log.
+//! The core thread: the only writer of the world, and the only source of the log.
 //!
-//! It takes inputs from the ingest queue in batches, validates them without holding the world
-//! lock, applies them to the [`World`] in arrival order under one lock per batch, then writes
-//! them to the MCAP log in that same order. Because the log order is the apply order, replaying
-//! the log ([`crate::replay`]) rebuilds the same world with the same object ids.
+//! It takes inputs from the ingest queue in batches (observations arrive already validated by
+//! the Zenoh callbacks, see [`precheck`]), applies them to the [`World`] in arrival order under
+//! one lock per batch, then hands them in that same order to the log thread, which writes the
+//! MCAP file. Because the log order is the apply order, replaying the log ([`crate::replay`])
+//! rebuilds the same world with the same object ids. Admin replies are sent only once the log
+//! thread has flushed the action to the file.
 //!
-//! Every `tick` (100 ms) it publishes the objects changed since the last tick on
+//! Every `tick` (100 ms, stretched under load so that building the object list costs at most a
+//! tenth of the thread) it publishes the objects changed since the last tick on
 //! [`Shared::events`] (one event per object however many observations it got: at 100,000
 //! observations a second the stream stays readable); every `snapshot_period` (1 s) it logs the
 //! changed objects on `/objects`, a `foxglove.SceneUpdate` on `/scene`, and flushes the log.
@@ -137,9 +140,88 @@ enum Entry {
     Json(Channel, u64, serde_json::Value),
 }
 
+/// What the log thread is asked to do, in order.
+enum LogMsg {
+    Entry(Entry),
+    /// Flush, then run the callback (admin replies, `Input::Flush`): an acknowledged action is
+    /// on disk.
+    Flush(Option<Box<dyn FnOnce() + Send>>),
+}
+
+/// The log writer on its own thread: the core thread only hands it entries, in apply order
+/// (the MCAP write with zstd was a third of the core thread in the load benchmark).
+struct LogSink {
+    tx: flume::Sender<LogMsg>,
+    handle: std::thread::JoinHandle<u64>,
+}
+
+impl LogSink {
+    fn spawn(mut log: LogWriter, shared: Arc<Shared>) -> std::io::Result<Self> {
+        let (tx, rx) = flume::unbounded::<LogMsg>();
+        let handle = std::thread::Builder::new()
+            .name("cartomatic-log".into())
+            .spawn(move || {
+                let mut errors = 0u64;
+                let fail = |errors: &mut u64, what: &str, err: &dyn std::fmt::Display| {
+                    *errors += 1;
+                    shared.metrics.log_errors.inc();
+                    if errors.is_power_of_two() {
+                        tracing::error!("MCAP log {what} failed ({errors} so far): {err}");
+                    }
+                };
+                loop {
+                    match rx.recv_timeout(Duration::from_millis(200)) {
+                        Ok(LogMsg::Entry(e)) => {
+                            let before = log.bytes_written();
+                            let r = match &e {
+                                Entry::Raw(ch, t, bytes) => log.write(*ch, *t, bytes),
+                                Entry::Json(ch, t, v) => match serde_json::to_vec(v) {
+                                    Ok(bytes) => log.write(*ch, *t, &bytes),
+                                    Err(err) => {
+                                        tracing::warn!("log record not serialisable: {err}");
+                                        Ok(())
+                                    }
+                                },
+                            };
+                            match r {
+                                Ok(()) => shared
+                                    .metrics
+                                    .log_bytes
+                                    .inc_by(log.bytes_written().saturating_sub(before)),
+                                Err(err) => {
+                                    fail(&mut errors, "write", &err);
+                                    0
+                                }
+                            };
+                        }
+                        Ok(LogMsg::Flush(then)) => {
+                            if let Err(err) = log.flush() {
+                                fail(&mut errors, "flush", &err);
+                            }
+                            if let Some(f) = then {
+                                f();
+                            }
+                        }
+                        Err(flume::RecvTimeoutError::Timeout) => {
+                            if let Err(err) = log.maybe_flush() {
+                                fail(&mut errors, "flush", &err);
+                            }
+                        }
+                        Err(flume::RecvTimeoutError::Disconnected) => break,
+                    }
+                }
+                if let Err(err) = log.finish() {
+                    fail(&mut errors, "finish", &err);
+                }
+                errors
+            })?;
+        Ok(Self { tx, handle })
+    }
+}
+
 struct Core {
     shared: Arc<Shared>,
-    log: Option<LogWriter>,
+    log: Option<LogSink>,
     opts: CoreOptions,
     report: CoreReport,
     /// Objects changed since the last snapshot (latest version), and removed ids.
@@ -154,48 +236,31 @@ struct Core {
 
 impl Core {
     fn write(&mut self, e: Entry) {
-        let Some(log) = self.log.as_mut() else {
-            return;
-        };
-        let before = log.bytes_written();
-        let r = match &e {
-            Entry::Raw(ch, t, bytes) => log.write(*ch, *t, bytes),
-            Entry::Json(ch, t, v) => match serde_json::to_vec(v) {
-                Ok(bytes) => log.write(*ch, *t, &bytes),
-                Err(err) => {
-                    tracing::warn!("log record not serialisable: {err}");
-                    Ok(())
+        if let Some(log) = &self.log {
+            let _ = log.tx.send(LogMsg::Entry(e));
+        }
+    }
+
+    /// Flushes the log, then runs `then` (at once when there is no log).
+    fn flush_log_then(&mut self, then: Option<Box<dyn FnOnce() + Send>>) {
+        match &self.log {
+            Some(log) => {
+                if let Err(flume::SendError(LogMsg::Flush(Some(f)))) =
+                    log.tx.send(LogMsg::Flush(then))
+                {
+                    f();
                 }
-            },
-        };
-        match r {
-            Ok(()) => {
-                self.shared
-                    .metrics
-                    .log_bytes
-                    .inc_by(log.bytes_written().saturating_sub(before));
             }
-            Err(err) => {
-                self.report.log_errors += 1;
-                self.shared.metrics.log_errors.inc();
-                if self.report.log_errors.is_power_of_two() {
-                    tracing::error!(
-                        "MCAP log write failed ({} so far): {err}",
-                        self.report.log_errors
-                    );
+            None => {
+                if let Some(f) = then {
+                    f();
                 }
             }
         }
     }
 
     fn flush_log(&mut self) {
-        if let Some(log) = self.log.as_mut()
-            && let Err(err) = log.flush()
-        {
-            self.report.log_errors += 1;
-            self.shared.metrics.log_errors.inc();
-            tracing::error!("MCAP log flush failed: {err}");
-        }
+        self.flush_log_then(None);
     }
 
     /// Applies one batch; returns false on shutdown.
@@ -331,18 +396,25 @@ impl Core {
             self.write(e);
         }
         if admin_done {
-            // An acknowledged admin action is on disk.
-            self.flush_log();
-        }
-        for (reply, result) in replies {
-            let _ = reply.send(result);
+            // An acknowledged admin action is on disk: the replies go after the flush.
+            self.flush_log_then(Some(Box::new(move || {
+                for (reply, result) in replies {
+                    let _ = reply.send(result);
+                }
+            })));
+        } else {
+            for (reply, result) in replies {
+                let _ = reply.send(result);
+            }
         }
         if !flushes.is_empty() {
             self.tick(true);
             self.snapshot(true);
-            for done in flushes {
-                let _ = done.send(());
-            }
+            self.flush_log_then(Some(Box::new(move || {
+                for done in flushes {
+                    let _ = done.send(());
+                }
+            })));
         }
         keep_running
     }
@@ -402,12 +474,6 @@ impl Core {
     /// Logs the objects changed since the last snapshot and flushes.
     fn snapshot(&mut self, force: bool) {
         if !force && self.last_snapshot.elapsed() < self.opts.snapshot_period {
-            if let Some(log) = self.log.as_mut()
-                && let Err(err) = log.maybe_flush()
-            {
-                self.report.log_errors += 1;
-                tracing::error!("MCAP log flush failed: {err}");
-            }
             return;
         }
         self.last_snapshot = Instant::now();
@@ -448,6 +514,13 @@ pub fn run(
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner) = Some(l.path().to_owned());
     }
+    let log = log.and_then(|l| match LogSink::spawn(l, Arc::clone(&shared)) {
+        Ok(sink) => Some(sink),
+        Err(e) => {
+            tracing::error!("cannot start the log thread: {e}; running without a log");
+            None
+        }
+    });
     let mut core = Core {
         shared,
         log,
@@ -492,11 +565,9 @@ pub fn run(
     }
     core.tick(true);
     core.snapshot(true);
-    if let Some(log) = core.log.take()
-        && let Err(e) = log.finish()
-    {
-        core.report.log_errors += 1;
-        tracing::error!("MCAP log finish failed: {e}");
+    if let Some(log) = core.log.take() {
+        drop(log.tx);
+        core.report.log_errors += log.handle.join().unwrap_or(1);
     }
     core.report
 }
