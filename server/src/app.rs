@@ -119,7 +119,7 @@ pub async fn start(opts: ServeOptions) -> Result<Running, StartError> {
     }
     let mut world = World::new(cfg.core());
     load_models(&mut world, &cfg.fusion.models)?;
-    let (shared, rx) = Shared::new(world, token, cfg.ingest.queue);
+    let (shared, rx) = Shared::new(world, token);
 
     let listener = tokio::net::TcpListener::bind(&cfg.http.bind)
         .await
@@ -181,19 +181,6 @@ pub async fn start(opts: ServeOptions) -> Result<Running, StartError> {
         http,
         stop_http,
     })
-}
-
-/// A Zenoh configuration listening on `endpoints`, multicast scouting off.
-pub fn zenoh_listening(endpoints: &[String]) -> Result<zenoh::Config, String> {
-    let mut c = zenoh::Config::default();
-    c.insert_json5("scouting/multicast/enabled", "false")
-        .map_err(|e| e.to_string())?;
-    c.insert_json5(
-        "listen/endpoints",
-        &serde_json::json!(endpoints).to_string(),
-    )
-    .map_err(|e| e.to_string())?;
-    Ok(c)
 }
 
 /// Waits (up to `timeout`) until `session` has a peer or router.

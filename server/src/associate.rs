@@ -178,10 +178,6 @@ pub struct Tracker {
     merges: u64,
 }
 
-fn sym2_inverse(m: &Matrix2<f64>) -> Option<Matrix2<f64>> {
-    m.try_inverse()
-}
-
 impl Tracker {
     /// An empty map.
     pub fn new(cfg: AssociationConfig) -> Self {
@@ -329,7 +325,7 @@ impl Tracker {
             if delta.norm() > self.cfg.max_gate_radius_m {
                 continue;
             }
-            let Some(s_inv) = sym2_inverse(&(t.cov_xy() + r_xy)) else {
+            let Some(s_inv) = (t.cov_xy() + r_xy).try_inverse() else {
                 continue;
             };
             let d2 = (delta.transpose() * s_inv * delta)[(0, 0)];
@@ -475,7 +471,7 @@ impl Tracker {
                 continue;
             }
             let s = t.cov_xy() + o.cov_xy() + Matrix2::identity() * view;
-            let Some(s_inv) = sym2_inverse(&s) else {
+            let Some(s_inv) = s.try_inverse() else {
                 continue;
             };
             let d2 = (delta.transpose() * s_inv * delta)[(0, 0)];

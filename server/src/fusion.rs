@@ -227,18 +227,6 @@ impl Likelihoods {
         Ok(())
     }
 
-    /// Whether `model_id` has a calibration table.
-    pub fn knows(&self, model_id: &str) -> bool {
-        self.models.contains_key(model_id)
-    }
-
-    /// Model ids known.
-    pub fn model_ids(&self) -> Vec<String> {
-        let mut ids: Vec<String> = self.models.keys().cloned().collect();
-        ids.sort();
-        ids
-    }
-
     /// Weighted `ln P(candidates | t)` of one observation.
     pub fn log_likelihood(&self, obs: &Observation) -> ClassVector {
         let table = self.models.get(&obs.model_id).unwrap_or(&self.fallback);

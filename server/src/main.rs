@@ -95,6 +95,14 @@ struct ReplayArgs {
     format: Format,
 }
 
+fn status_label(s: cartomatic_proto::ObjectStatus) -> &'static str {
+    match s {
+        cartomatic_proto::ObjectStatus::Tentative => "tentative",
+        cartomatic_proto::ObjectStatus::Ambiguous => "ambiguous",
+        cartomatic_proto::ObjectStatus::Resolved => "resolved",
+    }
+}
+
 fn load_config(path: Option<&PathBuf>) -> Result<ServerConfig> {
     match path {
         Some(p) => ServerConfig::load(p).map_err(anyhow::Error::msg),
@@ -232,7 +240,7 @@ fn replay(a: ReplayArgs) -> Result<()> {
                     "{},{},{},{:.4},{:.3},{:.3},{:.3},{},{}",
                     o.id,
                     o.class.as_deref().unwrap_or(""),
-                    serde_json::to_value(o.status)?.as_str().unwrap_or(""),
+                    status_label(o.status),
                     o.confidence,
                     o.position[0],
                     o.position[1],
@@ -252,7 +260,7 @@ fn replay(a: ReplayArgs) -> Result<()> {
                     "{:<11} {:<16} {:<10} {:>6.3} {:>8.3} {:>8.3} {:>6.3} {:>5}  {}",
                     o.id,
                     o.class.as_deref().unwrap_or("-"),
-                    serde_json::to_value(o.status)?.as_str().unwrap_or(""),
+                    status_label(o.status),
                     o.confidence,
                     o.position[0],
                     o.position[1],

@@ -179,15 +179,6 @@ impl Metrics {
             .inc();
     }
 
-    /// Rejections so far for `reason`.
-    pub fn rejected_count(&self, reason: Reason) -> u64 {
-        self.rejected
-            .get_or_create(&ReasonLabel {
-                reason: reason.label().to_owned(),
-            })
-            .get()
-    }
-
     /// Sets the track gauges.
     pub fn set_tracks(&self, tentative: u64, ambiguous: u64, resolved: u64) {
         for (s, v) in [

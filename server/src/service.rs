@@ -104,16 +104,11 @@ pub struct ObjectsSnapshot {
 
 impl Shared {
     /// Shared state around `world`; returns the receiving end of the ingest queue.
-    pub fn new(
-        world: World,
-        admin_token: Option<String>,
-        queue: usize,
-    ) -> (Arc<Self>, flume::Receiver<Input>) {
+    pub fn new(world: World, admin_token: Option<String>) -> (Arc<Self>, flume::Receiver<Input>) {
         // Unbounded: the Zenoh callbacks must never block. A callback blocked on a full queue
         // holds the advanced subscriber's state lock, its history and recovery queries then
         // time out behind full links, and the publishers stall (seen under load). The depth
-        // is a metric, and the core warns when it passes `queue`.
-        let _ = queue;
+        // is a metric, and the core warns when it passes `[ingest].queue`.
         let (tx, rx) = flume::unbounded();
         let (events, _) = tokio::sync::broadcast::channel(4096);
         let shared = Arc::new(Self {

@@ -176,11 +176,6 @@ impl World {
         self.likelihoods.add_model(model, &self.cfg.fusion)
     }
 
-    /// Model ids with a calibration table.
-    pub fn models(&self) -> Vec<String> {
-        self.likelihoods.model_ids()
-    }
-
     fn robot_entry(&mut self, id: &str) -> &mut RobotInfo {
         self.robots
             .entry(id.to_owned())

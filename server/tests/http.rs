@@ -153,7 +153,7 @@ fn fixture_with(token: Option<&str>, cfg: &HttpConfig) -> Fixture {
     let mut world = World::new(CoreConfig::default());
     fill(&mut world);
     world.take_changes();
-    let (shared, rx) = Shared::new(world, token.map(str::to_owned), 64);
+    let (shared, rx) = Shared::new(world, token.map(str::to_owned));
     shared.set_ready(true);
     let actors = spawn_core(&shared, rx);
     let app = http::router(shared.clone(), cfg);
@@ -729,7 +729,7 @@ async fn admin_actions_with_the_token() {
 async fn admin_with_the_core_stopped() {
     let mut world = World::new(CoreConfig::default());
     fill(&mut world);
-    let (shared, rx) = Shared::new(world, Some(TOKEN.into()), 4);
+    let (shared, rx) = Shared::new(world, Some(TOKEN.into()));
     drop(rx);
     let app = http::router(shared.clone(), &HttpConfig::default());
     let bx = id_at(&shared, BOX);
@@ -756,7 +756,7 @@ async fn body_limit_and_timeout() {
     // A core that takes every input and never answers.
     let mut world = World::new(CoreConfig::default());
     fill(&mut world);
-    let (shared, rx) = Shared::new(world, Some(TOKEN.into()), 64);
+    let (shared, rx) = Shared::new(world, Some(TOKEN.into()));
     let app = http::router(shared.clone(), &cfg);
     let bx = id_at(&shared, BOX);
     let uri = format!("/api/v1/admin/objects/{bx}/class");
