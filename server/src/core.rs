@@ -18,7 +18,7 @@ use crate::records::{AdminRecord, REJECTED_PAYLOAD_KEEP, RejectedRecord};
 use crate::service::{Input, ObjectEvent, Shared, now_ns};
 use crate::validate::{self, Limits, Reason, Rejection};
 use crate::world::{AdminError, Ingested};
-use cartomatic_proto::{FusedObject, Observation, RobotStatus};
+use cartomatic_proto::{FusedObject, ObjectStatus, Observation, RobotStatus};
 use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -440,6 +440,20 @@ impl Core {
         match all {
             // Serialised outside the world lock.
             Some(objects) => {
+                // Tracks by status from the list just built (`World::counts` would compute
+                // every posterior again).
+                let mut by_status = [0u64; 3];
+                for o in &objects {
+                    by_status[match o.status {
+                        ObjectStatus::Tentative => 0,
+                        ObjectStatus::Ambiguous => 1,
+                        ObjectStatus::Resolved => 2,
+                    }] += 1;
+                }
+                let [tentative, ambiguous, resolved] = by_status;
+                self.shared
+                    .metrics
+                    .set_tracks(tentative, ambiguous, resolved);
                 self.shared.set_snapshot(objects);
                 self.snapshot_made = true;
             }
@@ -492,10 +506,6 @@ impl Core {
             }
             self.write(Entry::Json(Channel::Scene, t, scene));
         }
-        let counts = self.shared.world().counts();
-        self.shared
-            .metrics
-            .set_tracks(counts.tentative, counts.ambiguous, counts.resolved);
         self.flush_log();
     }
 }

@@ -1,6 +1,10 @@
 //! `server`: the Cartomatic fusion server (`serve`) and the offline re-fusion of its logs
 //! (`replay`).
 
+/// mimalloc: see the dependency's comment in `server/Cargo.toml` (the load benchmark).
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 use anyhow::{Context, Result, bail};
 use cartomatic_server::app::{self, ServeOptions};
 use cartomatic_server::config::ServerConfig;

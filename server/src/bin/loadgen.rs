@@ -12,6 +12,10 @@
 //! Every command prints one JSON summary line on stdout; progress and diagnostics go to stderr.
 //! Runs are deterministic for a seed except for timestamps (`stamp_ns` is the time of sending).
 
+/// mimalloc: see the dependency's comment in `server/Cargo.toml` (the load benchmark).
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 use anyhow::{Context, Result, bail};
 use cartomatic_proto::{CLASSES, Candidate, Pose, keys};
 use clap::{Args, Parser, Subcommand};
