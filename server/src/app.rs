@@ -49,6 +49,8 @@ pub struct ServeOptions {
     pub replay: bool,
     /// Write a log (off only for tests and benchmarks that want to measure without it).
     pub log: bool,
+    /// Walls for the map page, overriding `[arena].floorplan_file` (the demo's arena).
+    pub walls: Option<Vec<crate::floorplan::Wall>>,
 }
 
 /// A running server.
@@ -119,7 +121,21 @@ pub async fn start(opts: ServeOptions) -> Result<Running, StartError> {
     }
     let mut world = World::new(cfg.core());
     load_models(&mut world, &cfg.fusion.models)?;
+    let mut plan = crate::floorplan::FloorPlan::bounds(&cfg.arena);
+    plan.walls = match (opts.walls, &cfg.arena.floorplan_file) {
+        (Some(walls), _) => walls,
+        (None, Some(path)) => {
+            crate::floorplan::FloorPlan::load_walls(path).map_err(StartError::Config)?
+        }
+        (None, None) => Vec::new(),
+    };
+    // Before the replay, so that it refuses the same wall pieces as the live ingest.
+    world.set_walls(plan.walls.clone());
     let (shared, rx) = Shared::new(world, token);
+    *shared
+        .floorplan
+        .write()
+        .unwrap_or_else(std::sync::PoisonError::into_inner) = plan;
 
     let listener = tokio::net::TcpListener::bind(&cfg.http.bind)
         .await

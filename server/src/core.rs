@@ -300,15 +300,23 @@ impl Core {
                                 self.report.rejected += 1;
                                 shared.metrics.reject(Reason::Duplicate);
                             }
-                            Ingested::Stale => {
-                                self.report.rejected += 1;
-                                shared.metrics.reject(Reason::Stale);
-                                let r = Rejection {
-                                    reason: Reason::Stale,
-                                    detail: format!(
-                                        "frame {frame_seq} older than the duplicate window"
-                                    ),
+                            outcome @ (Ingested::Stale | Ingested::OnWall) => {
+                                let (reason, detail) = if outcome == Ingested::Stale {
+                                    (
+                                        Reason::Stale,
+                                        format!(
+                                            "frame {frame_seq} older than the duplicate window"
+                                        ),
+                                    )
+                                } else {
+                                    (
+                                        Reason::OnWall,
+                                        "centroid on a wall of the floor plan".to_owned(),
+                                    )
                                 };
+                                self.report.rejected += 1;
+                                shared.metrics.reject(reason);
+                                let r = Rejection { reason, detail };
                                 let key = cartomatic_proto::keys::observations(&robot_id)
                                     .unwrap_or_default();
                                 let rec = rejected(&key, &payload, received_ns, &r);

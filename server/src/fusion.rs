@@ -9,6 +9,11 @@
 //! - multi-label classifiers (the RBF networks, thesis Algorithm 1): the set `S` is scored by
 //!   `P(S | t) = Π_c r_tc^[c∈S] (1 − r_tc)^[c∉S]`, with `r_tc = member_rate[t][c]`, the share
 //!   of held-out objects of true class `t` whose set held `c`;
+//!   times the order of the set, `P(best = b | t, S) = q_tb / Σ_{c∈S} q_tc` with
+//!   `q_tc = best_rate[t][c]`: the held-out confusion restricted to the set's members. The
+//!   set alone cannot tell two classes apart that it usually holds together (a black and a
+//!   wheeled chair: both in 98 % of the sets of either in `server demo`), while which of them
+//!   scored best still does (89 % and 79 % right in the same run);
 //! - single-label classifiers (Classomatic, SVM): `P(best = c | t) = best_rate[t][c]`, the
 //!   held-out confusion matrix.
 //!
@@ -188,6 +193,32 @@ impl ModelLikelihood {
                     if is_member[c] { yes } else { no }
                 })
                 .sum();
+        }
+        // The order of the set: which member scored best. `P(best = b | t, S)` is taken as
+        // the held-out confusion restricted to the set's members (see the module doc).
+        // Members tied at the top score carry no order.
+        let mut top: Option<(usize, f64, bool)> = None;
+        for c in &obs.candidates {
+            if let Some(k) = crate::validate::class_index(&c.class)
+                && c.member
+            {
+                top = match top {
+                    None => Some((k, c.score, false)),
+                    Some((b, s, _)) if c.score > s => Some((k, c.score, false)),
+                    Some((b, s, tied)) => Some((b, s, tied || c.score == s)),
+                };
+            }
+        }
+        if let Some((b, _, false)) = top {
+            for t in 0..K {
+                let mut members = [f64::NEG_INFINITY; K];
+                for c in 0..K {
+                    if is_member[c] {
+                        members[c] = self.best[t][c];
+                    }
+                }
+                out[t] += self.best[t][b] - log_sum_exp(&members);
+            }
         }
         out
     }

@@ -717,6 +717,59 @@ async fn health(State(shared): State<Arc<Shared>>) -> (StatusCode, Json<Health>)
     (status, Json(body))
 }
 
+/// The floor plan the map page draws: the arena bounds and the walls, if known.
+#[utoipa::path(
+    get,
+    path = "/api/v1/floorplan",
+    tag = "objects",
+    responses((status = 200, description = "Arena bounds and walls (m, `map`)", body = crate::floorplan::FloorPlan))
+)]
+async fn floorplan(State(shared): State<Arc<Shared>>) -> Json<crate::floorplan::FloorPlan> {
+    Json(
+        shared
+            .floorplan
+            .read()
+            .unwrap_or_else(PoisonError::into_inner)
+            .clone(),
+    )
+}
+
+/// The live map page and its assets, embedded in the binary (no build step).
+const PAGE_HTML: &str = include_str!("web/index.html");
+const PAGE_JS: &str = include_str!("web/app.js");
+const PAGE_CSS: &str = include_str!("web/style.css");
+
+fn page_asset(content_type: &'static str, body: &'static str) -> Response {
+    (
+        [
+            (CONTENT_TYPE, HeaderValue::from_static(content_type)),
+            (
+                axum::http::header::CACHE_CONTROL,
+                HeaderValue::from_static("no-cache"),
+            ),
+        ],
+        body,
+    )
+        .into_response()
+}
+
+/// The map page's routes (`/`, `/app.js`, `/style.css`): not part of the API document.
+fn page_routes() -> Router<Arc<Shared>> {
+    Router::new()
+        .route(
+            "/",
+            axum::routing::get(|| async { page_asset("text/html; charset=utf-8", PAGE_HTML) }),
+        )
+        .route(
+            "/app.js",
+            axum::routing::get(|| async { page_asset("text/javascript; charset=utf-8", PAGE_JS) }),
+        )
+        .route(
+            "/style.css",
+            axum::routing::get(|| async { page_asset("text/css; charset=utf-8", PAGE_CSS) }),
+        )
+}
+
 /// This document.
 #[utoipa::path(
     get,
@@ -1062,6 +1115,7 @@ fn routes(request_timeout: Duration) -> OpenApiRouter<Arc<Shared>> {
         .routes(routes!(list_robots))
         .routes(routes!(report))
         .routes(routes!(health))
+        .routes(routes!(floorplan))
         .routes(routes!(openapi_json))
         .routes(routes!(metrics))
         .routes(routes!(set_class))
@@ -1091,7 +1145,8 @@ pub fn router(shared: Arc<Shared>, cfg: &HttpConfig) -> Router {
             "{}".to_owned()
         }
     };
-    api.method_not_allowed_fallback(method_not_allowed)
+    api.merge(page_routes())
+        .method_not_allowed_fallback(method_not_allowed)
         .fallback(no_route)
         .layer(DefaultBodyLimit::max(cfg.body_limit_bytes))
         .layer(axum::middleware::from_fn_with_state(

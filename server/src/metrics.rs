@@ -179,6 +179,20 @@ impl Metrics {
             .inc();
     }
 
+    /// Messages rejected so far, all reasons.
+    pub fn rejected_total(&self) -> u64 {
+        Reason::ALL
+            .iter()
+            .map(|r| {
+                self.rejected
+                    .get_or_create(&ReasonLabel {
+                        reason: r.label().to_owned(),
+                    })
+                    .get()
+            })
+            .sum()
+    }
+
     /// Sets the track gauges.
     pub fn set_tracks(&self, tentative: u64, ambiguous: u64, resolved: u64) {
         for (s, v) in [

@@ -87,6 +87,8 @@ pub struct Shared {
     /// The log file being written, for `/health`.
     pub log_path: Mutex<Option<std::path::PathBuf>>,
     snapshot: std::sync::RwLock<Option<Arc<ObjectsSnapshot>>>,
+    /// What `GET /api/v1/floorplan` serves.
+    pub floorplan: std::sync::RwLock<crate::floorplan::FloorPlan>,
 }
 
 /// The object list as of the core's last tick, already serialised: `GET /api/v1/objects`
@@ -121,6 +123,9 @@ impl Shared {
             started: Instant::now(),
             log_path: Mutex::new(None),
             snapshot: std::sync::RwLock::new(None),
+            floorplan: std::sync::RwLock::new(crate::floorplan::FloorPlan::bounds(
+                &crate::validate::ArenaBounds::default(),
+            )),
         });
         (shared, rx)
     }

@@ -61,6 +61,10 @@ pub struct ArenaBounds {
     pub max: [f64; 3],
     /// Tolerance outside the bounds (m).
     pub margin_m: f64,
+    /// A JSON file whose `walls` the map page draws (see [`crate::floorplan`]); the
+    /// simulator's ground truth (`server demo --truth-out`) is one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub floorplan_file: Option<std::path::PathBuf>,
 }
 
 impl Default for ArenaBounds {
@@ -71,6 +75,7 @@ impl Default for ArenaBounds {
             min: [-20.0, -20.0, -0.5],
             max: [20.0, 20.0, 3.0],
             margin_m: 1.0,
+            floorplan_file: None,
         }
     }
 }
@@ -106,11 +111,14 @@ pub enum Reason {
     Duplicate,
     /// Older than the duplicate-detection window of its robot.
     Stale,
+    /// On a wall of the floor plan: a piece of the building, not an object
+    /// (`[association].wall_margin_m`, see [`crate::world::World::set_walls`]).
+    OnWall,
 }
 
 impl Reason {
     /// Every reason, for metrics pre-registration.
-    pub const ALL: [Reason; 13] = [
+    pub const ALL: [Reason; 14] = [
         Reason::PayloadTooLarge,
         Reason::InvalidJson,
         Reason::BadKey,
@@ -124,6 +132,7 @@ impl Reason {
         Reason::BadCovariance,
         Reason::Duplicate,
         Reason::Stale,
+        Reason::OnWall,
     ];
 
     /// The snake_case label.
@@ -142,6 +151,7 @@ impl Reason {
             Reason::BadCovariance => "bad_covariance",
             Reason::Duplicate => "duplicate",
             Reason::Stale => "stale",
+            Reason::OnWall => "on_wall",
         }
     }
 }

@@ -25,6 +25,8 @@ pub enum Ingested {
     Duplicate,
     /// Older than its robot's duplicate window.
     Stale,
+    /// On a wall of the floor plan ([`World::set_walls`]).
+    OnWall,
 }
 
 /// An admin action that cannot be applied.
@@ -121,6 +123,8 @@ pub struct WorldCounts {
     pub duplicates: u64,
     /// Stale observations dropped.
     pub stale: u64,
+    /// Observations on a wall of the floor plan, refused.
+    pub on_wall: u64,
     /// Track merges (automatic and admin).
     pub merges: u64,
     /// Admin actions applied.
@@ -144,6 +148,7 @@ pub struct World {
     dirty: BTreeSet<u64>,
     removed: Vec<u64>,
     counts: WorldCounts,
+    walls: Vec<crate::floorplan::Wall>,
 }
 
 impl World {
@@ -162,6 +167,7 @@ impl World {
             dirty: BTreeSet::new(),
             removed: Vec::new(),
             counts: WorldCounts::default(),
+            walls: Vec::new(),
             cfg,
         }
     }
@@ -174,6 +180,22 @@ impl World {
     /// Adds a model's calibration table (see [`crate::fusion`]).
     pub fn add_model(&mut self, model: &robot_agent::classify::model::Model) -> Result<(), String> {
         self.likelihoods.add_model(model, &self.cfg.fusion)
+    }
+
+    /// The floor plan's walls: observations within `[association].wall_margin_m` of a wall's
+    /// surface are refused ([`Ingested::OnWall`]). Set before replaying a log, as the live
+    /// server does, so that a replay decides the same.
+    pub fn set_walls(&mut self, walls: Vec<crate::floorplan::Wall>) {
+        self.walls = walls;
+    }
+
+    /// Whether `xy` lies within the wall margin of a wall's surface.
+    fn on_wall(&self, xy: [f64; 2]) -> bool {
+        let margin = self.cfg.association.wall_margin_m;
+        margin > 0.0
+            && self.walls.iter().any(|w| {
+                crate::floorplan::distance_to_centreline(xy, w) - w.thickness / 2.0 < margin
+            })
     }
 
     fn robot_entry(&mut self, id: &str) -> &mut RobotInfo {
@@ -212,6 +234,10 @@ impl World {
                 self.counts.stale += 1;
                 return Ingested::Stale;
             }
+        }
+        if self.on_wall([obs.position[0], obs.position[1]]) {
+            self.counts.on_wall += 1;
+            return Ingested::OnWall;
         }
         let ll = self.likelihoods.log_likelihood(&obs);
         let stamp = obs.stamp_ns;

@@ -517,7 +517,9 @@ async fn unknown_routes_and_methods() {
         .assert_error(StatusCode::NOT_FOUND);
     assert!(e.starts_with("no route"), "{e}");
     assert!(e.contains("/api/v2/objects"));
-    get(&f.app, "/").await.assert_error(StatusCode::NOT_FOUND);
+    get(&f.app, "/index.php")
+        .await
+        .assert_error(StatusCode::NOT_FOUND);
     let a = send(&f.app, request(Method::POST, "/api/v1/objects", None, None)).await;
     a.assert_error(StatusCode::METHOD_NOT_ALLOWED);
     assert!(a.headers.contains_key(header::ALLOW), "{:?}", a.headers);
@@ -1060,8 +1062,9 @@ async fn real_server() {
 // The OpenAPI document against the routes
 
 /// Every route the router serves (method, path template), listed by hand.
-const ROUTES: [(&str, &str); 11] = [
+const ROUTES: [(&str, &str); 12] = [
     ("get", "/api/v1/objects"),
+    ("get", "/api/v1/floorplan"),
     ("get", "/api/v1/objects/{id}"),
     ("get", "/api/v1/robots"),
     ("get", "/api/v1/report"),
@@ -1454,4 +1457,62 @@ fn token_from_file() {
         ..HttpConfig::default()
     };
     assert_eq!(none.load_token(), Ok(None));
+}
+
+// ---------------------------------------------------------------------------------------------
+// The map page and its floor plan (issue #7)
+
+#[tokio::test]
+async fn the_map_page_and_its_assets_are_served() {
+    let f = fixture();
+    let page = get(&f.app, "/").await;
+    assert_eq!(page.status, StatusCode::OK);
+    assert!(page.content_type().starts_with("text/html"));
+    let html = page.text();
+    for needed in [
+        "/app.js",
+        "/style.css",
+        "objects-body",
+        "conn-state",
+        "count-objects",
+    ] {
+        assert!(html.contains(needed), "the page lacks {needed}");
+    }
+    let js = get(&f.app, "/app.js").await;
+    assert_eq!(js.status, StatusCode::OK);
+    assert!(js.content_type().starts_with("text/javascript"));
+    for api in [
+        "/api/v1/events",
+        "/api/v1/objects",
+        "/api/v1/robots",
+        "/api/v1/floorplan",
+    ] {
+        assert!(js.text().contains(api), "app.js does not use {api}");
+    }
+    let css = get(&f.app, "/style.css").await;
+    assert_eq!(css.status, StatusCode::OK);
+    assert!(css.content_type().starts_with("text/css"));
+}
+
+#[tokio::test]
+async fn the_floor_plan_serves_the_bounds_and_the_walls() {
+    let f = fixture();
+    let plan = get(&f.app, "/api/v1/floorplan").await.json();
+    let default = cartomatic_server::validate::ArenaBounds::default();
+    assert_eq!(plan["arena"]["min"], json!(default.min));
+    assert_eq!(plan["walls"], json!([]));
+    *f.shared.floorplan.write().unwrap() = cartomatic_server::floorplan::FloorPlan {
+        arena: cartomatic_server::floorplan::ArenaRect {
+            min: [0.0, 0.0, -0.5],
+            max: [12.0, 8.0, 3.0],
+        },
+        walls: vec![cartomatic_server::floorplan::Wall {
+            from: [0.0, 0.0],
+            to: [12.0, 0.0],
+            thickness: 0.1,
+        }],
+    };
+    let plan = get(&f.app, "/api/v1/floorplan").await.json();
+    assert_eq!(plan["arena"]["max"], json!([12.0, 8.0, 3.0]));
+    assert_eq!(plan["walls"][0]["to"], json!([12.0, 0.0]));
 }
