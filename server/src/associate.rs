@@ -56,6 +56,14 @@ pub struct AssociationConfig {
     /// least 0.2 m from it (`server demo`, seed 7: 509 of 513 pieces within 0.08 m, none of
     /// 1,875 object views within 0.15 m).
     pub wall_margin_m: f64,
+    /// Two tracks closer than this share of the wider one's footprint width merge whatever
+    /// their classes and frames: objects stand apart on the floor, so their centroids cannot
+    /// be that close (a chair seen as two pieces, or split in two tracks by an early class
+    /// mistake, is one chair). 0 turns it off. 0.8: in `server demo` (3 robots, seeds 7 to
+    /// 10) 0.5 left 8 duplicate chairs and boxes and 0.8 one; two objects of the arena
+    /// (footprint circles 0.3 m apart) are never that close, and neither are the red ball and
+    /// the orange cylinder 0.3 m apart of the fusion tests (0.8 × 0.27 m).
+    pub overlap_merge: f64,
 }
 
 impl Default for AssociationConfig {
@@ -70,6 +78,7 @@ impl Default for AssociationConfig {
             recent_observations: 20,
             merge: true,
             wall_margin_m: 0.1,
+            overlap_merge: 0.8,
         }
     }
 }
@@ -86,6 +95,9 @@ impl AssociationConfig {
             if !(v.is_finite() && v > 0.0) {
                 return Err(format!("association.{name} = {v}: must be > 0"));
             }
+        }
+        if !(self.overlap_merge.is_finite() && (0.0..=1.0).contains(&self.overlap_merge)) {
+            return Err("association.overlap_merge must be in [0, 1]".into());
         }
         if !(self.wall_margin_m.is_finite() && self.wall_margin_m >= 0.0) {
             return Err("association.wall_margin_m must be ≥ 0".into());
@@ -475,6 +487,18 @@ impl Tracker {
             };
             let delta = o.xy() - t.xy();
             if delta.norm() > self.cfg.max_gate_radius_m {
+                continue;
+            }
+            let wider = width.max(o.size()[1].max(0.0));
+            if delta.norm() < self.cfg.overlap_merge * wider
+                && t.class_override
+                    .is_none_or(|c| o.class_override.is_none_or(|d| c == d))
+            {
+                // One footprint over the other: one object (see `overlap_merge`).
+                let d2 = delta.norm_squared();
+                if best.is_none_or(|(c, _)| d2 < c) {
+                    best = Some((d2 - 1e9, other));
+                }
                 continue;
             }
             // Seen as two objects in one frame: two objects.

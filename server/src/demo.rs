@@ -339,8 +339,10 @@ impl SingleView {
 
 /// The simulation of the demo's parameters.
 pub fn simulation(seed: u64, robots: usize, objects: usize) -> Simulation {
-    let mut cfg = SimConfig::default();
-    cfg.robots = robots;
+    let mut cfg = SimConfig {
+        robots,
+        ..SimConfig::default()
+    };
     cfg.arena.objects = objects;
     Simulation::new(seed, &cfg)
 }
@@ -413,7 +415,9 @@ impl AgentHandle {
 /// Starts the agent of robot `robot` of `sim` on its own thread and its own Zenoh session
 /// (`zenoh`), for `frames` frames at `rate_hz` (`unpaced`: as fast as it can), its first
 /// frame `phase` after its session is open (robots of a real fleet are not in step: the demo
-/// spreads their frames over the period instead of rendering all of them at once).
+/// spreads their frames over the period instead of rendering all of them at once). After its
+/// last frame the session stays open `linger` more (a robot that has finished exploring is
+/// still on the network, its publication cache still answering late subscribers).
 pub fn spawn_agent(
     sim: &Simulation,
     robot: usize,
@@ -423,6 +427,7 @@ pub fn spawn_agent(
     frames: u64,
     unpaced: bool,
     phase: Duration,
+    linger: Duration,
 ) -> Result<AgentHandle, DemoError> {
     let robot_id = Simulation::robot_id(robot);
     let mut cfg = AgentConfig::new(&robot_id);
@@ -445,6 +450,7 @@ pub fn spawn_agent(
             std::thread::sleep(phase);
             let stats = run_agent(&session, model, source, &cfg, thread_stop)
                 .map_err(|e| format!("agent {id}: {e}"));
+            std::thread::sleep(linger);
             let _ = zenoh::Wait::wait(session.close());
             stats
         })
@@ -609,6 +615,7 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
             frames,
             opts.unpaced,
             Duration::from_secs_f64(r as f64 / (opts.robots as f64 * opts.rate_hz)),
+            Duration::ZERO,
         )?);
     }
     Ok(Demo {
@@ -817,6 +824,7 @@ pub fn summary_table(r: &DemoReport) -> String {
 
 #[cfg(test)]
 mod tests {
+    #![allow(clippy::unwrap_used)]
     use super::*;
     use cartomatic_proto::ClassProbability;
 

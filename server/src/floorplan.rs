@@ -102,6 +102,7 @@ pub fn distance_to_centreline(p: [f64; 2], w: &Wall) -> f64 {
 
 #[cfg(test)]
 mod tests {
+    #![allow(clippy::unwrap_used)]
     use super::*;
 
     #[test]

@@ -204,7 +204,7 @@ impl ModelLikelihood {
             {
                 top = match top {
                     None => Some((k, c.score, false)),
-                    Some((b, s, _)) if c.score > s => Some((k, c.score, false)),
+                    Some((_, s, _)) if c.score > s => Some((k, c.score, false)),
                     Some((b, s, tied)) => Some((b, s, tied || c.score == s)),
                 };
             }

@@ -78,6 +78,10 @@ struct DemoArgs {
     /// Seconds between progress lines.
     #[arg(long, default_value_t = 5.0)]
     progress: f64,
+    /// Agents process frames as fast as they can instead of at --rate (not real time; a
+    /// quick look at the outcome, as the end-to-end tests run it).
+    #[arg(long)]
+    unpaced: bool,
     /// After the run, keep the server (and the map page) up until Ctrl-C.
     #[arg(long)]
     stay: bool,
@@ -228,7 +232,7 @@ async fn demo(a: DemoArgs) -> Result<()> {
         log_dir,
         cache_dir: a.cache_dir.unwrap_or_else(demo::default_cache_dir),
         zenoh_port: a.zenoh_port.unwrap_or(0),
-        unpaced: false,
+        unpaced: a.unpaced,
         progress_every: Some(std::time::Duration::from_secs_f64(a.progress)),
     };
     eprintln!(

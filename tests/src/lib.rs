@@ -1,2 +1,156 @@
-//! End-to-end tests of Cartomatic (real Zenoh sessions and HTTP servers on loopback) live in this
-//! crate's `tests/` folder; they arrive with the agent, server and main-job issues (#5 to #7).
+//! End-to-end tests of Cartomatic (issue #7): the server and simulated robot agents on real
+//! Zenoh sessions and a real HTTP server, on loopback. This library holds what the tests in
+//! `tests/` share: the run of a scenario and its checks. The pieces are the ones `server demo`
+//! runs ([`cartomatic_server::demo`]), so what passes here is what a user sees.
+
+use cartomatic_server::app::{self, Running, ServeOptions};
+use cartomatic_server::demo::{self, AgentHandle, Score, TruthObject};
+use cartomatic_server::world::ObjectFilter;
+use robot_agent::classify::model::Model;
+use robot_agent::sim::Simulation;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// Arena of the end-to-end runs (not one of the training database's 1 to 3).
+pub const SEED: u64 = 7;
+/// Robots of the end-to-end runs.
+pub const ROBOTS: usize = 3;
+
+/// A fresh folder under the system's temporary folder.
+pub fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!(
+        "cartomatic-e2e-{name}-{}-{}",
+        std::process::id(),
+        Instant::now().elapsed().as_nanos()
+    ));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap_or_else(|e| panic!("{}: {e}", d.display()));
+    d
+}
+
+/// The demo's model, trained once into a cache shared by the tests of one build.
+pub fn model() -> (Model, PathBuf) {
+    let cache = std::env::temp_dir().join("cartomatic-e2e-model-cache");
+    demo::demo_model(None, &cache).unwrap_or_else(|e| panic!("demo model: {e}"))
+}
+
+/// A free TCP port on 127.0.0.1.
+pub fn free_port() -> u16 {
+    demo::free_port().unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// `tcp/127.0.0.1:{port}`.
+pub fn endpoint(port: u16) -> String {
+    format!("tcp/127.0.0.1:{port}")
+}
+
+/// Zenoh configuration: `mode`, listening on `listen`, connecting to `connect`.
+pub fn zenoh(listen: &[String], connect: &[String], mode: &str) -> zenoh::Config {
+    demo::zenoh_config(listen, connect, Some(mode)).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Starts the server of a demo arena on `zenoh`, logging to `log_dir` (replayed on start).
+pub async fn start_server(
+    sim: &Simulation,
+    model_file: &Path,
+    log_dir: &Path,
+    zenoh: zenoh::Config,
+) -> Running {
+    app::start(ServeOptions {
+        config: demo::server_config(sim, "127.0.0.1:0", log_dir, model_file),
+        zenoh,
+        replay: true,
+        log: true,
+        walls: Some(demo::walls_of(sim)),
+    })
+    .await
+    .unwrap_or_else(|e| panic!("server start: {e}"))
+}
+
+/// Starts one agent per robot of `sim`, each on `zenoh(robot)`, online `linger` after its
+/// last frame.
+pub fn start_agents(
+    sim: &Simulation,
+    model: &Model,
+    frames: u64,
+    rate_hz: f64,
+    unpaced: bool,
+    linger: Duration,
+    zenoh: impl Fn(usize) -> zenoh::Config,
+) -> Vec<AgentHandle> {
+    (0..sim.robots.len())
+        .map(|r| {
+            demo::spawn_agent(
+                sim,
+                r,
+                model,
+                zenoh(r),
+                rate_hz,
+                frames,
+                unpaced,
+                Duration::from_secs_f64(r as f64 / (sim.robots.len() as f64 * rate_hz)),
+                linger,
+            )
+            .unwrap_or_else(|e| panic!("agent: {e}"))
+        })
+        .collect()
+}
+
+/// Waits for the agents; observations published in all.
+pub async fn join_agents(agents: Vec<AgentHandle>) -> u64 {
+    let mut published = 0;
+    for a in agents {
+        let id = a.robot_id.clone();
+        let stats = tokio::task::spawn_blocking(move || a.join())
+            .await
+            .unwrap_or_else(|e| panic!("{id}: {e}"))
+            .unwrap_or_else(|e| panic!("{id}: {e}"));
+        published += stats.observations_published;
+    }
+    published
+}
+
+/// Waits (up to `timeout`) until the server has accounted for `published` observations
+/// (fused or refused as on a wall); returns the fused and on-wall counts.
+pub async fn settle(server: &Running, published: u64, timeout: Duration) -> (u64, u64) {
+    let start = Instant::now();
+    loop {
+        let c = server.shared.world().counts();
+        if c.fused + c.on_wall >= published || start.elapsed() > timeout {
+            return (c.fused, c.on_wall);
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+/// The server's map against the truth.
+pub fn score_of(server: &Running, truth: &[TruthObject]) -> Score {
+    let objects = server.shared.world().objects(&ObjectFilter::default());
+    demo::score(&objects, truth, 3)
+}
+
+/// The issue's outcome: at least 95 % of the objects seen at least 3 times resolved with the
+/// true class, all of them within 0.25 m of it, no duplicate, nothing where there is no
+/// object; and enough of the arena seen for that to mean something.
+pub fn assert_outcome(what: &str, s: &Score) {
+    println!("{what}: {s:?}");
+    assert!(
+        s.eligible >= 20,
+        "{what}: only {} objects seen ≥ 3 times",
+        s.eligible
+    );
+    assert!(
+        s.accuracy() >= 0.95,
+        "{what}: {} of {} right ({:.1} %)",
+        s.correct,
+        s.eligible,
+        100.0 * s.accuracy()
+    );
+    assert_eq!(
+        s.far, 0,
+        "{what}: objects farther than 0.25 m: max {:.3}",
+        s.max_position_error_m
+    );
+    assert_eq!(s.duplicates, 0, "{what}: duplicate objects");
+    assert_eq!(s.false_objects, 0, "{what}: objects where there is none");
+}

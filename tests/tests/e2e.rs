@@ -1,0 +1,176 @@
+//! The whole system end to end (issue #7): three simulated robot agents and the server, each
+//! on its own Zenoh session, on loopback; the fused map scored against the simulator's truth
+//! (`cartomatic_tests::assert_outcome`). Agents run unpaced (as fast as frames are processed)
+//! over the first 40 s of their trajectories, so each test takes seconds, not minutes.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use cartomatic_server::demo;
+use cartomatic_tests::*;
+use std::time::Duration;
+
+/// 40 s of trajectory at 5 frames per second.
+const FRAMES: u64 = 200;
+const RATE_HZ: f64 = 5.0;
+const SETTLE: Duration = Duration::from_secs(30);
+
+fn arena() -> robot_agent::sim::Simulation {
+    demo::simulation(SEED, ROBOTS, 30)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn three_agents_connected_to_the_server() {
+    let (model, model_file) = model();
+    let sim = arena();
+    let truth = demo::truth_of(&sim);
+    let port = free_port();
+    let log = temp_dir("direct");
+    let server = start_server(
+        &sim,
+        &model_file,
+        &log,
+        zenoh(&[endpoint(port)], &[], "peer"),
+    )
+    .await;
+    let agents = start_agents(&sim, &model, FRAMES, RATE_HZ, true, Duration::ZERO, |_| {
+        zenoh(&[], &[endpoint(port)], "peer")
+    });
+    let published = join_agents(agents).await;
+    let (fused, on_wall) = settle(&server, published, SETTLE).await;
+    assert_eq!(
+        fused + on_wall,
+        published,
+        "every observation fused or refused as a wall"
+    );
+    assert_outcome("direct", &score_of(&server, &truth));
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn three_agents_through_a_zenoh_router() {
+    let (model, model_file) = model();
+    let sim = arena();
+    let truth = demo::truth_of(&sim);
+    let router_ep = endpoint(free_port());
+    let router = zenoh::open(zenoh(std::slice::from_ref(&router_ep), &[], "router"))
+        .await
+        .unwrap();
+    let log = temp_dir("router");
+    // The server is a peer of the router, the robots its clients: every sample goes through
+    // the router.
+    let server = start_server(
+        &sim,
+        &model_file,
+        &log,
+        zenoh(&[], std::slice::from_ref(&router_ep), "peer"),
+    )
+    .await;
+    assert!(cartomatic_server::app::wait_for_peer(
+        server.session(),
+        Duration::from_secs(10)
+    ));
+    let agents = start_agents(&sim, &model, FRAMES, RATE_HZ, true, Duration::ZERO, |_| {
+        zenoh(&[], std::slice::from_ref(&router_ep), "client")
+    });
+    let published = join_agents(agents).await;
+    let (fused, on_wall) = settle(&server, published, SETTLE).await;
+    assert_eq!(fused + on_wall, published);
+    assert_outcome("router", &score_of(&server, &truth));
+    server.shutdown().await;
+    router.close().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_server_started_after_the_agents_gets_everything() {
+    let (model, model_file) = model();
+    let sim = arena();
+    let truth = demo::truth_of(&sim);
+    let port = free_port();
+    // The agents publish into their caches before any server exists, and stay online after
+    // their last frame, as robots do.
+    let agents = start_agents(
+        &sim,
+        &model,
+        FRAMES,
+        RATE_HZ,
+        true,
+        Duration::from_secs(15),
+        |_| zenoh(&[], &[endpoint(port)], "peer"),
+    );
+    tokio::time::sleep(Duration::from_secs(3)).await;
+    let log = temp_dir("late");
+    let server = start_server(
+        &sim,
+        &model_file,
+        &log,
+        zenoh(&[endpoint(port)], &[], "peer"),
+    )
+    .await;
+    let published = join_agents(agents).await;
+    let (fused, on_wall) = settle(&server, published, SETTLE).await;
+    assert_eq!(
+        fused + on_wall,
+        published,
+        "the caches cover what came before the server"
+    );
+    assert_outcome("server after the agents", &score_of(&server, &truth));
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_server_restarted_during_the_run_loses_nothing() {
+    let (model, model_file) = model();
+    let sim = arena();
+    let truth = demo::truth_of(&sim);
+    let port = free_port();
+    let log = temp_dir("restart");
+    let server = start_server(
+        &sim,
+        &model_file,
+        &log,
+        zenoh(&[endpoint(port)], &[], "peer"),
+    )
+    .await;
+    let agents = start_agents(
+        &sim,
+        &model,
+        FRAMES,
+        RATE_HZ,
+        true,
+        Duration::from_secs(15),
+        |_| zenoh(&[], &[endpoint(port)], "peer"),
+    );
+    // Mid-stream: stop the server, start it again on the same log folder and port.
+    let start = std::time::Instant::now();
+    while server.shared.world().counts().fused < 300 && start.elapsed() < SETTLE {
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let before = server.shared.world().counts().fused;
+    server.shutdown().await;
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let server = start_server(
+        &sim,
+        &model_file,
+        &log,
+        zenoh(&[endpoint(port)], &[], "peer"),
+    )
+    .await;
+    assert!(
+        server.replayed.observations >= before,
+        "replayed {} of {before} fused before the restart",
+        server.replayed.observations
+    );
+    let published = join_agents(agents).await;
+    let (fused, on_wall) = settle(&server, published, SETTLE).await;
+    assert!(
+        before < published,
+        "the restart came mid-stream ({before} of {published})"
+    );
+    assert_eq!(
+        fused + on_wall,
+        published,
+        "the log and the caches cover the restart"
+    );
+    assert_outcome("server restarted", &score_of(&server, &truth));
+    server.shutdown().await;
+}
