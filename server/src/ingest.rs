@@ -42,7 +42,16 @@ fn z(e: impl std::fmt::Display) -> IngestError {
 pub struct ZenohIngest {
     /// The session.
     pub session: zenoh::Session,
-    _observations: Arc<std::sync::Mutex<Option<zenoh_ext::AdvancedSubscriber<()>>>>,
+    /// The observations subscriber and its retirement flag (see [`start`]).
+    #[allow(clippy::type_complexity)]
+    _observations: Arc<
+        std::sync::Mutex<
+            Option<(
+                zenoh_ext::AdvancedSubscriber<()>,
+                Arc<std::sync::atomic::AtomicBool>,
+            )>,
+        >,
+    >,
     resync: tokio::task::JoinHandle<()>,
     _status: zenoh::pubsub::Subscriber<()>,
     _alive: zenoh::pubsub::Subscriber<()>,
@@ -79,6 +88,7 @@ async fn observations_subscriber(
     shared: &Arc<Shared>,
     session: &zenoh::Session,
     limits: &Arc<Limits>,
+    retired: Arc<std::sync::atomic::AtomicBool>,
 ) -> Result<zenoh_ext::AdvancedSubscriber<()>, IngestError> {
     let s = Arc::clone(shared);
     let limits = Arc::clone(limits);
@@ -89,6 +99,12 @@ async fn observations_subscriber(
         .recovery(RecoveryConfig::default().heartbeat())
         .subscriber_detection()
         .callback(move |sample| {
+            // A subscriber replaced by the start-up re-sync delivers nothing more: the new one
+            // already gets every sample (valid repeats would be de-duplicated, but invalid
+            // ones would be counted twice).
+            if retired.load(std::sync::atomic::Ordering::Acquire) {
+                return;
+            }
             // Decoded and validated here, on Zenoh's receive threads, in parallel with the
             // core thread, which then only applies and logs.
             keys.saw(sample.key_expr().as_str());
@@ -170,9 +186,11 @@ pub async fn start(
     resync_window: std::time::Duration,
 ) -> Result<ZenohIngest, IngestError> {
     let limits = Arc::new(limits);
-    let observations = Arc::new(std::sync::Mutex::new(Some(
-        observations_subscriber(&shared, &session, &limits).await?,
-    )));
+    let retired = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let observations = Arc::new(std::sync::Mutex::new(Some((
+        observations_subscriber(&shared, &session, &limits, Arc::clone(&retired)).await?,
+        retired,
+    ))));
     let resync = {
         let (shared, session, slot, limits) = (
             Arc::clone(&shared),
@@ -199,12 +217,18 @@ pub async fn start(
                 if pending == 0 || stable_since.elapsed() < RESYNC_SETTLE {
                     continue;
                 }
-                match observations_subscriber(&shared, &session, &limits).await {
+                let retired = Arc::new(std::sync::atomic::AtomicBool::new(false));
+                match observations_subscriber(&shared, &session, &limits, Arc::clone(&retired))
+                    .await
+                {
                     Ok(sub) => {
                         let old = slot
                             .lock()
                             .unwrap_or_else(std::sync::PoisonError::into_inner)
-                            .replace(sub);
+                            .replace((sub, retired));
+                        if let Some((_, flag)) = &old {
+                            flag.store(true, std::sync::atomic::Ordering::Release);
+                        }
                         // Undeclaring waits on Zenoh: not on a runtime worker.
                         let _ = tokio::task::spawn_blocking(move || drop(old)).await;
                         tracing::info!(
