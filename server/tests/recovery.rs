@@ -229,12 +229,16 @@ fn temp_dir(name: &str) -> PathBuf {
     d
 }
 
-#[test]
-fn sigkill_mid_stream_loses_nothing_and_ends_like_an_uninterrupted_run() {
+/// Streams observations of 4 robots over 14 objects (`frames` frames each, 100 ms apart) to
+/// a server killed with SIGKILL `kills` times during the stream (each time when another
+/// `1 / (kills + 1)` of it is out, down 500 ms, then started again on the same folder and
+/// endpoints), and checks against an uninterrupted run of the same stream: the same map,
+/// every observation in the final state, each logged exactly once.
+fn killed_run_ends_like_an_uninterrupted_run(kills: u64, frames: u64) {
     let (model, test) = common::model_and_test();
     let (w, h) = (12.0, 8.0);
     let truth = common::arena_with(14, w, h, 21, 1.0, false);
-    let stream = common::stream(&truth, 4, 40, w, h, &model, &test, 22);
+    let stream = common::stream(&truth, 4, frames, w, h, &model, &test, 22);
     let n = stream.len() as u64;
     let expected: BTreeSet<(String, u64, u32)> = stream
         .iter()
@@ -244,7 +248,7 @@ fn sigkill_mid_stream_loses_nothing_and_ends_like_an_uninterrupted_run() {
     let period = Duration::from_millis(100);
 
     // Uninterrupted run.
-    let dir_a = temp_dir("recovery-a");
+    let dir_a = temp_dir(&format!("recovery-a{kills}"));
     let model_path = dir_a.join("model.json");
     model.save(&model_path).unwrap();
     let (zp, hp) = (common::free_port(), common::free_port());
@@ -257,43 +261,49 @@ fn sigkill_mid_stream_loses_nothing_and_ends_like_an_uninterrupted_run() {
     stop_gracefully(server);
     drop(sessions);
 
-    // Killed at half-stream, restarted on the same folder and endpoints.
-    let dir_b = temp_dir("recovery-b");
+    // Killed `kills` times, each time restarted on the same folder and endpoints.
+    let dir_b = temp_dir(&format!("recovery-b{kills}"));
     let (zp, hp) = (common::free_port(), common::free_port());
     let endpoint = format!("tcp/127.0.0.1:{zp}");
-    let mut server = start_server(zp, hp, &dir_b, &model_path);
+    let server = start_server(zp, hp, &dir_b, &model_path);
     let published = Arc::new(AtomicU64::new(0));
     let killer = {
-        let published = Arc::clone(&published);
+        let (published, dir_b, model_path) =
+            (Arc::clone(&published), dir_b.clone(), model_path.clone());
         std::thread::spawn(move || {
-            while published.load(Ordering::Relaxed) < n / 2 {
-                std::thread::sleep(Duration::from_millis(5));
+            let mut server = server;
+            let mut at = Vec::new();
+            for k in 1..=kills {
+                while published.load(Ordering::Relaxed) < n * k / (kills + 1) {
+                    std::thread::sleep(Duration::from_millis(5));
+                }
+                server.child.kill().unwrap();
+                server.child.wait().unwrap();
+                at.push(published.load(Ordering::Relaxed));
+                // Robots keep publishing while the server is down.
+                std::thread::sleep(Duration::from_millis(500));
+                server = start_server(zp, hp, &dir_b, &model_path);
             }
-            server.child.kill().unwrap();
-            server.child.wait().unwrap();
-            let at = published.load(Ordering::Relaxed);
-            // Robots keep publishing while the server is down.
-            std::thread::sleep(Duration::from_millis(500));
-            (at, server.base)
+            (server, at)
         })
     };
-    let sessions = std::thread::scope(|s| {
+    let (server, sessions, killed_at) = std::thread::scope(|s| {
         let h = s.spawn(|| publish(&endpoint, &stream, period, &published));
-        let (killed_at, _) = killer.join().unwrap();
-        println!("server killed after {killed_at} of {n} observations");
-        let restarted = start_server(zp, hp, &dir_b, &model_path);
-        let sessions = h.join().unwrap();
-        (restarted, sessions)
+        let (server, at) = killer.join().unwrap();
+        (server, h.join().unwrap(), at)
     });
-    let (server, sessions) = sessions;
+    println!("server killed after {killed_at:?} of {n} observations");
+    assert_eq!(killed_at.len() as u64, kills);
+    assert!(
+        killed_at.iter().all(|&k| k < n),
+        "every kill came before the stream ended: {killed_at:?} of {n}"
+    );
     if let Err(e) = std::panic::catch_unwind(|| wait_fused(&server.base, n, 30)) {
-        let base = server.base.clone();
         stop_gracefully(server);
         println!(
             "missing (robot -> frames): {}",
             missing_report(&dir_b, &expected)
         );
-        let _ = base;
         std::panic::resume_unwind(e);
     }
     let b = objects(&server.base, n);
@@ -317,9 +327,20 @@ fn sigkill_mid_stream_loses_nothing_and_ends_like_an_uninterrupted_run() {
     let (total_a, ids_a) = logged_ids(&dir_a);
     assert_eq!((total_a, ids_a), (n, expected));
     println!(
-        "{n} observations, {} objects; after restart: {dup_line}",
+        "{n} observations, {} objects, {kills} kills; after the last restart: {dup_line}",
         b.len()
     );
     let _ = std::fs::remove_dir_all(&dir_a);
     let _ = std::fs::remove_dir_all(&dir_b);
+}
+
+#[test]
+fn sigkill_mid_stream_loses_nothing_and_ends_like_an_uninterrupted_run() {
+    killed_run_ends_like_an_uninterrupted_run(1, 40);
+}
+
+/// Issue #8: at least 10 server kills in one run.
+#[test]
+fn ten_sigkills_in_one_run_lose_nothing_and_end_like_an_uninterrupted_run() {
+    killed_run_ends_like_an_uninterrupted_run(10, 250);
 }
