@@ -49,6 +49,16 @@ pub fn zenoh(listen: &[String], connect: &[String], mode: &str) -> zenoh::Config
     demo::zenoh_config(listen, connect, Some(mode)).unwrap_or_else(|e| panic!("{e}"))
 }
 
+/// [`zenoh`] for a peer connecting to `connect` that retries every 0.1–0.5 s (Zenoh's default
+/// backs off to 4 s) until the endpoint is up (Zenoh's per-endpoint retry configuration).
+pub fn zenoh_retrying(connect: &[String]) -> zenoh::Config {
+    let fast: Vec<String> = connect
+        .iter()
+        .map(|e| format!("{e}#retry_period_init_ms=100;retry_period_max_ms=500"))
+        .collect();
+    zenoh(&[], &fast, "peer")
+}
+
 /// Starts the server of a demo arena on `zenoh`, logging to `log_dir` (replayed on start).
 pub async fn start_server(
     sim: &Simulation,
@@ -153,4 +163,26 @@ pub fn assert_outcome(what: &str, s: &Score) {
     );
     assert_eq!(s.duplicates, 0, "{what}: duplicate objects");
     assert_eq!(s.false_objects, 0, "{what}: objects where there is none");
+}
+
+/// Waits for the agents, then for the server to account for everything they published
+/// (`settle` at most), and checks that all of it was fused or refused as a wall piece and that
+/// the map passes [`assert_outcome`]; stops the server. Returns what was published.
+pub async fn finish_and_check(
+    what: &str,
+    server: Running,
+    agents: Vec<AgentHandle>,
+    truth: &[TruthObject],
+    settle_for: Duration,
+) -> u64 {
+    let published = join_agents(agents).await;
+    let (fused, on_wall) = settle(&server, published, settle_for).await;
+    assert_eq!(
+        fused + on_wall,
+        published,
+        "{what}: every published observation fused or refused as a wall piece"
+    );
+    assert_outcome(what, &score_of(&server, truth));
+    server.shutdown().await;
+    published
 }

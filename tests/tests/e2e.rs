@@ -35,15 +35,7 @@ async fn three_agents_connected_to_the_server() {
     let agents = start_agents(&sim, &model, FRAMES, RATE_HZ, true, Duration::ZERO, |_| {
         zenoh(&[], &[endpoint(port)], "peer")
     });
-    let published = join_agents(agents).await;
-    let (fused, on_wall) = settle(&server, published, SETTLE).await;
-    assert_eq!(
-        fused + on_wall,
-        published,
-        "every observation fused or refused as a wall"
-    );
-    assert_outcome("direct", &score_of(&server, &truth));
-    server.shutdown().await;
+    finish_and_check("direct", server, agents, &truth, SETTLE).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -72,11 +64,7 @@ async fn three_agents_through_a_zenoh_router() {
     let agents = start_agents(&sim, &model, FRAMES, RATE_HZ, true, Duration::ZERO, |_| {
         zenoh(&[], std::slice::from_ref(&router_ep), "client")
     });
-    let published = join_agents(agents).await;
-    let (fused, on_wall) = settle(&server, published, SETTLE).await;
-    assert_eq!(fused + on_wall, published);
-    assert_outcome("router", &score_of(&server, &truth));
-    server.shutdown().await;
+    finish_and_check("router", server, agents, &truth, SETTLE).await;
     router.close().await.unwrap();
 }
 
@@ -94,8 +82,8 @@ async fn the_server_started_after_the_agents_gets_everything() {
         FRAMES,
         RATE_HZ,
         true,
-        Duration::from_secs(15),
-        |_| zenoh(&[], &[endpoint(port)], "peer"),
+        Duration::from_secs(20),
+        |_| zenoh_retrying(&[endpoint(port)]),
     );
     tokio::time::sleep(Duration::from_secs(3)).await;
     let log = temp_dir("late");
@@ -106,15 +94,7 @@ async fn the_server_started_after_the_agents_gets_everything() {
         zenoh(&[endpoint(port)], &[], "peer"),
     )
     .await;
-    let published = join_agents(agents).await;
-    let (fused, on_wall) = settle(&server, published, SETTLE).await;
-    assert_eq!(
-        fused + on_wall,
-        published,
-        "the caches cover what came before the server"
-    );
-    assert_outcome("server after the agents", &score_of(&server, &truth));
-    server.shutdown().await;
+    finish_and_check("server after the agents", server, agents, &truth, SETTLE).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -137,8 +117,8 @@ async fn a_server_restarted_during_the_run_loses_nothing() {
         FRAMES,
         RATE_HZ,
         true,
-        Duration::from_secs(15),
-        |_| zenoh(&[], &[endpoint(port)], "peer"),
+        Duration::from_secs(20),
+        |_| zenoh_retrying(&[endpoint(port)]),
     );
     // Mid-stream: stop the server, start it again on the same log folder and port.
     let start = std::time::Instant::now();
@@ -160,17 +140,9 @@ async fn a_server_restarted_during_the_run_loses_nothing() {
         "replayed {} of {before} fused before the restart",
         server.replayed.observations
     );
-    let published = join_agents(agents).await;
-    let (fused, on_wall) = settle(&server, published, SETTLE).await;
+    let published = finish_and_check("server restarted", server, agents, &truth, SETTLE).await;
     assert!(
         before < published,
         "the restart came mid-stream ({before} of {published})"
     );
-    assert_eq!(
-        fused + on_wall,
-        published,
-        "the log and the caches cover the restart"
-    );
-    assert_outcome("server restarted", &score_of(&server, &truth));
-    server.shutdown().await;
 }
