@@ -42,16 +42,7 @@ fn z(e: impl std::fmt::Display) -> IngestError {
 pub struct ZenohIngest {
     /// The session.
     pub session: zenoh::Session,
-    /// The observations subscriber and its retirement flag (see [`start`]).
-    #[allow(clippy::type_complexity)]
-    _observations: Arc<
-        std::sync::Mutex<
-            Option<(
-                zenoh_ext::AdvancedSubscriber<()>,
-                Arc<std::sync::atomic::AtomicBool>,
-            )>,
-        >,
-    >,
+    _observations: Arc<std::sync::Mutex<Option<zenoh_ext::AdvancedSubscriber<()>>>>,
     resync: tokio::task::JoinHandle<()>,
     _status: zenoh::pubsub::Subscriber<()>,
     _alive: zenoh::pubsub::Subscriber<()>,
@@ -88,7 +79,6 @@ async fn observations_subscriber(
     shared: &Arc<Shared>,
     session: &zenoh::Session,
     limits: &Arc<Limits>,
-    retired: Arc<std::sync::atomic::AtomicBool>,
 ) -> Result<zenoh_ext::AdvancedSubscriber<()>, IngestError> {
     let s = Arc::clone(shared);
     let limits = Arc::clone(limits);
@@ -99,12 +89,6 @@ async fn observations_subscriber(
         .recovery(RecoveryConfig::default().heartbeat())
         .subscriber_detection()
         .callback(move |sample| {
-            // A subscriber replaced by the start-up re-sync delivers nothing more: the new one
-            // already gets every sample (valid repeats would be de-duplicated, but invalid
-            // ones would be counted twice).
-            if retired.load(std::sync::atomic::Ordering::Acquire) {
-                return;
-            }
             // Decoded and validated here, on Zenoh's receive threads, in parallel with the
             // core thread, which then only applies and logs.
             keys.saw(sample.key_expr().as_str());
@@ -186,11 +170,9 @@ pub async fn start(
     resync_window: std::time::Duration,
 ) -> Result<ZenohIngest, IngestError> {
     let limits = Arc::new(limits);
-    let retired = Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let observations = Arc::new(std::sync::Mutex::new(Some((
-        observations_subscriber(&shared, &session, &limits, Arc::clone(&retired)).await?,
-        retired,
-    ))));
+    let observations = Arc::new(std::sync::Mutex::new(Some(
+        observations_subscriber(&shared, &session, &limits).await?,
+    )));
     let resync = {
         let (shared, session, slot, limits) = (
             Arc::clone(&shared),
@@ -217,18 +199,12 @@ pub async fn start(
                 if pending == 0 || stable_since.elapsed() < RESYNC_SETTLE {
                     continue;
                 }
-                let retired = Arc::new(std::sync::atomic::AtomicBool::new(false));
-                match observations_subscriber(&shared, &session, &limits, Arc::clone(&retired))
-                    .await
-                {
+                match observations_subscriber(&shared, &session, &limits).await {
                     Ok(sub) => {
                         let old = slot
                             .lock()
                             .unwrap_or_else(std::sync::PoisonError::into_inner)
-                            .replace((sub, retired));
-                        if let Some((_, flag)) = &old {
-                            flag.store(true, std::sync::atomic::Ordering::Release);
-                        }
+                            .replace(sub);
                         // Undeclaring waits on Zenoh: not on a runtime worker.
                         let _ = tokio::task::spawn_blocking(move || drop(old)).await;
                         tracing::info!(

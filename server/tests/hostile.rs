@@ -92,8 +92,9 @@ fn hostile_messages_are_all_rejected_by_reason_and_change_nothing() {
     ));
     // Let the server's subscriber routes reach this session (messages put before are lost),
     // and let its start-up re-sync for this new peer pass (within 2 s: `ingest::start`).
-    // During that re-sync's overlap of two subscribers a few invalid messages can be counted
-    // twice (valid ones are de-duplicated); this campaign measures the steady state.
+    // While that re-sync's two subscribers overlap, invalid messages can be counted twice
+    // (valid ones are de-duplicated: the overlap is what keeps the caches' history safe);
+    // this campaign measures the steady state.
     std::thread::sleep(Duration::from_secs(3));
     let mut publishers: BTreeMap<String, zenoh::pubsub::Publisher<'_>> = BTreeMap::new();
     let mut put = |key: &str, payload: Vec<u8>| {
