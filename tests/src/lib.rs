@@ -52,11 +52,16 @@ pub fn zenoh(listen: &[String], connect: &[String], mode: &str) -> zenoh::Config
 /// [`zenoh`] for a peer connecting to `connect` that retries every 0.1–0.5 s (Zenoh's default
 /// backs off to 4 s) until the endpoint is up (Zenoh's per-endpoint retry configuration).
 pub fn zenoh_retrying(connect: &[String]) -> zenoh::Config {
+    zenoh_retrying_as(connect, "peer")
+}
+
+/// [`zenoh_retrying`] in `mode` (`peer` or `client`).
+pub fn zenoh_retrying_as(connect: &[String], mode: &str) -> zenoh::Config {
     let fast: Vec<String> = connect
         .iter()
         .map(|e| format!("{e}#retry_period_init_ms=100;retry_period_max_ms=500"))
         .collect();
-    zenoh(&[], &fast, "peer")
+    zenoh(&[], &fast, mode)
 }
 
 /// Starts the server of a demo arena on `zenoh`, logging to `log_dir` (replayed on start).

@@ -146,3 +146,53 @@ async fn a_server_restarted_during_the_run_loses_nothing() {
         "the restart came mid-stream ({before} of {published})"
     );
 }
+
+/// Issue #8: the Zenoh link between the robots and the server cut and restored. Every sample
+/// goes through a router (the robots are its clients); mid-stream the router is stopped, the
+/// robots keep publishing into their caches, and a new router comes up on the same port 1 s
+/// later. The server's advanced subscriber recovers the gap from the caches.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_link_cut_and_restored_loses_nothing() {
+    let (model, model_file) = model();
+    let sim = arena();
+    let truth = demo::truth_of(&sim);
+    let router_ep = endpoint(free_port());
+    let router_cfg = || zenoh(std::slice::from_ref(&router_ep), &[], "router");
+    let router = zenoh::open(router_cfg()).await.unwrap();
+    let log = temp_dir("link-cut");
+    let server = start_server(
+        &sim,
+        &model_file,
+        &log,
+        zenoh_retrying(std::slice::from_ref(&router_ep)),
+    )
+    .await;
+    assert!(cartomatic_server::app::wait_for_peer(
+        server.session(),
+        Duration::from_secs(10)
+    ));
+    let agents = start_agents(
+        &sim,
+        &model,
+        FRAMES,
+        RATE_HZ,
+        true,
+        Duration::from_secs(20),
+        |_| zenoh_retrying_as(std::slice::from_ref(&router_ep), "client"),
+    );
+    let start = std::time::Instant::now();
+    while server.shared.world().counts().fused < 300 && start.elapsed() < SETTLE {
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let before = server.shared.world().counts().fused;
+    router.close().await.unwrap();
+    drop(router);
+    tokio::time::sleep(Duration::from_secs(1)).await;
+    let router = zenoh::open(router_cfg()).await.unwrap();
+    let published = finish_and_check("link cut and restored", server, agents, &truth, SETTLE).await;
+    assert!(
+        before < published,
+        "the cut came mid-stream ({before} of {published})"
+    );
+    router.close().await.unwrap();
+}
