@@ -108,6 +108,8 @@ pub struct ModelLikelihood {
     member: [[(f64, f64); K]; K],
     /// `ln P(best = c | t)`.
     best: [[f64; K]; K],
+    /// `P(best = c | t)`: the set-order term sums these over the set's members.
+    best_p: [[f64; K]; K],
 }
 
 impl ModelLikelihood {
@@ -147,6 +149,7 @@ impl ModelLikelihood {
                 out.best[t][c] = smooth(cal.best_rate[ti][ci], n as f64).ln();
             }
         }
+        out.best_p = out.best.map(|row| row.map(f64::exp));
         Ok(out)
     }
 
@@ -163,6 +166,7 @@ impl ModelLikelihood {
         Self {
             multi_label: true,
             member,
+            best_p: best.map(|row| row.map(f64::exp)),
             best,
         }
     }
@@ -171,10 +175,20 @@ impl ModelLikelihood {
     pub fn log_likelihood(&self, obs: &Observation) -> ClassVector {
         let mut is_member = [false; K];
         let mut best = None;
+        // The set member with the top score, unless several share it (then no order).
+        let mut top: Option<(usize, f64, bool)> = None;
         for c in &obs.candidates {
-            if let Some(k) = crate::validate::class_index(&c.class) {
-                is_member[k] |= c.member;
-                best.get_or_insert(k);
+            let Some(k) = crate::validate::class_index(&c.class) else {
+                continue;
+            };
+            best.get_or_insert(k);
+            if c.member {
+                is_member[k] = true;
+                top = match top {
+                    Some((_, s, _)) if c.score > s => Some((k, c.score, false)),
+                    Some((b, s, tied)) => Some((b, s, tied || c.score == s)),
+                    None => Some((k, c.score, false)),
+                };
             }
         }
         let mut out = [0.0; K];
@@ -196,28 +210,13 @@ impl ModelLikelihood {
         }
         // The order of the set: which member scored best. `P(best = b | t, S)` is taken as
         // the held-out confusion restricted to the set's members (see the module doc).
-        // Members tied at the top score carry no order.
-        let mut top: Option<(usize, f64, bool)> = None;
-        for c in &obs.candidates {
-            if let Some(k) = crate::validate::class_index(&c.class)
-                && c.member
-            {
-                top = match top {
-                    None => Some((k, c.score, false)),
-                    Some((_, s, _)) if c.score > s => Some((k, c.score, false)),
-                    Some((b, s, tied)) => Some((b, s, tied || c.score == s)),
-                };
-            }
-        }
         if let Some((b, _, false)) = top {
             for t in 0..K {
-                let mut members = [f64::NEG_INFINITY; K];
-                for c in 0..K {
-                    if is_member[c] {
-                        members[c] = self.best[t][c];
-                    }
-                }
-                out[t] += self.best[t][b] - log_sum_exp(&members);
+                let in_set: f64 = (0..K)
+                    .filter(|&c| is_member[c])
+                    .map(|c| self.best_p[t][c])
+                    .sum();
+                out[t] += self.best[t][b] - in_set.ln();
             }
         }
         out

@@ -14,7 +14,7 @@ use cartomatic_server::hostile::{HostileKind, hostile};
 use cartomatic_server::world::{CoreConfig, ObjectFilter, World};
 use rand::SeedableRng;
 use std::collections::BTreeMap;
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
 use zenoh::Wait;
 use zenoh::qos::CongestionControl;
@@ -66,22 +66,18 @@ fn hostile_messages_are_all_rejected_by_reason_and_change_nothing() {
     let model_file = dir.join("model.json");
     model.save(&model_file).unwrap();
     let (zp, hp) = (common::free_port(), common::free_port());
-    let mut child = Command::new(env!("CARGO_BIN_EXE_server"))
-        .args(["serve", "--no-replay", "--listen"])
-        .arg(format!("tcp/127.0.0.1:{zp}"))
-        .arg("--http")
-        .arg(format!("127.0.0.1:{hp}"))
-        .arg("--log-dir")
-        .arg(dir.join("logs"))
-        .arg("--model")
-        .arg(&model_file)
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = common::spawn_server(
+        zp,
+        hp,
+        &dir.join("logs"),
+        &[
+            "--no-replay".as_ref(),
+            "--model".as_ref(),
+            model_file.as_os_str(),
+        ],
+        &[],
+    );
     let base = format!("http://127.0.0.1:{hp}");
-    common::wait_http_ok(&format!("{base}/api/v1/health"), 60);
 
     let session = zenoh::open(common::zenoh_connecting(&format!("tcp/127.0.0.1:{zp}")))
         .wait()

@@ -13,7 +13,7 @@ use cartomatic_server::log::{Channel, log_files, read_file};
 use common::Truth;
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
@@ -26,23 +26,17 @@ struct Server {
 }
 
 fn start_server(zenoh_port: u16, http_port: u16, dir: &Path, model: &Path) -> Server {
-    let child = Command::new(env!("CARGO_BIN_EXE_server"))
-        .args(["serve", "--listen"])
-        .arg(format!("tcp/127.0.0.1:{zenoh_port}"))
-        .arg("--http")
-        .arg(format!("127.0.0.1:{http_port}"))
-        .arg("--log-dir")
-        .arg(dir.join("logs"))
-        .arg("--model")
-        .arg(model)
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let base = format!("http://127.0.0.1:{http_port}");
-    common::wait_http_ok(&format!("{base}/api/v1/health"), 60);
-    Server { child, base }
+    let child = common::spawn_server(
+        zenoh_port,
+        http_port,
+        &dir.join("logs"),
+        &["--model".as_ref(), model.as_os_str()],
+        &[],
+    );
+    Server {
+        child,
+        base: format!("http://127.0.0.1:{http_port}"),
+    }
 }
 
 fn stop_gracefully(mut s: Server) {

@@ -138,10 +138,6 @@ fn client_config(
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn secure_setup_admits_robots_as_themselves_only() {
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
-        .with_test_writer()
-        .try_init();
     let certs = certs();
     let port = common::free_port();
     let (model, model_file) = demo::demo_model(

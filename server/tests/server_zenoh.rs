@@ -6,28 +6,14 @@
 mod common;
 
 use cartomatic_proto::{FusedObject, keys};
-use std::process::{Child, Command, Stdio};
+use std::process::Child;
 use std::time::{Duration, Instant};
 use zenoh::Wait;
 
 const TOKEN: &str = "s3cret-test-token";
 
 fn start(zp: u16, hp: u16, dir: &std::path::Path) -> Child {
-    let child = Command::new(env!("CARGO_BIN_EXE_server"))
-        .args(["serve", "--listen"])
-        .arg(format!("tcp/127.0.0.1:{zp}"))
-        .arg("--http")
-        .arg(format!("127.0.0.1:{hp}"))
-        .arg("--log-dir")
-        .arg(dir)
-        .env("CARTOMATIC_ADMIN_TOKEN", TOKEN)
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    common::wait_http_ok(&format!("http://127.0.0.1:{hp}/api/v1/health"), 60);
-    child
+    common::spawn_server(zp, hp, dir, &[], &[("CARTOMATIC_ADMIN_TOKEN", TOKEN)])
 }
 
 fn admin(method: &str, url: &str, body: Option<serde_json::Value>, token: Option<&str>) -> u16 {

@@ -260,3 +260,31 @@ pub fn fused_count(base: &str) -> Option<u64> {
     let v: serde_json::Value = serde_json::from_str(&body).ok()?;
     v["counts"]["fused"].as_u64()
 }
+
+/// Starts `server serve` (this package's binary) listening for Zenoh on `tcp/127.0.0.1:{zp}`
+/// and for HTTP on `127.0.0.1:{hp}`, logging to `log_dir`, with `extra` arguments and `env`;
+/// returns once `/api/v1/health` answers 200.
+pub fn spawn_server(
+    zp: u16,
+    hp: u16,
+    log_dir: &std::path::Path,
+    extra: &[&std::ffi::OsStr],
+    env: &[(&str, &str)],
+) -> std::process::Child {
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_server"))
+        .args(["serve", "--listen"])
+        .arg(format!("tcp/127.0.0.1:{zp}"))
+        .arg("--http")
+        .arg(format!("127.0.0.1:{hp}"))
+        .arg("--log-dir")
+        .arg(log_dir)
+        .args(extra)
+        .env("RUST_LOG", "warn")
+        .envs(env.iter().copied())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_http_ok(&format!("http://127.0.0.1:{hp}/api/v1/health"), 60);
+    child
+}
