@@ -68,10 +68,16 @@ pub struct Candidate {
 pub struct Observation {
     /// The robot, matching `[a-z0-9_-]{1,32}` and the key it was published under.
     pub robot_id: String,
-    /// Frame number of the robot's camera stream.
+    /// The agent run that made it: a random non-zero number drawn at each start of the agent,
+    /// so that a robot that reboots (and numbers its frames from 0 again) is told apart from a
+    /// repeat without trusting its clock. 0 (the default when absent) means unknown: an agent
+    /// or a log from before the field, or offline processing.
+    #[serde(default)]
+    pub session: u32,
+    /// Frame number of the robot's camera stream (from 0 at each agent start).
     pub frame_seq: u64,
-    /// Index of the object within the frame; `(robot_id, frame_seq, object_index)` identifies
-    /// the observation.
+    /// Index of the object within the frame; `(robot_id, session, frame_seq, object_index)`
+    /// identifies the observation.
     pub object_index: u32,
     /// Capture time, ns since the Unix epoch.
     pub stamp_ns: u64,

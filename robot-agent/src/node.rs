@@ -377,6 +377,26 @@ pub struct FrameProcessor {
     placement: PlacementConfig,
     min_points: usize,
     publish_unrecognised: bool,
+    /// The agent run its observations carry (`Observation::session`); 0 until set.
+    pub session: u32,
+}
+
+/// A fresh `Observation::session`: random, non-zero, different at each call (std's randomly
+/// keyed hasher over the time, the process and a counter; no RNG crate needed for 32 bits of
+/// "not the last run").
+pub fn new_session_id() -> u32 {
+    use std::hash::{BuildHasher, Hasher};
+    static CALLS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let mut h = std::collections::hash_map::RandomState::new().build_hasher();
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
+    h.write_u128(now);
+    h.write_u32(std::process::id());
+    h.write_u64(CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed));
+    let v = h.finish();
+    // Fold the 64 bits into 32 (the truncation is the point).
+    ((v ^ (v >> 32)) as u32).max(1)
 }
 
 impl FrameProcessor {
@@ -398,6 +418,7 @@ impl FrameProcessor {
             placement: config.placement.clone(),
             min_points: config.min_points,
             publish_unrecognised: config.publish_unrecognised,
+            session: 0,
         })
     }
 
@@ -414,6 +435,7 @@ impl FrameProcessor {
         let m = map_from_robot(pose[0], pose[1], pose[2]);
         let ctx = FrameContext {
             robot_id,
+            session: self.session,
             frame_seq,
             stamp_ns,
             pose,
@@ -455,6 +477,8 @@ pub fn run_agent(
     let status_key = keys::status(&config.robot_id)?;
     let alive_key = keys::alive(&config.robot_id)?;
     let mut processor = FrameProcessor::new(model, config)?;
+    processor.session = new_session_id();
+    tracing::info!(robot = %config.robot_id, session = processor.session, "agent run started");
     let publisher = session
         .declare_publisher(obs_key)
         .encoding(Encoding::APPLICATION_JSON)

@@ -102,6 +102,8 @@ pub fn place(
 pub struct FrameContext<'a> {
     /// The robot.
     pub robot_id: &'a str,
+    /// The agent run (`Observation::session`; 0 offline).
+    pub session: u32,
     /// Frame number.
     pub frame_seq: u64,
     /// Capture time (ns since the Unix epoch).
@@ -144,6 +146,7 @@ pub fn observation(
     candidates.sort_by(|a, b| b.score.total_cmp(&a.score).then(a.class.cmp(&b.class)));
     Observation {
         robot_id: ctx.robot_id.to_string(),
+        session: ctx.session,
         frame_seq: ctx.frame_seq,
         object_index: index,
         stamp_ns: ctx.stamp_ns,

@@ -31,6 +31,7 @@ fn observation_json(i: u64) -> Vec<u8> {
     let n = |k| noise(i, k);
     let o = Observation {
         robot_id: format!("r{}", i % 4),
+        session: 1,
         frame_seq: 1000 + i / 3,
         object_index: (i % 3) as u32,
         stamp_ns: 1_765_560_000_123_456_789 + i * 33_000_000,

@@ -131,7 +131,7 @@ pub struct Track {
     pub observations: u64,
     /// Summed log-likelihoods over classes.
     pub evidence: ClassVector,
-    frames: VecDeque<(u32, u64)>,
+    frames: VecDeque<(u32, u64)>, // (agent run, frame_seq)
     distinct_frames: u64,
     /// Robots that saw it (sorted).
     pub robots: Vec<String>,
@@ -196,7 +196,8 @@ pub struct Tracker {
     cell: f64,
     tracks: HashMap<u64, Track>,
     grid: HashMap<(i32, i32), Vec<u64>>,
-    robot_index: HashMap<String, u32>,
+    robot_index: HashMap<String, HashMap<u32, u32>>,
+    runs: u64,
     next_id: u64,
     merges: u64,
 }
@@ -211,6 +212,7 @@ impl Tracker {
             tracks: HashMap::new(),
             grid: HashMap::new(),
             robot_index: HashMap::new(),
+            runs: 0,
             next_id: 1,
             merges: 0,
         }
@@ -292,12 +294,18 @@ impl Tracker {
         }
     }
 
-    fn robot(&mut self, id: &str) -> u32 {
-        if let Some(&i) = self.robot_index.get(id) {
+    /// A small number for one run of one robot's agent (`robot_id`, `session`): the frame
+    /// keys of the tracks. A rebooted robot's frame 0 is not its earlier frame 0.
+    fn robot(&mut self, id: &str, session: u32) -> u32 {
+        if let Some(&i) = self.robot_index.get(id).and_then(|runs| runs.get(&session)) {
             return i;
         }
-        let i = u32::try_from(self.robot_index.len()).unwrap_or(u32::MAX);
-        self.robot_index.insert(id.to_owned(), i);
+        let i = u32::try_from(self.runs).unwrap_or(u32::MAX);
+        self.runs += 1;
+        self.robot_index
+            .entry(id.to_owned())
+            .or_default()
+            .insert(session, i);
         i
     }
 
@@ -330,7 +338,7 @@ impl Tracker {
     }
 
     fn associate_ref(&mut self, obs: &Observation, obs_ll: &ClassVector) -> Association {
-        let robot = self.robot(&obs.robot_id);
+        let robot = self.robot(&obs.robot_id, obs.session);
         let frame = (robot, obs.frame_seq);
         let r = self.effective_cov(obs);
         let r_xy = r.fixed_view::<2, 2>(0, 0).into_owned();

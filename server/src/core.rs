@@ -305,7 +305,7 @@ impl Core {
                                     (
                                         Reason::Stale,
                                         format!(
-                                            "frame {frame_seq} older than the duplicate window"
+                                            "frame {frame_seq}: older than the window, or an earlier run"
                                         ),
                                     )
                                 } else {

@@ -1,14 +1,26 @@
-//! Duplicate detection by `(robot_id, frame_seq, object_index)` in bounded memory.
+//! Duplicate detection by `(robot_id, session, frame_seq, object_index)` in bounded memory.
 //!
 //! Zenoh's advanced subscriber re-delivers a publisher's cache when the server (re)starts and
 //! retransmits missed samples, so repeats are normal traffic, not errors. Per robot, a ring of
 //! `window` frame slots keeps a bitmask of the object indices seen in each frame: memory is
 //! `window × 40` bytes per robot whatever the run length (16,384 frames ≈ 55 min at 5 Hz, 655 KB).
-//! A frame older than the window is refused as `stale` unless its stamp is newer than the
-//! robot's newest one, which means the agent restarted and numbers frames from 0 again: the
-//! window is then reset for that robot.
+//!
+//! **Agent restarts.** A robot that reboots numbers its frames from 0 again. Its agent draws a
+//! new `session` at each start (`Observation::session`), so the server tells a new run from a
+//! repeat by that number alone, whatever the robot's clock says: the first observation of a new
+//! session retires the robot's current one (its window starts afresh) and later messages of a
+//! retired session are refused as `stale` (they can only be leftovers of a process that is
+//! gone; its publication cache died with it). The last [`RETIRED_SESSIONS`] retired sessions
+//! are remembered per robot. One window per robot, not per session, keeps memory as it was.
+//!
+//! Within a session, a frame older than the window is refused as `stale` unless its stamp is
+//! newer than the robot's newest one: for agents that send no session (0), that is how a
+//! restart is detected, trusting the robot's clock (RELIABILITY.md, "Clock skew and reboots").
 
-use std::collections::HashMap;
+use std::collections::{HashMap, VecDeque};
+
+/// Retired sessions remembered per robot (older ones would be taken for new runs).
+pub const RETIRED_SESSIONS: usize = 16;
 
 /// Largest object index the masks hold (4 × 64 bits).
 pub const MAX_OBJECT_INDEX: u32 = 255;
@@ -32,6 +44,8 @@ struct Slot {
 
 #[derive(Debug, Clone)]
 struct RobotWindow {
+    session: u32,
+    retired: VecDeque<u32>,
     slots: Vec<Slot>,
     newest_seq: u64,
     newest_stamp_ns: u64,
@@ -54,12 +68,22 @@ impl Dedup {
         }
     }
 
-    /// Records `(robot, seq, index)` unless seen; `stamp_ns` detects agent restarts.
-    pub fn insert(&mut self, robot: &str, seq: u64, index: u32, stamp_ns: u64) -> Seen {
+    /// Records `(robot, session, seq, index)` unless seen; a new `session` (or, without
+    /// sessions, a newer `stamp_ns` far behind the window) is an agent restart.
+    pub fn insert(
+        &mut self,
+        robot: &str,
+        session: u32,
+        seq: u64,
+        index: u32,
+        stamp_ns: u64,
+    ) -> Seen {
         let window = self.window;
         let w = match self.robots.get_mut(robot) {
             Some(w) => w,
             None => self.robots.entry(robot.to_owned()).or_insert(RobotWindow {
+                session,
+                retired: VecDeque::new(),
                 slots: vec![
                     Slot {
                         seq: u64::MAX,
@@ -72,7 +96,23 @@ impl Dedup {
                 restarts: 0,
             }),
         };
-        if seq.saturating_add(window) <= w.newest_seq {
+        if session != w.session {
+            if w.retired.contains(&session) {
+                return Seen::Stale;
+            }
+            // A new run of the agent: retire the current one and start the window afresh.
+            if w.retired.len() >= RETIRED_SESSIONS {
+                w.retired.pop_front();
+            }
+            w.retired.push_back(w.session);
+            w.session = session;
+            for s in &mut w.slots {
+                s.seq = u64::MAX;
+            }
+            w.newest_seq = seq;
+            w.newest_stamp_ns = stamp_ns;
+            w.restarts += 1;
+        } else if seq.saturating_add(window) <= w.newest_seq {
             if stamp_ns <= w.newest_stamp_ns {
                 return Seen::Stale;
             }
@@ -115,19 +155,71 @@ mod tests {
     #[test]
     fn duplicates_out_of_order_stale_and_restart() {
         let mut d = Dedup::new(8);
-        assert_eq!(d.insert("r1", 5, 0, 100), Seen::New);
-        assert_eq!(d.insert("r1", 5, 1, 100), Seen::New);
-        assert_eq!(d.insert("r1", 5, 0, 100), Seen::Duplicate);
-        assert_eq!(d.insert("r1", 3, 0, 90), Seen::New, "late is fine");
-        assert_eq!(d.insert("r1", 3, 0, 90), Seen::Duplicate);
-        assert_eq!(d.insert("r2", 5, 0, 100), Seen::New, "robots are separate");
-        assert_eq!(d.insert("r1", 20, 0, 200), Seen::New);
-        assert_eq!(d.insert("r1", 5, 2, 100), Seen::Stale, "outside the window");
-        assert_eq!(d.insert("r1", 13, 0, 150), Seen::New, "inside the window");
+        assert_eq!(d.insert("r1", 0, 5, 0, 100), Seen::New);
+        assert_eq!(d.insert("r1", 0, 5, 1, 100), Seen::New);
+        assert_eq!(d.insert("r1", 0, 5, 0, 100), Seen::Duplicate);
+        assert_eq!(d.insert("r1", 0, 3, 0, 90), Seen::New, "late is fine");
+        assert_eq!(d.insert("r1", 0, 3, 0, 90), Seen::Duplicate);
+        assert_eq!(
+            d.insert("r2", 0, 5, 0, 100),
+            Seen::New,
+            "robots are separate"
+        );
+        assert_eq!(d.insert("r1", 0, 20, 0, 200), Seen::New);
+        assert_eq!(
+            d.insert("r1", 0, 5, 2, 100),
+            Seen::Stale,
+            "outside the window"
+        );
+        assert_eq!(
+            d.insert("r1", 0, 13, 0, 150),
+            Seen::New,
+            "inside the window"
+        );
         // Frame 0 with a newer stamp: a restart, not a stale message.
-        assert_eq!(d.insert("r1", 0, 0, 300), Seen::New);
+        assert_eq!(d.insert("r1", 0, 0, 0, 300), Seen::New);
         assert_eq!(d.restarts("r1"), 1);
-        assert_eq!(d.insert("r1", 0, 0, 300), Seen::Duplicate);
-        assert_eq!(d.insert("r1", 0, 255, 300), Seen::New);
+        assert_eq!(d.insert("r1", 0, 0, 0, 300), Seen::Duplicate);
+        assert_eq!(d.insert("r1", 0, 0, 255, 300), Seen::New);
+    }
+
+    #[test]
+    fn a_new_session_is_a_restart_whatever_the_clock() {
+        let mut d = Dedup::new(1000);
+        for seq in 0..50 {
+            assert_eq!(d.insert("r1", 7, seq, 0, 1_000 + seq), Seen::New);
+        }
+        assert_eq!(d.insert("r1", 7, 3, 0, 1_003), Seen::Duplicate);
+        // Rebooted with its clock an hour behind: frames from 0 again, stamps earlier.
+        for seq in 0..10 {
+            assert_eq!(
+                d.insert("r1", 9, seq, 0, 10 + seq),
+                Seen::New,
+                "frame {seq}"
+            );
+        }
+        assert_eq!(d.restarts("r1"), 1);
+        assert_eq!(d.insert("r1", 9, 4, 0, 14), Seen::Duplicate);
+        // A leftover of the dead run is refused, and does not disturb the new one.
+        assert_eq!(d.insert("r1", 7, 49, 1, 1_049), Seen::Stale);
+        assert_eq!(d.insert("r1", 9, 10, 0, 20), Seen::New);
+        assert_eq!(d.insert("r1", 9, 4, 0, 14), Seen::Duplicate);
+        assert_eq!(d.restarts("r1"), 1);
+        // Another robot is not affected.
+        assert_eq!(d.insert("r2", 7, 3, 0, 1_003), Seen::New);
+    }
+
+    #[test]
+    fn retired_sessions_are_bounded() {
+        let mut d = Dedup::new(4);
+        for s in 1..=(RETIRED_SESSIONS as u32 + 2) {
+            assert_eq!(d.insert("r1", s, 0, 0, 0), Seen::New, "session {s}");
+        }
+        assert_eq!(d.insert("r1", 2, 0, 0, 0), Seen::Stale, "remembered");
+        assert_eq!(
+            d.insert("r1", 1, 0, 0, 0),
+            Seen::New,
+            "forgotten: taken for a new run"
+        );
     }
 }

@@ -12,6 +12,7 @@ pub mod dedup;
 pub mod demo;
 pub mod floorplan;
 pub mod fusion;
+pub mod fuzz;
 pub mod hostile;
 pub mod http;
 pub mod ingest;

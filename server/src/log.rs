@@ -767,8 +767,18 @@ pub struct FileReport {
 /// messages of a complete chunk are only passed on once its CRC has checked, so a corrupt chunk
 /// gives none of its messages (`truncated`, with `error`). Messages on topics that are not ours
 /// are skipped. Errors are for files that cannot be read at all (I/O, not an MCAP file).
-pub fn read_file(path: &Path, mut f: impl FnMut(ReplayRecord)) -> Result<FileReport, LogError> {
-    let mut file = File::open(path).map_err(io_error(path))?;
+pub fn read_file(path: &Path, f: impl FnMut(ReplayRecord)) -> Result<FileReport, LogError> {
+    let file = File::open(path).map_err(io_error(path))?;
+    read_mcap(file, path, f)
+}
+
+/// [`read_file`] on any byte source; `path` only names it in the report and in errors. This is
+/// what the MCAP fuzz target drives (`fuzz/fuzz_targets/mcap_replay.rs`).
+pub fn read_mcap(
+    mut file: impl Read,
+    path: &Path,
+    mut f: impl FnMut(ReplayRecord),
+) -> Result<FileReport, LogError> {
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
             .with_validate_chunk_crcs(true)
@@ -796,7 +806,29 @@ pub fn read_file(path: &Path, mut f: impl FnMut(ReplayRecord)) -> Result<FileRep
     let mut any_record = false;
     let mut past_data_end = false;
     loop {
-        let event = match reader.next_event() {
+        // mcap 0.26's reader subtracts a record's length from what is left of an uncompressed
+        // chunk without checking it (`sans_io/linear_reader.rs:745`): a chunk whose inner record
+        // claims more bytes than the chunk holds overflows. Found by the `mcap_replay` fuzz
+        // target (fuzz/regressions/mcap_replay/). The crate is built with overflow checks in
+        // every profile (root Cargo.toml), so that is a panic, caught here and reported as a
+        // corrupt file, as any other bad chunk: the messages of the chunk are not delivered.
+        let next = {
+            let reader = &mut reader;
+            // Moving the borrow in makes the closure `FnOnce`, so the event may borrow from it.
+            std::panic::catch_unwind(std::panic::AssertUnwindSafe(move || {
+                let reader = reader;
+                reader.next_event()
+            }))
+        };
+        let next = match next {
+            Ok(next) => next,
+            Err(_) => {
+                report.truncated = true;
+                report.error = Some("corrupt chunk: a record overruns its chunk".to_owned());
+                break;
+            }
+        };
+        let event = match next {
             None => {
                 deliver(&mut pending, &mut report);
                 break;
@@ -887,7 +919,7 @@ pub fn read_dir(dir: &Path, mut f: impl FnMut(ReplayRecord)) -> Result<Vec<FileR
 }
 
 /// `read`, retrying on `Interrupted`.
-fn read_some(file: &mut File, buf: &mut [u8]) -> io::Result<usize> {
+fn read_some(file: &mut impl Read, buf: &mut [u8]) -> io::Result<usize> {
     loop {
         match file.read(buf) {
             Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,

@@ -107,7 +107,7 @@ pub enum Reason {
     CountOutOfRange,
     /// Covariance not symmetric positive semi-definite or too large.
     BadCovariance,
-    /// Already seen: same `(robot_id, frame_seq, object_index)`.
+    /// Already seen: same `(robot_id, session, frame_seq, object_index)`.
     Duplicate,
     /// Older than the duplicate-detection window of its robot.
     Stale,

@@ -220,10 +220,13 @@ impl World {
     /// [`World::ingest`] for an observation the caller gives away (no copy for the track's
     /// recent observations).
     pub fn ingest_owned(&mut self, obs: Observation) -> Ingested {
-        match self
-            .dedup
-            .insert(&obs.robot_id, obs.frame_seq, obs.object_index, obs.stamp_ns)
-        {
+        match self.dedup.insert(
+            &obs.robot_id,
+            obs.session,
+            obs.frame_seq,
+            obs.object_index,
+            obs.stamp_ns,
+        ) {
             Seen::New => {}
             Seen::Duplicate => {
                 self.counts.duplicates += 1;

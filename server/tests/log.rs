@@ -67,6 +67,7 @@ fn observation(i: u64) -> Observation {
     let n = |k| noise(i, k);
     Observation {
         robot_id: format!("r{}", i % 4),
+        session: 1,
         frame_seq: i / 3,
         object_index: (i % 3) as u32,
         stamp_ns: 1_765_560_000_000_000_000 + i * 33_000_000,

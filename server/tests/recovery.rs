@@ -175,25 +175,7 @@ fn summary(truth: &[Truth], objs: &[FusedObject]) -> Vec<(usize, String)> {
                 })
                 .min_by(|a, b| a.1.total_cmp(&b.1))
                 .unwrap();
-            (
-                i,
-                format!(
-                    "{:?} {:?} {:.3} obs={} robots={:?} pos=({:.6},{:.6},{:.6}) size=({:.6},{:.6},{:.6}) seen={}..{}",
-                    o.class,
-                    o.status,
-                    o.confidence,
-                    o.observations,
-                    o.robots,
-                    o.position[0],
-                    o.position[1],
-                    o.position[2],
-                    o.size[0],
-                    o.size[1],
-                    o.size[2],
-                    o.first_seen_ns,
-                    o.last_seen_ns
-                ),
-            )
+            (i, common::describe(o, true))
         })
         .collect();
     v.sort();

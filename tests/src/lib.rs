@@ -191,3 +191,91 @@ pub async fn finish_and_check(
     server.shutdown().await;
     published
 }
+
+/// The `robot-agent` binary of this build (`target/<profile>/robot-agent`), built first if a
+/// partial build (`-p cartomatic-tests`) left it out.
+pub fn robot_agent_bin() -> PathBuf {
+    let exe = std::env::current_exe().unwrap_or_else(|e| panic!("current exe: {e}"));
+    // target/<profile>/deps/<test> -> target/<profile>/robot-agent
+    let dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .unwrap_or_else(|| panic!("{} has no profile folder", exe.display()));
+    let bin = dir.join("robot-agent");
+    if !bin.exists() {
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
+        let status = std::process::Command::new(cargo)
+            .args(["build", "-p", "robot-agent", "--bin", "robot-agent"])
+            .status()
+            .unwrap_or_else(|e| panic!("cargo build robot-agent: {e}"));
+        assert!(status.success(), "cargo build robot-agent failed");
+    }
+    bin
+}
+
+/// What a server's log folder holds: per `(robot, session)`, the observations fused
+/// (`/observations`) and refused as wall pieces (`/rejected`, reason `on_wall`), and how often
+/// each `(robot, session, frame_seq, object_index)` occurs.
+#[derive(Debug, Default)]
+pub struct LogCount {
+    /// Fused observations by `(robot, session)`.
+    pub fused: std::collections::BTreeMap<(String, u32), u64>,
+    /// Wall pieces by `(robot, session)`.
+    pub on_wall: std::collections::BTreeMap<(String, u32), u64>,
+    /// Occurrences of each observation id in either channel.
+    pub ids: std::collections::HashMap<(String, u32, u64, u32), u32>,
+}
+
+impl LogCount {
+    /// Reads every log file of `dir`.
+    pub fn of(dir: &Path) -> Self {
+        use cartomatic_proto::Observation;
+        use cartomatic_server::log::{Channel, read_dir};
+        let mut c = LogCount::default();
+        read_dir(dir, |rec| {
+            let (obs, wall) = match rec.channel {
+                Channel::Observations => (serde_json::from_slice::<Observation>(&rec.data), false),
+                Channel::Rejected => {
+                    let r: serde_json::Value = serde_json::from_slice(&rec.data)
+                        .unwrap_or_else(|e| panic!("rejected record: {e}"));
+                    if r["reason"] != "on_wall" {
+                        return;
+                    }
+                    let payload = r["payload"].as_str().unwrap_or_default();
+                    (serde_json::from_str::<Observation>(payload), true)
+                }
+                _ => return,
+            };
+            let o = obs.unwrap_or_else(|e| panic!("logged observation: {e}"));
+            let run = (o.robot_id.clone(), o.session);
+            *if wall { &mut c.on_wall } else { &mut c.fused }
+                .entry(run)
+                .or_default() += 1;
+            *c.ids
+                .entry((o.robot_id, o.session, o.frame_seq, o.object_index))
+                .or_default() += 1;
+        })
+        .unwrap_or_else(|e| panic!("reading the log: {e}"));
+        c
+    }
+
+    /// Fused and wall pieces of one run.
+    pub fn accounted(&self, robot: &str, session: u32) -> u64 {
+        let k = (robot.to_owned(), session);
+        self.fused.get(&k).copied().unwrap_or(0) + self.on_wall.get(&k).copied().unwrap_or(0)
+    }
+
+    /// The sessions of `robot` in the log.
+    pub fn sessions(&self, robot: &str) -> Vec<u32> {
+        let mut s: Vec<u32> = self
+            .fused
+            .keys()
+            .chain(self.on_wall.keys())
+            .filter(|(r, _)| r == robot)
+            .map(|(_, s)| *s)
+            .collect();
+        s.sort_unstable();
+        s.dedup();
+        s
+    }
+}

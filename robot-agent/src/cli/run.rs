@@ -28,6 +28,14 @@ pub struct RunArgs {
     /// Arena seed of the `sim` source.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Robots in the `sim` source's arena (their trajectories depend on it); match
+    /// `server demo --robots`. Default: the simulator's (7).
+    #[arg(long, value_name = "N")]
+    sim_robots: Option<usize>,
+    /// Objects in the `sim` source's arena; match `server demo --objects`. Default: the
+    /// simulator's.
+    #[arg(long, value_name = "N")]
+    sim_objects: Option<usize>,
     /// Simulation time of the first frame (s).
     #[arg(long, default_value_t = 0.0)]
     start: f32,
@@ -94,7 +102,17 @@ pub fn run(a: RunArgs) -> Result<()> {
             .map_err(anyhow::Error::msg)
             .context("opening the recording")?,
         "sim" => {
-            let sim = Simulation::new(a.seed, &SimConfig::default());
+            let mut cfg = SimConfig::default();
+            if let Some(n) = a.sim_robots {
+                if n == 0 {
+                    bail!("--sim-robots must be at least 1");
+                }
+                cfg.robots = n;
+            }
+            if let Some(n) = a.sim_objects {
+                cfg.arena.objects = n;
+            }
+            let sim = Simulation::new(a.seed, &cfg);
             let robot = sim
                 .robot_index(&a.robot_id)
                 .with_context(|| format!("the sim source has robots r1 … r{}", sim.robots.len()))?;

@@ -290,6 +290,58 @@ pub(crate) fn quote(s: &str) -> String {
     }
 }
 
+/// Body of the `pcd` and `ply` fuzz targets (`fuzz/`, RELIABILITY.md "Fuzzing"), also run over
+/// the seed corpus and the saved crash inputs by `robot-agent/tests/fuzz_regressions.rs`.
+///
+/// Parses `data` as the file `name` (the extension picks the reader). A cloud that parses must
+/// hold together: one colour (and label) per point, `width × height` points, every point either
+/// finite or all-NaN, and it must survive [`encode_pcd`] then [`parse_pcd`] bit for bit.
+///
+/// # Panics
+/// When an invariant does not hold (the fuzzing oracle). Errors are fine: they are what bad
+/// input must give.
+pub fn fuzz_cloud(data: &[u8], name: &str) {
+    let path = Path::new(name);
+    let parsed = if name.ends_with(".ply") {
+        parse_ply(data, path)
+    } else {
+        parse_pcd(data, path)
+    };
+    let Ok(cloud) = parsed else {
+        return;
+    };
+    let n = cloud.xyz.len();
+    assert_eq!(cloud.rgb.len(), n, "one colour per point");
+    if let Some(labels) = &cloud.labels {
+        assert_eq!(labels.len(), n, "one label per point");
+    }
+    assert_eq!(
+        cloud.width.checked_mul(cloud.height),
+        Some(n),
+        "width × height points"
+    );
+    for p in &cloud.xyz {
+        let finite = p.iter().filter(|v| v.is_finite()).count();
+        assert!(
+            finite == 3 || p.iter().all(|v| v.is_nan()),
+            "half-missing point {p:?}"
+        );
+    }
+    let back = match parse_pcd(&encode_pcd(&cloud), Path::new("roundtrip.pcd")) {
+        Ok(back) => back,
+        Err(e) => panic!("a parsed cloud does not read back: {e}"),
+    };
+    let bits =
+        |c: &PointCloud| -> Vec<[u32; 3]> { c.xyz.iter().map(|p| p.map(f32::to_bits)).collect() };
+    assert_eq!(
+        bits(&back),
+        bits(&cloud),
+        "coordinates survive a round trip"
+    );
+    assert_eq!(back.rgb, cloud.rgb, "colours survive a round trip");
+    assert_eq!(back.labels, cloud.labels, "labels survive a round trip");
+}
+
 #[cfg(test)]
 #[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests {

@@ -288,3 +288,27 @@ pub fn spawn_server(
     wait_http_ok(&format!("http://127.0.0.1:{hp}/api/v1/health"), 60);
     child
 }
+
+/// One object as a line of text: class, status, confidence (to 1e-3), observation count,
+/// robots, position and size (to 1e-6), and with `times` its seen range. For comparing maps
+/// without their ids.
+pub fn describe(o: &cartomatic_proto::FusedObject, times: bool) -> String {
+    let mut s = format!(
+        "{:?} {:?} {:.3} obs={} robots={:?} pos=({:.6},{:.6},{:.6}) size=({:.6},{:.6},{:.6})",
+        o.class,
+        o.status,
+        o.confidence,
+        o.observations,
+        o.robots,
+        o.position[0],
+        o.position[1],
+        o.position[2],
+        o.size[0],
+        o.size[1],
+        o.size[2],
+    );
+    if times {
+        s.push_str(&format!(" seen={}..{}", o.first_seen_ns, o.last_seen_ns));
+    }
+    s
+}

@@ -1,0 +1,58 @@
+//! The PCD and PLY fuzz-target body (`robot_agent::io::fuzz_cloud`) over the seed corpus
+//! (`fuzz/seeds/`, made by `cargo run -p cartomatic-server --example fuzz_seeds`) and over every
+//! input a fuzzer found a crash with (`fuzz/regressions/<target>/`), without the fuzzer.
+//! RELIABILITY.md, "Fuzzing".
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use robot_agent::io::{fuzz_cloud, parse_pcd, parse_ply};
+use std::path::{Path, PathBuf};
+
+fn inputs(target: &str) -> Vec<(PathBuf, bool, Vec<u8>)> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../fuzz");
+    let mut out = Vec::new();
+    for (dir, is_seed) in [("seeds", true), ("regressions", false)] {
+        let Ok(entries) = std::fs::read_dir(root.join(dir).join(target)) else {
+            continue;
+        };
+        for e in entries {
+            let path = e.unwrap().path();
+            if path.is_file() {
+                let bytes = std::fs::read(&path).unwrap();
+                out.push((path, is_seed, bytes));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn pcd_inputs_hold_the_reader_invariants_and_seeds_parse() {
+    let all = inputs("pcd");
+    assert!(all.len() >= 9, "seed corpus missing: {} inputs", all.len());
+    for (path, is_seed, bytes) in &all {
+        fuzz_cloud(bytes, "fuzz.pcd");
+        if *is_seed {
+            let cloud = parse_pcd(bytes, path).unwrap();
+            assert!(
+                cloud.len() >= 24,
+                "{}: {} points",
+                path.display(),
+                cloud.len()
+            );
+        }
+    }
+}
+
+#[test]
+fn ply_inputs_hold_the_reader_invariants_and_seeds_parse() {
+    let all = inputs("ply");
+    assert!(all.len() >= 4, "seed corpus missing: {} inputs", all.len());
+    for (path, is_seed, bytes) in &all {
+        fuzz_cloud(bytes, "fuzz.ply");
+        if *is_seed {
+            let cloud = parse_ply(bytes, path).unwrap();
+            assert_eq!(cloud.len(), 24, "{}", path.display());
+        }
+    }
+}
