@@ -192,8 +192,12 @@ pub async fn finish_and_check(
     published
 }
 
-/// The `robot-agent` binary of this build (`target/<profile>/robot-agent`), built first if a
-/// partial build (`-p cartomatic-tests`) left it out.
+/// The `robot-agent` binary of this build (`target/<profile>/robot-agent`).
+///
+/// `cargo nextest run --workspace` builds it with the tests (robot-agent's own tests need it).
+/// A partial build (`-p cartomatic-tests`) does not, and building it from here would resolve
+/// other features than the workspace's and rebuild half the dependencies, so a missing binary,
+/// or one older than the agent's sources, is an error that says what to run.
 pub fn robot_agent_bin() -> PathBuf {
     let exe = std::env::current_exe().unwrap_or_else(|e| panic!("current exe: {e}"));
     // target/<profile>/deps/<test> -> target/<profile>/robot-agent
@@ -202,15 +206,40 @@ pub fn robot_agent_bin() -> PathBuf {
         .and_then(Path::parent)
         .unwrap_or_else(|| panic!("{} has no profile folder", exe.display()));
     let bin = dir.join("robot-agent");
-    if !bin.exists() {
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
-        let status = std::process::Command::new(cargo)
-            .args(["build", "-p", "robot-agent", "--bin", "robot-agent"])
-            .status()
-            .unwrap_or_else(|e| panic!("cargo build robot-agent: {e}"));
-        assert!(status.success(), "cargo build robot-agent failed");
-    }
+    let built = std::fs::metadata(&bin)
+        .and_then(|m| m.modified())
+        .unwrap_or_else(|e| {
+            panic!(
+                "{}: {e}; build it with `cargo build --workspace --all-targets` \
+                 (or run the tests with --workspace)",
+                bin.display()
+            )
+        });
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let newest = ["robot-agent/src", "proto/src", "robot-agent/Cargo.toml"]
+        .iter()
+        .filter_map(|p| newest_mtime(&root.join(p)))
+        .max();
+    assert!(
+        newest.is_none_or(|n| n <= built),
+        "{} is older than the agent's sources; rebuild it with \
+         `cargo build --workspace --all-targets` (or run the tests with --workspace)",
+        bin.display()
+    );
     bin
+}
+
+/// The newest modification time of a file or of the files under a folder.
+fn newest_mtime(path: &Path) -> Option<std::time::SystemTime> {
+    let meta = std::fs::metadata(path).ok()?;
+    if meta.is_file() {
+        return meta.modified().ok();
+    }
+    std::fs::read_dir(path)
+        .ok()?
+        .filter_map(|e| e.ok())
+        .filter_map(|e| newest_mtime(&e.path()))
+        .max()
 }
 
 /// What a server's log folder holds: per `(robot, session)`, the observations fused
