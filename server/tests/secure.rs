@@ -1,7 +1,7 @@
 //! The secure competition set-up (issue #8), with the shipped `config/secure/*.json5` and
 //! certificates made by `config/secure/make-certs.sh`: a real robot agent publishes through
 //! mutual TLS, user/password and access control; a robot publishing under another robot's key
-//! is denied; clients without a certificate, with a wrong password or without TLS cannot
+//! is denied; only the server may answer on the server's queryable; clients without a certificate, with a wrong password or without TLS cannot
 //! connect. (Admin routes answering 401 without the token: `tests/http.rs`.)
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -247,19 +247,41 @@ async fn secure_setup_admits_robots_as_themselves_only() {
         "denied by the access control, not by validation"
     );
 
+    // Only the server may declare the server's queryable: r1 answering on it is not routed.
+    let fake = r1
+        .declare_queryable(keys::SERVER_OBJECTS)
+        .callback(|q| {
+            let _ = zenoh::Wait::wait(q.reply(keys::SERVER_OBJECTS, r#"{"objects":["fake"]}"#));
+        })
+        .await
+        .unwrap();
+    tokio::time::sleep(Duration::from_millis(500)).await;
+
     // The viewer reads the server's object list; a robot may not.
     let viewer = zenoh::open(client_config(&certs, port, "viewer", true, None))
         .await
         .unwrap();
     let replies: Vec<_> = viewer
         .get(keys::SERVER_OBJECTS)
+        // Every reply, not one per key: a second answer must show.
+        .consolidation(zenoh::query::ConsolidationMode::None)
         .timeout(Duration::from_secs(5))
         .await
         .unwrap()
         .into_iter()
         .filter_map(|r| r.into_result().ok())
         .collect();
-    assert_eq!(replies.len(), 1, "the viewer gets the object list");
+    assert_eq!(
+        replies.len(),
+        1,
+        "the viewer gets the object list, and only the server's"
+    );
+    let list = replies[0].payload().to_bytes();
+    assert!(
+        !String::from_utf8_lossy(&list).contains("fake"),
+        "the answer is the server's"
+    );
+    fake.undeclare().await.unwrap();
     let robot_replies: Vec<_> = r1
         .get(keys::SERVER_OBJECTS)
         .timeout(Duration::from_secs(2))
