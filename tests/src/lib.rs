@@ -82,6 +82,52 @@ pub async fn start_server(
     .unwrap_or_else(|e| panic!("server start: {e}"))
 }
 
+/// What a scenario starts from: the demo model, the end-to-end arena ([`SEED`], [`ROBOTS`],
+/// 30 objects) and its truth, and a fresh log folder.
+#[derive(Debug)]
+pub struct Scenario {
+    /// The demo model.
+    pub model: Model,
+    /// Its file (the server's calibration).
+    pub model_file: PathBuf,
+    /// The arena.
+    pub sim: Simulation,
+    /// Its objects.
+    pub truth: Vec<TruthObject>,
+    /// A fresh log folder for the server.
+    pub log: PathBuf,
+}
+
+/// The [`Scenario`] of a test called `name`.
+pub fn scenario(name: &str) -> Scenario {
+    let (model, model_file) = model();
+    let sim = demo::simulation(SEED, ROBOTS, 30);
+    let truth = demo::truth_of(&sim);
+    Scenario {
+        model,
+        model_file,
+        sim,
+        truth,
+        log: temp_dir(name),
+    }
+}
+
+/// [`start_server`] as a peer listening on `tcp/127.0.0.1:{port}`, the robots' direct endpoint.
+pub async fn start_listening_server(
+    sim: &Simulation,
+    model_file: &Path,
+    log_dir: &Path,
+    port: u16,
+) -> Running {
+    start_server(
+        sim,
+        model_file,
+        log_dir,
+        zenoh(&[endpoint(port)], &[], "peer"),
+    )
+    .await
+}
+
 /// Starts one agent per robot of `sim`, each on `zenoh(robot)`, online `linger` after its
 /// last frame.
 pub fn start_agents(

@@ -6,7 +6,6 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use base64::Engine;
-use cartomatic_server::demo;
 use cartomatic_tests::*;
 use serde_json::{Value, json};
 use std::process::{Child, Command, Stdio};
@@ -120,17 +119,15 @@ fn wait_for(d: &Driver, session: &str, js: &str, ok: impl Fn(&Value) -> bool) ->
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_map_page_shows_the_objects_and_updates_live() {
-    let (model, model_file) = model();
-    let sim = demo::simulation(SEED, ROBOTS, 30);
+    let Scenario {
+        model,
+        model_file,
+        sim,
+        truth: _,
+        log,
+    } = scenario("browser");
     let port = free_port();
-    let log = temp_dir("browser");
-    let server = start_server(
-        &sim,
-        &model_file,
-        &log,
-        zenoh(&[endpoint(port)], &[], "peer"),
-    )
-    .await;
+    let server = start_listening_server(&sim, &model_file, &log, port).await;
     // A first sweep: objects on the map before the page opens.
     let first = start_agents(&sim, &model, 40, 5.0, true, Duration::ZERO, |_| {
         zenoh(&[], &[endpoint(port)], "peer")

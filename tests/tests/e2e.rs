@@ -20,18 +20,15 @@ fn arena() -> robot_agent::sim::Simulation {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn three_agents_connected_to_the_server() {
-    let (model, model_file) = model();
-    let sim = arena();
-    let truth = demo::truth_of(&sim);
+    let Scenario {
+        model,
+        model_file,
+        sim,
+        truth,
+        log,
+    } = scenario("direct");
     let port = free_port();
-    let log = temp_dir("direct");
-    let server = start_server(
-        &sim,
-        &model_file,
-        &log,
-        zenoh(&[endpoint(port)], &[], "peer"),
-    )
-    .await;
+    let server = start_listening_server(&sim, &model_file, &log, port).await;
     let agents = start_agents(&sim, &model, FRAMES, RATE_HZ, true, Duration::ZERO, |_| {
         zenoh(&[], &[endpoint(port)], "peer")
     });
@@ -99,18 +96,15 @@ async fn the_server_started_after_the_agents_gets_everything() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_server_restarted_during_the_run_loses_nothing() {
-    let (model, model_file) = model();
-    let sim = arena();
-    let truth = demo::truth_of(&sim);
+    let Scenario {
+        model,
+        model_file,
+        sim,
+        truth,
+        log,
+    } = scenario("restart");
     let port = free_port();
-    let log = temp_dir("restart");
-    let server = start_server(
-        &sim,
-        &model_file,
-        &log,
-        zenoh(&[endpoint(port)], &[], "peer"),
-    )
-    .await;
+    let server = start_listening_server(&sim, &model_file, &log, port).await;
     let agents = start_agents(
         &sim,
         &model,

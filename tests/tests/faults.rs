@@ -33,18 +33,15 @@ fn agent_command(model_file: &std::path::Path, port: u16, frames: u64) -> Comman
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_agent_killed_and_restarted_loses_nothing_it_had_sent() {
-    let (model, model_file) = model();
-    let sim = demo::simulation(SEED, ROBOTS, 30);
-    let truth = demo::truth_of(&sim);
+    let Scenario {
+        model,
+        model_file,
+        sim,
+        truth,
+        log,
+    } = scenario("agent-kill");
     let port = free_port();
-    let log = temp_dir("agent-kill");
-    let server = start_server(
-        &sim,
-        &model_file,
-        &log,
-        zenoh(&[endpoint(port)], &[], "peer"),
-    )
-    .await;
+    let server = start_listening_server(&sim, &model_file, &log, port).await;
     // r2 and r3 run in this process throughout; r1 is a robot-agent process.
     let others: Vec<_> = (1..ROBOTS)
         .map(|r| {
