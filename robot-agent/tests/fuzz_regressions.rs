@@ -26,33 +26,34 @@ fn inputs(target: &str) -> Vec<(PathBuf, bool, Vec<u8>)> {
     out
 }
 
-#[test]
-fn pcd_inputs_hold_the_reader_invariants_and_seeds_parse() {
-    let all = inputs("pcd");
-    assert!(all.len() >= 9, "seed corpus missing: {} inputs", all.len());
+/// Every input of `target` holds the reader invariants; every seed parses to its 24 points.
+fn check(target: &str, min_seeds: usize) {
+    let all = inputs(target);
+    let name = format!("fuzz.{target}");
+    assert!(
+        all.len() >= min_seeds,
+        "seed corpus missing: {} inputs",
+        all.len()
+    );
     for (path, is_seed, bytes) in &all {
-        fuzz_cloud(bytes, "fuzz.pcd");
+        fuzz_cloud(bytes, &name);
         if *is_seed {
-            let cloud = parse_pcd(bytes, path).unwrap();
-            assert!(
-                cloud.len() >= 24,
-                "{}: {} points",
-                path.display(),
-                cloud.len()
-            );
+            let cloud = match target {
+                "ply" => parse_ply(bytes, path),
+                _ => parse_pcd(bytes, path),
+            }
+            .unwrap();
+            assert_eq!(cloud.len(), 24, "{}", path.display());
         }
     }
 }
 
 #[test]
+fn pcd_inputs_hold_the_reader_invariants_and_seeds_parse() {
+    check("pcd", 9);
+}
+
+#[test]
 fn ply_inputs_hold_the_reader_invariants_and_seeds_parse() {
-    let all = inputs("ply");
-    assert!(all.len() >= 4, "seed corpus missing: {} inputs", all.len());
-    for (path, is_seed, bytes) in &all {
-        fuzz_cloud(bytes, "fuzz.ply");
-        if *is_seed {
-            let cloud = parse_ply(bytes, path).unwrap();
-            assert_eq!(cloud.len(), 24, "{}", path.display());
-        }
-    }
+    check("ply", 4);
 }

@@ -79,13 +79,7 @@ fn hostile_messages_are_all_rejected_by_reason_and_change_nothing() {
     );
     let base = format!("http://127.0.0.1:{hp}");
 
-    let session = zenoh::open(common::zenoh_connecting(&format!("tcp/127.0.0.1:{zp}")))
-        .wait()
-        .unwrap();
-    assert!(cartomatic_server::app::wait_for_peer(
-        &session,
-        Duration::from_secs(10)
-    ));
+    let session = common::session_connected_to(zp);
     // Let the server's subscriber routes reach this session (messages put before are lost),
     // and let its start-up re-sync for this new peer pass (within 2 s: `ingest::start`).
     // While that re-sync's two subscribers overlap, invalid messages can be counted twice

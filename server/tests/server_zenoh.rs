@@ -76,13 +76,7 @@ fn queryable_updates_and_admin_actions_that_survive_a_kill() {
     let base = format!("http://127.0.0.1:{hp}");
     let mut server = start(zp, hp, &dir);
 
-    let session = zenoh::open(common::zenoh_connecting(&format!("tcp/127.0.0.1:{zp}")))
-        .wait()
-        .unwrap();
-    assert!(cartomatic_server::app::wait_for_peer(
-        &session,
-        Duration::from_secs(10)
-    ));
+    let session = common::session_connected_to(zp);
     let updates = session
         .declare_subscriber(keys::SERVER_UPDATES)
         .wait()

@@ -5,7 +5,6 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use cartomatic_server::demo;
 use cartomatic_tests::*;
 use std::time::Duration;
 
@@ -13,10 +12,6 @@ use std::time::Duration;
 const FRAMES: u64 = 200;
 const RATE_HZ: f64 = 5.0;
 const SETTLE: Duration = Duration::from_secs(30);
-
-fn arena() -> robot_agent::sim::Simulation {
-    demo::simulation(SEED, ROBOTS, 30)
-}
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn three_agents_connected_to_the_server() {
@@ -37,14 +32,17 @@ async fn three_agents_connected_to_the_server() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn three_agents_through_a_zenoh_router() {
-    let (model, model_file) = model();
-    let sim = arena();
-    let truth = demo::truth_of(&sim);
+    let Scenario {
+        model,
+        model_file,
+        sim,
+        truth,
+        log,
+    } = scenario("router");
     let router_ep = endpoint(free_port());
     let router = zenoh::open(zenoh(std::slice::from_ref(&router_ep), &[], "router"))
         .await
         .unwrap();
-    let log = temp_dir("router");
     // The server is a peer of the router, the robots its clients: every sample goes through
     // the router.
     let server = start_server(
@@ -67,9 +65,13 @@ async fn three_agents_through_a_zenoh_router() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_server_started_after_the_agents_gets_everything() {
-    let (model, model_file) = model();
-    let sim = arena();
-    let truth = demo::truth_of(&sim);
+    let Scenario {
+        model,
+        model_file,
+        sim,
+        truth,
+        log,
+    } = scenario("late");
     let port = free_port();
     // The agents publish into their caches before any server exists, and stay online after
     // their last frame, as robots do.
@@ -83,7 +85,6 @@ async fn the_server_started_after_the_agents_gets_everything() {
         |_| zenoh_retrying(&[endpoint(port)]),
     );
     tokio::time::sleep(Duration::from_secs(3)).await;
-    let log = temp_dir("late");
     let server = start_server(
         &sim,
         &model_file,
@@ -147,13 +148,16 @@ async fn a_server_restarted_during_the_run_loses_nothing() {
 /// later. The server's advanced subscriber recovers the gap from the caches.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_link_cut_and_restored_loses_nothing() {
-    let (model, model_file) = model();
-    let sim = arena();
-    let truth = demo::truth_of(&sim);
+    let Scenario {
+        model,
+        model_file,
+        sim,
+        truth,
+        log,
+    } = scenario("link-cut");
     let router_ep = endpoint(free_port());
     let router_cfg = || zenoh(std::slice::from_ref(&router_ep), &[], "router");
     let router = zenoh::open(router_cfg()).await.unwrap();
-    let log = temp_dir("link-cut");
     let server = start_server(
         &sim,
         &model_file,

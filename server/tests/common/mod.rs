@@ -223,6 +223,20 @@ pub fn zenoh_connecting(endpoint: &str) -> zenoh::Config {
     c
 }
 
+/// A peer session connected to the server listening on `tcp/127.0.0.1:{port}`, once the link
+/// is up.
+pub fn session_connected_to(port: u16) -> zenoh::Session {
+    use zenoh::Wait;
+    let session = zenoh::open(zenoh_connecting(&format!("tcp/127.0.0.1:{port}")))
+        .wait()
+        .unwrap();
+    assert!(cartomatic_server::app::wait_for_peer(
+        &session,
+        std::time::Duration::from_secs(10)
+    ));
+    session
+}
+
 /// GET `url`: status and body (status 0 when nothing answers).
 pub fn http_get(url: &str) -> (u16, String) {
     let agent: ureq::Agent = ureq::Agent::config_builder()
