@@ -74,6 +74,15 @@ impl Running {
         &self.zenoh.session
     }
 
+    /// Fetches a publication cache again (what the server does by itself when Zenoh reports
+    /// a miss or the loss audit finds a shortfall); returns how many observations it fed.
+    pub async fn refetch_cache(
+        &self,
+        what: &crate::service::Refetch,
+    ) -> Result<u64, crate::ingest::IngestError> {
+        self.zenoh.refetch_cache(&self.shared, what).await
+    }
+
     /// Stops Zenoh, drains the queue into the log, finishes it and stops HTTP.
     pub async fn shutdown(self) -> CoreReport {
         self.zenoh.close().await;

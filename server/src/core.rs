@@ -15,13 +15,17 @@
 
 use crate::log::{Channel, LogWriter, frame_transform, log_message, scene_update};
 use crate::records::{AdminRecord, REJECTED_PAYLOAD_KEEP, RejectedRecord};
-use crate::service::{Input, ObjectEvent, Shared, now_ns};
+use crate::service::{Input, ObjectEvent, Refetch, Shared, now_ns};
 use crate::validate::{self, Limits, Reason, Rejection};
 use crate::world::{AdminError, Ingested};
 use cartomatic_proto::{FusedObject, ObjectStatus, Observation, RobotStatus};
 use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
+
+/// The loss audit runs on a status report only while at most this many messages wait in the
+/// ingest queue.
+const AUDIT_MAX_QUEUE: usize = 256;
 
 /// Timing of the core thread.
 #[derive(Debug, Clone)]
@@ -336,6 +340,18 @@ impl Core {
                                 received_ns,
                                 frame_transform(&st.robot_id, pose, st.stamp_ns),
                             ));
+                        }
+                        // The loss audit, only when the queue is short: a backed-up queue
+                        // holds observations the status already counts.
+                        if shared.input.len() <= AUDIT_MAX_QUEUE
+                            && world.audit(&st.robot_id, st.observations_published, Instant::now())
+                        {
+                            tracing::warn!(
+                                robot = %st.robot_id,
+                                "fewer observations arrived than the robot reported published; \
+                                 fetching its caches again"
+                            );
+                            shared.request_refetch(Refetch::Robot(st.robot_id.clone()));
                         }
                         world.robot_status(*st);
                         entries.push(Entry::Raw(Channel::RobotStatus, received_ns, payload));

@@ -50,6 +50,8 @@ struct RobotWindow {
     newest_seq: u64,
     newest_stamp_ns: u64,
     restarts: u64,
+    /// Distinct observations recorded for the current run (session).
+    unique: u64,
 }
 
 /// Per-robot windows of recently seen observations.
@@ -94,6 +96,7 @@ impl Dedup {
                 newest_seq: seq,
                 newest_stamp_ns: stamp_ns,
                 restarts: 0,
+                unique: 0,
             }),
         };
         if session != w.session {
@@ -112,6 +115,7 @@ impl Dedup {
             w.newest_seq = seq;
             w.newest_stamp_ns = stamp_ns;
             w.restarts += 1;
+            w.unique = 0;
         } else if seq.saturating_add(window) <= w.newest_seq {
             if stamp_ns <= w.newest_stamp_ns {
                 return Seen::Stale;
@@ -122,6 +126,7 @@ impl Dedup {
             }
             w.newest_seq = seq;
             w.restarts += 1;
+            w.unique = 0;
         }
         w.newest_seq = w.newest_seq.max(seq);
         w.newest_stamp_ns = w.newest_stamp_ns.max(stamp_ns);
@@ -139,7 +144,14 @@ impl Dedup {
             return Seen::Duplicate;
         }
         slot.mask[i / 64] |= bit;
+        w.unique += 1;
         Seen::New
+    }
+
+    /// Distinct observations recorded for `robot`'s current run (since its session started,
+    /// or since a restart was detected by the window).
+    pub fn unique(&self, robot: &str) -> u64 {
+        self.robots.get(robot).map_or(0, |w| w.unique)
     }
 
     /// Restarts detected for `robot`.
@@ -181,6 +193,8 @@ mod tests {
         assert_eq!(d.restarts("r1"), 1);
         assert_eq!(d.insert("r1", 0, 0, 0, 300), Seen::Duplicate);
         assert_eq!(d.insert("r1", 0, 0, 255, 300), Seen::New);
+        assert_eq!(d.unique("r1"), 2, "counted from the restart");
+        assert_eq!(d.unique("r2"), 1);
     }
 
     #[test]

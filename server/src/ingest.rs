@@ -15,7 +15,7 @@
 //! blocks, which makes Zenoh's reliable, blocking congestion control push back on the
 //! publishers rather than drop.
 
-use crate::service::{Input, ObjectEvent, Shared, now_ns};
+use crate::service::{Input, ObjectEvent, Refetch, Shared, now_ns};
 use crate::validate::Limits;
 use crate::world::ObjectFilter;
 use cartomatic_proto::keys;
@@ -44,6 +44,8 @@ pub struct ZenohIngest {
     pub session: zenoh::Session,
     _observations: Arc<std::sync::Mutex<Option<zenoh_ext::AdvancedSubscriber<()>>>>,
     resync: tokio::task::JoinHandle<()>,
+    gap_filler: tokio::task::JoinHandle<()>,
+    limits: Arc<Limits>,
     _status: zenoh::pubsub::Subscriber<()>,
     _alive: zenoh::pubsub::Subscriber<()>,
     _objects: zenoh::query::Queryable<()>,
@@ -51,10 +53,21 @@ pub struct ZenohIngest {
 }
 
 impl ZenohIngest {
+    /// Fetches a publication cache again, as the server does on its own when Zenoh reports a
+    /// miss or the loss audit finds a shortfall (see [`refetch_cache`]).
+    pub async fn refetch_cache(
+        &self,
+        shared: &Arc<Shared>,
+        what: &Refetch,
+    ) -> Result<u64, IngestError> {
+        refetch_cache(shared, &self.session, &self.limits, what).await
+    }
+
     /// Stops the updates task and closes the session.
     pub async fn close(self) {
         self.updates.abort();
         self.resync.abort();
+        self.gap_filler.abort();
         let _ = self.session.close().await;
     }
 }
@@ -75,6 +88,124 @@ pub fn objects_json(shared: &Shared) -> Vec<u8> {
     serde_json::to_vec(&serde_json::json!({ "objects": objects })).unwrap_or_default()
 }
 
+/// An observation received on `key`, into the core queue (decoded and validated first).
+fn feed(shared: &Shared, limits: &Limits, key: &str, payload: Vec<u8>) {
+    let input = Input::Observation {
+        key: key.to_owned(),
+        payload,
+        received_ns: now_ns(),
+        received: Instant::now(),
+    };
+    send(shared, crate::core::precheck(input, limits));
+}
+
+/// How long reported misses are gathered before the caches are fetched, so that a burst of
+/// misses from one publisher costs one fetch.
+const REFETCH_COALESCE: std::time::Duration = std::time::Duration::from_millis(300);
+/// How long a cache refetch may take.
+const REFETCH_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(10);
+
+/// Fills the gaps that Zenoh's own recovery gives up on, or never sees.
+///
+/// The advanced subscriber asks a publisher's cache for what it missed (on a heartbeat that
+/// shows a gap), but when that query fails or times out, it delivers what it has and reports
+/// the rest as *missed*; and a live sample that overtakes a late publisher's history query
+/// makes it skip the older ones without a report. The agent's cache still holds them, so
+/// the server fetches a cache again, in full, on each [`Refetch`] request: one from every miss
+/// Zenoh reports (counted in `cartomatic_zenoh_samples_missed_total`) and one from the core's
+/// loss audit ([`crate::world::World::audit`]) when a robot's status reports more
+/// observations than arrived. De-duplication drops what was already fused. Seen on the loaded
+/// 2-core CI machine: one observation in 1,627 lost when the server started after the agents.
+fn start_gap_filler(
+    shared: &Arc<Shared>,
+    session: &zenoh::Session,
+    limits: &Arc<Limits>,
+) -> tokio::task::JoinHandle<()> {
+    let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel::<Refetch>();
+    if !shared.set_refetch(tx) {
+        tracing::debug!("cache refetches already handled by an earlier ingest");
+    }
+    let (shared, session, limits) = (Arc::clone(shared), session.clone(), Arc::clone(limits));
+    tokio::spawn(async move {
+        while let Some(first) = rx.recv().await {
+            tokio::time::sleep(REFETCH_COALESCE).await;
+            let mut wanted = std::collections::HashSet::from([first]);
+            while let Ok(w) = rx.try_recv() {
+                wanted.insert(w);
+            }
+            for what in wanted {
+                match refetch_cache(&shared, &session, &limits, &what).await {
+                    Ok(n) => tracing::info!("refetched {n} observations ({what:?})"),
+                    Err(e) => tracing::warn!("refetching a cache ({what:?}): {e}"),
+                }
+            }
+        }
+    })
+}
+
+/// A miss reported by Zenoh, which calls this with its state locked: count and hand over.
+fn missed(shared: &Shared, miss: &zenoh_ext::Miss) {
+    shared.metrics.samples_missed.inc_by(u64::from(miss.nb()));
+    tracing::warn!(
+        "Zenoh reported {} observation(s) missed from publisher {}/{}; fetching its cache again",
+        miss.nb(),
+        miss.source().zid(),
+        miss.source().eid()
+    );
+    shared.request_refetch(Refetch::Publisher(miss.source()));
+}
+
+/// Fetches a publication cache in full (one advanced publisher's, or all of a robot's
+/// observation caches) and feeds every observation in it to the core (de-duplication drops
+/// what was already fused); returns how many were fed.
+pub async fn refetch_cache(
+    shared: &Arc<Shared>,
+    session: &zenoh::Session,
+    limits: &Arc<Limits>,
+    what: &Refetch,
+) -> Result<u64, IngestError> {
+    shared.metrics.cache_refetches.inc();
+    // A cache's queryable: `<publisher key>/@adv/pub/<zid>/<eid>/<meta or _>`.
+    let selector = match what {
+        Refetch::Publisher(source) => format!(
+            "{}/@adv/pub/{}/{}/**",
+            keys::ALL_OBSERVATIONS,
+            source.zid(),
+            source.eid()
+        ),
+        Refetch::Robot(robot) => format!("{}/@adv/pub/**", keys::observations(robot).map_err(z)?),
+    };
+    let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel();
+    session
+        .get(selector)
+        // Zenoh drops the callback, and so the sender, when the query is finished.
+        .callback(move |reply| {
+            let _ = tx.send(reply);
+        })
+        .consolidation(zenoh::query::ConsolidationMode::None)
+        .accept_replies(zenoh::query::ReplyKeyExpr::Any)
+        .target(zenoh::query::QueryTarget::All)
+        .timeout(REFETCH_TIMEOUT)
+        .await
+        .map_err(z)?;
+    let all = zenoh::key_expr::KeyExpr::try_from(keys::ALL_OBSERVATIONS).map_err(z)?;
+    let mut fed = 0;
+    while let Some(reply) = rx.recv().await {
+        if let Ok(sample) = reply.result()
+            && all.intersects(sample.key_expr())
+        {
+            feed(
+                shared,
+                limits,
+                sample.key_expr().as_str(),
+                sample.payload().to_bytes().into_owned(),
+            );
+            fed += 1;
+        }
+    }
+    Ok(fed)
+}
+
 async fn observations_subscriber(
     shared: &Arc<Shared>,
     session: &zenoh::Session,
@@ -83,7 +214,7 @@ async fn observations_subscriber(
     let s = Arc::clone(shared);
     let limits = Arc::clone(limits);
     let keys = KeyDeclarer::new(session);
-    session
+    let subscriber = session
         .declare_subscriber(keys::ALL_OBSERVATIONS)
         .history(HistoryConfig::default().detect_late_publishers())
         .recovery(RecoveryConfig::default().heartbeat())
@@ -92,16 +223,23 @@ async fn observations_subscriber(
             // Decoded and validated here, on Zenoh's receive threads, in parallel with the
             // core thread, which then only applies and logs.
             keys.saw(sample.key_expr().as_str());
-            let input = Input::Observation {
-                key: sample.key_expr().as_str().to_owned(),
-                payload: sample.payload().to_bytes().into_owned(),
-                received_ns: now_ns(),
-                received: Instant::now(),
-            };
-            send(&s, crate::core::precheck(input, &limits));
+            feed(
+                &s,
+                &limits,
+                sample.key_expr().as_str(),
+                sample.payload().to_bytes().into_owned(),
+            );
         })
         .await
-        .map_err(z)
+        .map_err(z)?;
+    let s = Arc::clone(shared);
+    subscriber
+        .sample_miss_listener()
+        .callback(move |miss| missed(&s, &miss))
+        .background()
+        .await
+        .map_err(z)?;
+    Ok(subscriber)
 }
 
 /// Declares each robot's observation key on the server's session, once, off the callback
@@ -170,6 +308,7 @@ pub async fn start(
     resync_window: std::time::Duration,
 ) -> Result<ZenohIngest, IngestError> {
     let limits = Arc::new(limits);
+    let gap_filler = start_gap_filler(&shared, &session, &limits);
     let observations = Arc::new(std::sync::Mutex::new(Some(
         observations_subscriber(&shared, &session, &limits).await?,
     )));
@@ -301,6 +440,8 @@ pub async fn start(
         session,
         _observations: observations,
         resync,
+        gap_filler,
+        limits,
         _status: status,
         _alive: alive,
         _objects: objects,

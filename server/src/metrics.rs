@@ -64,6 +64,10 @@ pub struct Metrics {
     pub queue_depth: Gauge,
     /// Robots online.
     pub robots_online: Gauge,
+    /// Samples Zenoh's recovery reported missed (gaps it could not fill itself).
+    pub samples_missed: Counter,
+    /// Publication caches fetched again after a reported miss.
+    pub cache_refetches: Counter,
     /// `received{kind="observation"}`, resolved once (no label lookup per message).
     received_observations: Counter,
     /// `received{kind="status"}`.
@@ -91,6 +95,8 @@ impl Metrics {
         let log_errors = Counter::default();
         let queue_depth = Gauge::default();
         let robots_online = Gauge::default();
+        let samples_missed = Counter::default();
+        let cache_refetches = Counter::default();
         registry.register(
             "messages_received",
             "Messages received from robots, by kind",
@@ -133,6 +139,16 @@ impl Metrics {
             "Robots whose liveliness token is present",
             robots_online.clone(),
         );
+        registry.register(
+            "zenoh_samples_missed",
+            "Observations Zenoh's own recovery reported missed; each triggers a cache refetch",
+            samples_missed.clone(),
+        );
+        registry.register(
+            "zenoh_cache_refetches",
+            "Robot publication caches fetched again after a reported miss",
+            cache_refetches.clone(),
+        );
         for r in Reason::ALL {
             rejected
                 .get_or_create(&ReasonLabel {
@@ -167,6 +183,8 @@ impl Metrics {
             log_errors,
             queue_depth,
             robots_online,
+            samples_missed,
+            cache_refetches,
         }
     }
 

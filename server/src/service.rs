@@ -89,6 +89,18 @@ pub struct Shared {
     snapshot: std::sync::RwLock<Option<Arc<ObjectsSnapshot>>>,
     /// What `GET /api/v1/floorplan` serves.
     pub floorplan: std::sync::RwLock<crate::floorplan::FloorPlan>,
+    /// Where cache refetch requests go (set when Zenoh ingest starts).
+    refetch: std::sync::OnceLock<tokio::sync::mpsc::UnboundedSender<Refetch>>,
+}
+
+/// A publication cache to fetch again (the gap filler of [`crate::ingest`]).
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub enum Refetch {
+    /// The cache of one advanced publisher: Zenoh reported samples missed from it.
+    Publisher(zenoh::session::EntityGlobalId),
+    /// Every observation cache of a robot: the loss audit ([`World::audit`]) found fewer of
+    /// its observations than its status reports say it published.
+    Robot(String),
 }
 
 /// The object list as of the core's last tick, already serialised: `GET /api/v1/objects`
@@ -126,8 +138,21 @@ impl Shared {
             floorplan: std::sync::RwLock::new(crate::floorplan::FloorPlan::bounds(
                 &crate::validate::ArenaBounds::default(),
             )),
+            refetch: std::sync::OnceLock::new(),
         });
         (shared, rx)
+    }
+
+    /// Asks for a cache refetch; dropped before Zenoh ingest has started (log replay).
+    pub fn request_refetch(&self, what: Refetch) {
+        if let Some(tx) = self.refetch.get() {
+            let _ = tx.send(what);
+        }
+    }
+
+    /// Installs the receiver of [`Shared::request_refetch`]; false if one already was.
+    pub fn set_refetch(&self, tx: tokio::sync::mpsc::UnboundedSender<Refetch>) -> bool {
+        self.refetch.set(tx).is_ok()
     }
 
     /// The world, locked. A panic while holding the lock does not poison it for readers: the

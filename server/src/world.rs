@@ -149,6 +149,22 @@ pub struct World {
     removed: Vec<u64>,
     counts: WorldCounts,
     walls: Vec<crate::floorplan::Wall>,
+    audits: std::collections::HashMap<String, Audit>,
+}
+
+/// Shortest wait between two cache refetches of one robot asked by [`World::audit`]; it
+/// doubles while the shortfall persists, up to [`AUDIT_BACKOFF_MAX`].
+pub const AUDIT_BACKOFF_MIN: std::time::Duration = std::time::Duration::from_secs(2);
+/// Longest wait between two cache refetches of one robot.
+pub const AUDIT_BACKOFF_MAX: std::time::Duration = std::time::Duration::from_secs(300);
+
+/// Per robot: what its last audited status report said it had published, and the refetch
+/// back-off.
+#[derive(Debug, Clone, Default)]
+struct Audit {
+    prev_published: Option<u64>,
+    backoff: std::time::Duration,
+    next_allowed: Option<std::time::Instant>,
 }
 
 impl World {
@@ -168,6 +184,7 @@ impl World {
             removed: Vec::new(),
             counts: WorldCounts::default(),
             walls: Vec::new(),
+            audits: std::collections::HashMap::new(),
             cfg,
         }
     }
@@ -315,6 +332,42 @@ impl World {
             }
         }
         r.status = Some(st);
+    }
+
+    /// The end-to-end loss check, run on each status report of a robot while the ingest queue
+    /// is short: whether the robot's publication cache should be fetched again.
+    ///
+    /// A status report says how many observations the agent has published since it started
+    /// (`observations_published`, one run = one session). If the previous report's count, a
+    /// status period ago, is above the distinct observations the server has recorded for the
+    /// robot's current run, some never arrived and Zenoh did not say so (its recovery can skip
+    /// a gap silently, e.g. when a live sample overtakes a late publisher's history query).
+    /// The answer is yes at most once per back-off, which starts at [`AUDIT_BACKOFF_MIN`],
+    /// doubles while a shortfall remains (observations the server refuses before
+    /// de-duplication, such as ones outside the arena, are never recorded, so a robot that
+    /// sends them keeps a shortfall) and resets when there is none.
+    pub fn audit(&mut self, robot: &str, published: u64, now: std::time::Instant) -> bool {
+        let unique = self.dedup.unique(robot);
+        let a = self.audits.entry(robot.to_owned()).or_default();
+        match a.prev_published.replace(published) {
+            Some(prev) if prev > unique => {
+                if a.next_allowed.is_some_and(|t| now < t) {
+                    return false;
+                }
+                a.backoff = if a.backoff.is_zero() {
+                    AUDIT_BACKOFF_MIN
+                } else {
+                    (a.backoff * 2).min(AUDIT_BACKOFF_MAX)
+                };
+                a.next_allowed = Some(now + a.backoff);
+                true
+            }
+            _ => {
+                a.backoff = std::time::Duration::ZERO;
+                a.next_allowed = None;
+                false
+            }
+        }
     }
 
     /// Records a robot's liveliness token appearing or going.

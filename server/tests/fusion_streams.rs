@@ -186,3 +186,52 @@ fn same_input_same_ids_and_duplicates_change_nothing() {
     let b = run(&truth, &doubled, &model);
     assert_eq!(a.objects, b.objects);
 }
+
+/// The loss audit (`World::audit`): a robot's status report a period ago claiming more
+/// observations than the server recorded for its run asks for a cache refetch, at most once per
+/// back-off (2 s, then doubling), and not at all once the shortfall is gone.
+#[test]
+fn the_audit_asks_for_a_refetch_only_while_observations_are_missing() {
+    use cartomatic_server::world::AUDIT_BACKOFF_MIN;
+    use std::time::{Duration, Instant};
+    let (model, test) = common::model_and_test();
+    let truth = common::arena(6, 8.0, 6.0, 5);
+    let r1: Vec<_> = common::stream(&truth, 1, 20, 8.0, 6.0, &model, &test, 6)
+        .into_iter()
+        .filter(|o| o.robot_id == "r1")
+        .collect();
+    assert!(r1.len() >= 16, "{} observations", r1.len());
+    let mut world = World::new(CoreConfig::default());
+    world.add_model(&model).unwrap();
+    for o in &r1[..10] {
+        world.ingest(o);
+    }
+    let t0 = Instant::now();
+    let at = |s: u64| t0 + Duration::from_secs(s);
+    assert!(!world.audit("r1", 10, at(0)), "no earlier report");
+    assert!(!world.audit("r1", 12, at(1)), "10 reported, 10 recorded");
+    // The report before said 12: 2 are missing.
+    assert!(world.audit("r1", 15, at(2)));
+    assert!(!world.audit("r1", 15, at(3)), "within the back-off");
+    assert!(world.audit("r1", 15, at(2) + AUDIT_BACKOFF_MIN));
+    assert!(
+        !world.audit("r1", 15, at(2) + AUDIT_BACKOFF_MIN * 2),
+        "the back-off has doubled"
+    );
+    assert!(world.audit("r1", 15, at(2) + AUDIT_BACKOFF_MIN * 3));
+    // The refetch brought them: no more requests, and the back-off starts again.
+    for o in &r1[10..15] {
+        world.ingest(o);
+    }
+    // Duplicates do not count.
+    world.ingest(&r1[0]);
+    assert!(!world.audit("r1", 15, at(60)));
+    assert!(!world.audit("r1", 16, at(61)));
+    assert!(world.audit("r1", 16, at(62)), "one missing again");
+    assert!(!world.audit("r1", 16, at(63)));
+    assert!(
+        world.audit("r1", 16, at(64)),
+        "the back-off restarted at 2 s"
+    );
+    assert!(!world.audit("r2", 0, at(64)), "another robot");
+}

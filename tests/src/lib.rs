@@ -184,6 +184,24 @@ pub async fn settle(server: &Running, published: u64, timeout: Duration) -> (u64
     }
 }
 
+/// The server's rejections so far, `reason=count` for each reason with any.
+pub fn rejected_by_reason(server: &Running) -> String {
+    let m = &server.shared.metrics;
+    cartomatic_server::validate::Reason::ALL
+        .iter()
+        .filter_map(|r| {
+            let n = m
+                .rejected
+                .get_or_create(&cartomatic_server::metrics::ReasonLabel {
+                    reason: r.label().to_owned(),
+                })
+                .get();
+            (n > 0).then(|| format!("{}={n}", r.label()))
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
 /// The server's map against the truth.
 pub fn score_of(server: &Running, truth: &[TruthObject]) -> Score {
     let objects = server.shared.world().objects(&ObjectFilter::default());
@@ -228,10 +246,19 @@ pub async fn finish_and_check(
 ) -> u64 {
     let published = join_agents(agents).await;
     let (fused, on_wall) = settle(&server, published, settle_for).await;
+    let m = &server.shared.metrics;
+    println!(
+        "{what}: {published} published, {fused} fused, {on_wall} on walls; \
+         Zenoh reported {} missed, {} cache refetches",
+        m.samples_missed.get(),
+        m.cache_refetches.get()
+    );
     assert_eq!(
         fused + on_wall,
         published,
-        "{what}: every published observation fused or refused as a wall piece"
+        "{what}: every published observation fused or refused as a wall piece \
+         (rejected: {})",
+        rejected_by_reason(&server)
     );
     assert_outcome(what, &score_of(&server, truth));
     server.shutdown().await;

@@ -176,3 +176,163 @@ async fn an_agent_killed_and_restarted_loses_nothing_it_had_sent() {
         "every observation logged exactly once"
     );
 }
+
+/// Observations lost without Zenoh noticing are fetched again from the robot's publication
+/// cache, found by the loss audit.
+///
+/// r1's observations are first captured by a plain subscriber (its agent talks to a collector,
+/// not the server). A "robot" session then republishes them through an advanced publisher
+/// whose samples never leave its session (`Locality::SessionLocal`) and which sends no
+/// heartbeat, so the server's subscriber neither receives them nor knows it missed them;
+/// only the cache, which answers remote queries, holds them. The robot's status reports then
+/// say how many it published: the server's audit must see the shortfall and refetch the
+/// robot's caches by itself, bringing in every one. A refetch of the publisher's cache (what
+/// the server runs on each miss Zenoh reports) then adds nothing: all duplicates.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn observations_lost_silently_are_refetched_from_the_robot_cache() {
+    use cartomatic_proto::{RobotStatus, keys};
+    use cartomatic_server::service::Refetch;
+    use zenoh::Wait;
+    use zenoh_ext::{AdvancedPublisherBuilderExt, CacheConfig, MissDetectionConfig};
+    let Scenario {
+        model,
+        model_file,
+        sim,
+        log,
+        ..
+    } = scenario("gap");
+    // r1's observations, captured.
+    let collector_port = free_port();
+    let collector = zenoh::open(zenoh(&[endpoint(collector_port)], &[], "peer"))
+        .await
+        .unwrap();
+    let captured = std::sync::Arc::new(std::sync::Mutex::new(Vec::<Vec<u8>>::new()));
+    let sink = std::sync::Arc::clone(&captured);
+    let _sub = collector
+        .declare_subscriber(keys::ALL_OBSERVATIONS)
+        .callback(move |s| {
+            sink.lock()
+                .unwrap()
+                .push(s.payload().to_bytes().into_owned())
+        })
+        .await
+        .unwrap();
+    let agent = demo::spawn_agent(
+        &sim,
+        0,
+        &model,
+        zenoh(&[], &[endpoint(collector_port)], "peer"),
+        RATE_HZ,
+        60,
+        true,
+        Duration::from_millis(500),
+        Duration::from_millis(500),
+    )
+    .unwrap();
+    join_agents(vec![agent]).await;
+    let payloads = std::mem::take(&mut *captured.lock().unwrap());
+    let n = payloads.len() as u64;
+    assert!(n >= 20, "only {n} observations captured");
+
+    let port = free_port();
+    // Without the start-up re-sync, whose fresh subscriber would fetch the cache by itself.
+    let mut config = demo::server_config(&sim, "127.0.0.1:0", &log, &model_file);
+    config.ingest.resync_window_s = 0;
+    let server = cartomatic_server::app::start(cartomatic_server::app::ServeOptions {
+        config,
+        zenoh: zenoh(&[endpoint(port)], &[], "peer"),
+        replay: false,
+        log: true,
+        walls: Some(demo::walls_of(&sim)),
+    })
+    .await
+    .unwrap();
+    let robot = zenoh::open(zenoh(&[], &[endpoint(port)], "peer"))
+        .await
+        .unwrap();
+    assert!(cartomatic_server::app::wait_for_peer(
+        server.session(),
+        Duration::from_secs(10)
+    ));
+    let publisher = robot
+        .declare_publisher(keys::observations("r1").unwrap())
+        .cache(CacheConfig::default().max_samples(10_000))
+        // Sequence numbers, but no heartbeat.
+        .sample_miss_detection(MissDetectionConfig::default())
+        .allowed_destination(zenoh::sample::Locality::SessionLocal)
+        .wait()
+        .unwrap();
+    for p in payloads {
+        publisher.put(p).wait().unwrap();
+    }
+    tokio::time::sleep(Duration::from_secs(2)).await;
+    let c = server.shared.world().counts();
+    assert_eq!(
+        c.fused + c.on_wall,
+        0,
+        "the samples stayed in the robot's session"
+    );
+    assert_eq!(server.shared.metrics.cache_refetches.get(), 0);
+
+    // Status reports every 0.5 s, as the agent sends them (it sends one a second).
+    let status = robot
+        .declare_publisher(keys::status("r1").unwrap())
+        .await
+        .unwrap();
+    let start = Instant::now();
+    let (mut fused, mut on_wall) = (0, 0);
+    while fused + on_wall < n && start.elapsed() < Duration::from_secs(30) {
+        let report = RobotStatus {
+            robot_id: "r1".to_owned(),
+            stamp_ns: cartomatic_server::service::now_ns(),
+            pose: None,
+            frames_processed: 60,
+            frames_dropped: 0,
+            observations_published: n,
+            frame_rate_hz: 5.0,
+            processing_ms_p50: 10.0,
+            processing_ms_p99: 20.0,
+            errors: Default::default(),
+            model_id: "test".to_owned(),
+            version: "test".to_owned(),
+        };
+        status
+            .put(serde_json::to_vec(&report).unwrap())
+            .await
+            .unwrap();
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        let c = server.shared.world().counts();
+        (fused, on_wall) = (c.fused, c.on_wall);
+    }
+    assert_eq!(
+        fused + on_wall,
+        n,
+        "every cached observation fused or refused as a wall piece (rejected: {})",
+        rejected_by_reason(&server)
+    );
+    let audits = server.shared.metrics.cache_refetches.get();
+    assert!(audits >= 1, "the audit asked for the refetch");
+    assert_eq!(
+        server.shared.metrics.samples_missed.get(),
+        0,
+        "no miss reported: the publisher sends no heartbeat"
+    );
+
+    // The publisher's cache again: everything is a duplicate now.
+    let again = server
+        .refetch_cache(&Refetch::Publisher(publisher.id()))
+        .await
+        .unwrap();
+    assert_eq!(again, n, "the whole cache came back");
+    let start = Instant::now();
+    while server.shared.world().counts().duplicates < n && start.elapsed() < Duration::from_secs(20)
+    {
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    let c = server.shared.world().counts();
+    assert_eq!((c.fused, c.on_wall), (fused, on_wall));
+    assert!(c.duplicates >= n, "{} duplicates", c.duplicates);
+    server.shutdown().await;
+    let _ = robot.close().await;
+    let _ = collector.close().await;
+}
