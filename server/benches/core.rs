@@ -70,10 +70,13 @@ fn bench(c: &mut Criterion) {
                 j = 0;
                 seq_offset += 1000;
             }
+            // As the core thread does: the decoded observation and its payload, which the
+            // track keeps among its recent observations (the clone stands for the decode).
             let mut o = decoded[j].clone();
             o.frame_seq += seq_offset;
+            let payload = bytes::Bytes::from(data[j].1.clone());
             j += 1;
-            world.ingest(&o)
+            world.ingest_payload(&o, payload)
         })
     });
     g.finish();

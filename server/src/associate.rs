@@ -115,6 +115,25 @@ impl AssociationConfig {
 /// Frames remembered per track for the one-observation-per-frame rule.
 const FRAME_RING: usize = 16;
 
+/// A recent observation of a track, kept as its validated JSON (the bytes the robot sent,
+/// shared with the log): one buffer instead of a decoded `Observation`'s dozen allocations.
+/// Kept decoded, the 20 recent observations of 1,000 tracks cost a fifth of the load
+/// benchmark's rate (91,700–93,500/s without them against 73,900–78,100/s with them).
+#[derive(Debug, Clone)]
+pub struct Recent {
+    /// Its order: stamp (ns), frame, object index.
+    pub key: (u64, u64, u32),
+    /// `Observation` JSON.
+    pub json: bytes::Bytes,
+}
+
+impl Recent {
+    /// The observation (`None` only if `json` is not one, which the callers rule out).
+    pub fn decode(&self) -> Option<Observation> {
+        serde_json::from_slice(&self.json).ok()
+    }
+}
+
 /// One object as the tracker knows it.
 #[derive(Debug, Clone)]
 pub struct Track {
@@ -140,7 +159,7 @@ pub struct Track {
     /// Last observation stamp (ns).
     pub last_seen_ns: u64,
     /// The most recent observations, newest last.
-    pub recent: VecDeque<Observation>,
+    pub recent: VecDeque<Recent>,
     /// Class set by hand (admin), if any.
     pub class_override: Option<usize>,
     cell: (i32, i32),
@@ -324,17 +343,31 @@ impl Tracker {
 
     /// Associates one observation (already validated and de-duplicated) whose candidate set
     /// has log-likelihoods `obs_ll`, updating or creating a track, then merging.
-    pub fn associate(&mut self, obs: Observation, obs_ll: &ClassVector) -> Association {
-        let a = self.associate_ref(&obs, obs_ll);
+    /// `json` is the observation's JSON, kept among the track's recent observations.
+    pub fn associate(
+        &mut self,
+        obs: &Observation,
+        json: bytes::Bytes,
+        obs_ll: &ClassVector,
+    ) -> Association {
+        let a = self.associate_ref(obs, obs_ll);
         if self.cfg.recent_observations > 0
             && let Some(t) = self.tracks.get_mut(&a.track)
         {
             if t.recent.len() >= self.cfg.recent_observations {
                 t.recent.pop_front();
             }
-            t.recent.push_back(obs);
+            t.recent.push_back(Recent {
+                key: (obs.stamp_ns, obs.frame_seq, obs.object_index),
+                json,
+            });
         }
         a
+    }
+
+    /// Whether tracks keep recent observations (`[association].recent_observations` > 0).
+    pub fn keeps_recent(&self) -> bool {
+        self.cfg.recent_observations > 0
     }
 
     fn associate_ref(&mut self, obs: &Observation, obs_ll: &ClassVector) -> Association {
@@ -589,9 +622,7 @@ impl Tracker {
                 }
             }
             t.recent.extend(g.recent);
-            t.recent
-                .make_contiguous()
-                .sort_by_key(|o| (o.stamp_ns, o.frame_seq, o.object_index));
+            t.recent.make_contiguous().sort_by_key(|o| o.key);
             while t.recent.len() > keep_recent {
                 t.recent.pop_front();
             }

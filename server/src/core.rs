@@ -17,9 +17,9 @@ use crate::log::{Channel, LogWriter, frame_transform, log_message, scene_update}
 use crate::records::{AdminRecord, REJECTED_PAYLOAD_KEEP, RejectedRecord};
 use crate::service::{Input, ObjectEvent, Refetch, Shared, now_ns};
 use crate::validate::{self, Limits, Reason, Rejection};
-use crate::world::{AdminError, Ingested};
+use crate::world::{AdminError, Ingested, track_of};
 use cartomatic_proto::{FusedObject, ObjectStatus, Observation, RobotStatus};
-use std::collections::BTreeMap;
+use std::collections::BTreeSet;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -140,7 +140,7 @@ fn check(input: Input, limits: &Limits) -> Checked {
 
 /// Log writes of one batch, in apply order.
 enum Entry {
-    Raw(Channel, u64, Vec<u8>),
+    Raw(Channel, u64, bytes::Bytes),
     Json(Channel, u64, serde_json::Value),
 }
 
@@ -223,14 +223,19 @@ impl LogSink {
     }
 }
 
+/// A tick's objects, with each one's JSON.
+type TickObjects = (Arc<Vec<FusedObject>>, Vec<Arc<[u8]>>);
+
 struct Core {
     shared: Arc<Shared>,
     log: Option<LogSink>,
     opts: CoreOptions,
     report: CoreReport,
-    /// Objects changed since the last snapshot (latest version), and removed ids.
-    snapshot_updated: BTreeMap<String, FusedObject>,
+    /// Tracks changed since the last log snapshot, and ids removed.
+    snapshot_updated: BTreeSet<u64>,
     snapshot_removed: Vec<String>,
+    /// The last tick's objects, with each one's JSON (what the log snapshot writes).
+    last_objects: Option<TickObjects>,
     last_tick: Instant,
     last_snapshot: Instant,
     snapshot_made: bool,
@@ -285,8 +290,9 @@ impl Core {
                 match c {
                     Checked::Observation(obs, payload, received_ns, received) => {
                         shared.metrics.received_observation();
-                        let (frame_seq, robot_id) = (obs.frame_seq, obs.robot_id.clone());
-                        match world.ingest_owned(*obs) {
+                        // Shared, not copied, by the track's recent list and the log.
+                        let payload = bytes::Bytes::from(payload);
+                        match world.ingest_payload(&obs, payload.clone()) {
                             Ingested::Fused(_) => {
                                 self.report.fused += 1;
                                 shared.metrics.accepted.inc();
@@ -309,7 +315,8 @@ impl Core {
                                     (
                                         Reason::Stale,
                                         format!(
-                                            "frame {frame_seq}: older than the window, or an earlier run"
+                                            "frame {}: older than the window, or an earlier run",
+                                            obs.frame_seq
                                         ),
                                     )
                                 } else {
@@ -321,7 +328,7 @@ impl Core {
                                 self.report.rejected += 1;
                                 shared.metrics.reject(reason);
                                 let r = Rejection { reason, detail };
-                                let key = cartomatic_proto::keys::observations(&robot_id)
+                                let key = cartomatic_proto::keys::observations(&obs.robot_id)
                                     .unwrap_or_default();
                                 let rec = rejected(&key, &payload, received_ns, &r);
                                 entries.push(Entry::Json(
@@ -354,7 +361,11 @@ impl Core {
                             shared.request_refetch(Refetch::Robot(st.robot_id.clone()));
                         }
                         world.robot_status(*st);
-                        entries.push(Entry::Raw(Channel::RobotStatus, received_ns, payload));
+                        entries.push(Entry::Raw(
+                            Channel::RobotStatus,
+                            received_ns,
+                            payload.into(),
+                        ));
                     }
                     Checked::Rejected(rec, reason) => {
                         self.report.rejected += 1;
@@ -452,17 +463,18 @@ impl Core {
             return;
         }
         self.last_tick = Instant::now();
-        let (changes, all) = {
+        let (dirty, removed, all) = {
             let mut world = self.shared.world();
             if world.has_changes() || !self.snapshot_made {
-                let (changes, all) = world.take_changes_and_objects();
-                (changes, Some(all))
+                let (dirty, removed, all) = world.take_dirty_and_objects();
+                (dirty, removed, Some(all))
             } else {
-                (crate::world::Changes::default(), None)
+                (BTreeSet::new(), Vec::new(), None)
             }
         };
         match all {
-            // Serialised outside the world lock.
+            // Serialised outside the world lock, each object once: the list, the events and
+            // the log snapshot share the bytes.
             Some(objects) => {
                 // Tracks by status from the list just built (`World::counts` would compute
                 // every posterior again).
@@ -478,10 +490,33 @@ impl Core {
                 self.shared
                     .metrics
                     .set_tracks(tentative, ambiguous, resolved);
-                self.shared.set_snapshot(objects);
+                let parts: Vec<Arc<[u8]>> = objects
+                    .iter()
+                    .map(|o| serde_json::to_vec(o).unwrap_or_default().into())
+                    .collect();
+                for (o, json) in objects.iter().zip(&parts) {
+                    if let Some(t) = track_of(&o.id)
+                        && dirty.contains(&t)
+                    {
+                        self.snapshot_updated.insert(t);
+                        let _ = self
+                            .shared
+                            .events
+                            .send(Arc::new(ObjectEvent::Updated(Arc::clone(json))));
+                    }
+                }
+                let snap = self.shared.set_snapshot_parts(objects, &parts);
+                self.last_objects = Some((snap, parts));
                 self.snapshot_made = true;
             }
             None => self.shared.touch_snapshot(),
+        }
+        for id in removed {
+            if let Some(t) = track_of(&id) {
+                self.snapshot_updated.remove(&t);
+            }
+            self.snapshot_removed.push(id.clone());
+            let _ = self.shared.events.send(Arc::new(ObjectEvent::Removed(id)));
         }
         self.last_build = self.last_tick.elapsed();
         let depth = self.shared.input.len();
@@ -494,19 +529,6 @@ impl Core {
             self.last_queue_warn = Instant::now();
             tracing::warn!("ingest queue at {depth} messages: the core thread is falling behind");
         }
-        for o in changes.updated {
-            self.snapshot_removed.retain(|id| *id != o.id);
-            self.snapshot_updated.insert(o.id.clone(), o.clone());
-            let _ = self
-                .shared
-                .events
-                .send(Arc::new(ObjectEvent::Updated(Box::new(o))));
-        }
-        for id in changes.removed {
-            self.snapshot_updated.remove(&id);
-            self.snapshot_removed.push(id.clone());
-            let _ = self.shared.events.send(Arc::new(ObjectEvent::Removed(id)));
-        }
     }
 
     /// Logs the objects changed since the last snapshot and flushes.
@@ -516,17 +538,26 @@ impl Core {
         }
         self.last_snapshot = Instant::now();
         let t = now_ns();
-        let updated: Vec<FusedObject> = std::mem::take(&mut self.snapshot_updated)
-            .into_values()
-            .collect();
+        // The latest version of each object changed since the last snapshot, by id, from
+        // the last tick (which ran just before: `run` ticks, then snapshots).
+        let changed = std::mem::take(&mut self.snapshot_updated);
         let removed = std::mem::take(&mut self.snapshot_removed);
+        let mut updated = Vec::new();
+        let mut bytes = Vec::new();
+        if let Some((objects, parts)) = &self.last_objects
+            && !changed.is_empty()
+        {
+            for (o, json) in objects.iter().zip(parts) {
+                if track_of(&o.id).is_some_and(|t| changed.contains(&t)) {
+                    updated.push(o.clone());
+                    bytes.push(bytes::Bytes::from_owner(Arc::clone(json)));
+                }
+            }
+        }
         if !updated.is_empty() || !removed.is_empty() {
             let scene = scene_update(&updated, &removed, t);
-            for o in &updated {
-                match serde_json::to_vec(o) {
-                    Ok(bytes) => self.write(Entry::Raw(Channel::Objects, t, bytes)),
-                    Err(e) => tracing::warn!("object not serialisable: {e}"),
-                }
+            for b in bytes {
+                self.write(Entry::Raw(Channel::Objects, t, b));
             }
             self.write(Entry::Json(Channel::Scene, t, scene));
         }
@@ -559,8 +590,9 @@ pub fn run(
         shared,
         log,
         report: CoreReport::default(),
-        snapshot_updated: BTreeMap::new(),
+        snapshot_updated: BTreeSet::new(),
         snapshot_removed: Vec::new(),
+        last_objects: None,
         last_tick: Instant::now(),
         last_snapshot: Instant::now(),
         snapshot_made: false,

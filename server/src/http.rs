@@ -808,7 +808,9 @@ async fn metrics(State(shared): State<Arc<Shared>>) -> Response {
 fn sse_event(item: Result<Arc<ObjectEvent>, BroadcastStreamRecvError>) -> Option<Event> {
     let event = match item {
         Ok(e) => match e.as_ref() {
-            ObjectEvent::Updated(o) => Event::default().event("object").json_data(o),
+            ObjectEvent::Updated(json) => Ok(Event::default()
+                .event("object")
+                .data(String::from_utf8_lossy(json))),
             ObjectEvent::Removed(id) => Event::default()
                 .event("removed")
                 .json_data(RemovedEvent { id: id.clone() }),

@@ -417,10 +417,7 @@ pub async fn start(
             match events.recv().await {
                 Ok(ev) => {
                     let r = match &*ev {
-                        ObjectEvent::Updated(o) => match serde_json::to_vec(o) {
-                            Ok(bytes) => publisher.put(bytes).await,
-                            Err(_) => continue,
-                        },
+                        ObjectEvent::Updated(json) => publisher.put(json.to_vec()).await,
                         ObjectEvent::Removed(id) => {
                             publisher.delete().attachment(id.as_str()).await
                         }

@@ -37,7 +37,7 @@ pub fn apply(world: &mut World, rec: &ReplayRecord, report: &mut ReplayReport) {
     match rec.channel {
         Channel::Observations => match serde_json::from_slice::<Observation>(&rec.data) {
             Ok(o) => {
-                world.ingest(&o);
+                world.ingest_payload(&o, bytes::Bytes::copy_from_slice(&rec.data));
                 report.observations += 1;
             }
             Err(_) => report.bad_records += 1,

@@ -63,10 +63,18 @@ pub enum Input {
 /// A change of the object map, as streamed (`GET /api/v1/events`, Zenoh `server/updates`).
 #[derive(Debug, Clone, PartialEq)]
 pub enum ObjectEvent {
-    /// Created or updated.
-    Updated(Box<FusedObject>),
+    /// Created or updated: the object as `FusedObject` JSON, serialised once per core tick
+    /// and shared by the snapshot, the event stream and the Zenoh updates.
+    Updated(Arc<[u8]>),
     /// Merged into another object or deleted.
     Removed(String),
+}
+
+impl ObjectEvent {
+    /// An update event for `object`.
+    pub fn updated(object: &FusedObject) -> Self {
+        Self::Updated(serde_json::to_vec(object).unwrap_or_default().into())
+    }
 }
 
 /// State shared by the core thread, the HTTP server and the Zenoh tasks.
@@ -170,20 +178,42 @@ impl Shared {
 
     /// Publishes a new object-list snapshot (the core thread, when objects changed).
     pub fn set_snapshot(&self, objects: Vec<FusedObject>) {
-        #[derive(serde::Serialize)]
-        struct List<'a> {
-            objects: &'a [FusedObject],
+        let parts: Vec<Vec<u8>> = objects
+            .iter()
+            .map(|o| serde_json::to_vec(o).unwrap_or_default())
+            .collect();
+        self.set_snapshot_parts(objects, &parts);
+    }
+
+    /// [`Shared::set_snapshot`] from each object's JSON, already serialised (the core tick
+    /// serialises each object once for the list, the event stream and the updates).
+    pub fn set_snapshot_parts<B: AsRef<[u8]>>(
+        &self,
+        objects: Vec<FusedObject>,
+        parts: &[B],
+    ) -> Arc<Vec<FusedObject>> {
+        // `{"objects":[a,b,...]}`: byte for byte what serde_json writes for the list.
+        let len: usize = parts.iter().map(|p| p.as_ref().len() + 1).sum();
+        let mut json = Vec::with_capacity(len + 16);
+        json.extend_from_slice(br#"{"objects":["#);
+        for (i, p) in parts.iter().enumerate() {
+            if i > 0 {
+                json.push(b',');
+            }
+            json.extend_from_slice(p.as_ref());
         }
-        let json = serde_json::to_vec(&List { objects: &objects }).unwrap_or_default();
+        json.extend_from_slice(b"]}");
+        let objects = Arc::new(objects);
         let snap = Arc::new(ObjectsSnapshot {
             checked: Instant::now(),
-            objects: Arc::new(objects),
+            objects: Arc::clone(&objects),
             json: json.into(),
         });
         *self
             .snapshot
             .write()
             .unwrap_or_else(std::sync::PoisonError::into_inner) = Some(snap);
+        objects
     }
 
     /// Marks the snapshot current (the core thread, when nothing changed).

@@ -232,8 +232,14 @@ pub fn check_observation(
     finite("robot_pose.position", &obs.robot_pose.position)?;
     finite("robot_pose.orientation", &obs.robot_pose.orientation)?;
     finite("position", &obs.position)?;
-    for (i, row) in obs.position_covariance.iter().enumerate() {
-        finite(&format!("position_covariance[{i}]"), row)?;
+    // Static names: this runs for every observation, and `format!` would allocate each time.
+    const COV_ROWS: [&str; 3] = [
+        "position_covariance[0]",
+        "position_covariance[1]",
+        "position_covariance[2]",
+    ];
+    for (name, row) in COV_ROWS.iter().zip(&obs.position_covariance) {
+        finite(name, row)?;
     }
     finite("size", &obs.size)?;
     finite("features", &obs.features)?;

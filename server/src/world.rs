@@ -216,27 +216,46 @@ impl World {
     }
 
     fn robot_entry(&mut self, id: &str) -> &mut RobotInfo {
-        self.robots
-            .entry(id.to_owned())
-            .or_insert_with(|| RobotInfo {
-                robot_id: id.to_owned(),
-                online: false,
-                pose: None,
-                last_seen_ns: 0,
-                observations: 0,
-                duplicates: 0,
-                status: None,
-            })
+        // The key is copied only for a new robot (this runs for every observation).
+        if !self.robots.contains_key(id) {
+            self.robots.insert(id.to_owned(), Self::new_robot(id));
+        }
+        match self.robots.get_mut(id) {
+            Some(r) => r,
+            None => unreachable!("inserted above"),
+        }
+    }
+
+    fn new_robot(id: &str) -> RobotInfo {
+        RobotInfo {
+            robot_id: id.to_owned(),
+            online: false,
+            pose: None,
+            last_seen_ns: 0,
+            observations: 0,
+            duplicates: 0,
+            status: None,
+        }
     }
 
     /// Applies one validated observation.
     pub fn ingest(&mut self, obs: &Observation) -> Ingested {
-        self.ingest_owned(obs.clone())
+        self.ingest_with(obs, None)
     }
 
-    /// [`World::ingest`] for an observation the caller gives away (no copy for the track's
-    /// recent observations).
+    /// [`World::ingest`] for an observation the caller gives away.
     pub fn ingest_owned(&mut self, obs: Observation) -> Ingested {
+        self.ingest(&obs)
+    }
+
+    /// [`World::ingest`] of an observation decoded from `payload` (its JSON as received,
+    /// validated), which is kept among the track's recent observations without a copy.
+    pub fn ingest_payload(&mut self, obs: &Observation, payload: bytes::Bytes) -> Ingested {
+        self.ingest_with(obs, Some(payload))
+    }
+
+    /// Without `payload`, the observation is serialised for the recent list, if it is fused.
+    fn ingest_with(&mut self, obs: &Observation, payload: Option<bytes::Bytes>) -> Ingested {
         match self.dedup.insert(
             &obs.robot_id,
             obs.session,
@@ -259,23 +278,29 @@ impl World {
             self.counts.on_wall += 1;
             return Ingested::OnWall;
         }
-        let ll = self.likelihoods.log_likelihood(&obs);
-        let stamp = obs.stamp_ns;
-        let pose = obs.robot_pose.clone();
-        let robot = obs.robot_id.clone();
-        let a = self.tracker.associate(obs, &ll);
+        let ll = self.likelihoods.log_likelihood(obs);
+        // The robot's bookkeeping first, while the observation is still here (no copy of
+        // its id): association always fuses it.
+        let r = self.robot_entry(&obs.robot_id);
+        r.observations += 1;
+        if obs.stamp_ns >= r.last_seen_ns {
+            r.last_seen_ns = obs.stamp_ns;
+            r.pose = Some(obs.robot_pose.clone());
+        }
+        let payload = match payload {
+            Some(p) => p,
+            None if self.tracker.keeps_recent() => {
+                serde_json::to_vec(obs).unwrap_or_default().into()
+            }
+            None => bytes::Bytes::new(),
+        };
+        let a = self.tracker.associate(obs, payload, &ll);
         self.counts.fused += 1;
         self.counts.merges += a.absorbed.len() as u64;
         self.dirty.insert(a.track);
         for gone in a.absorbed {
             self.dirty.remove(&gone);
             self.removed.push(gone);
-        }
-        let r = self.robot_entry(&robot);
-        r.observations += 1;
-        if stamp >= r.last_seen_ns {
-            r.last_seen_ns = stamp;
-            r.pose = Some(pose);
         }
         Ingested::Fused(a.track)
     }
@@ -418,7 +443,10 @@ impl World {
     /// One object by id, with its recent observations (oldest first).
     pub fn object(&self, id: &str) -> Option<(FusedObject, Vec<Observation>)> {
         let t = self.tracker.get(track_of(id)?)?;
-        Some((self.fused_from(t), t.recent.iter().cloned().collect()))
+        Some((
+            self.fused_from(t),
+            t.recent.iter().filter_map(|r| r.decode()).collect(),
+        ))
     }
 
     /// Every object passing `filter`, by id.
@@ -456,21 +484,22 @@ impl World {
 
     /// Objects changed since the last call, and the whole list, computing each object once.
     pub fn take_changes_and_objects(&mut self) -> (Changes, Vec<FusedObject>) {
-        let dirty = std::mem::take(&mut self.dirty);
-        let removed = std::mem::take(&mut self.removed);
-        let all = self.objects(&ObjectFilter::default());
+        let (dirty, removed, all) = self.take_dirty_and_objects();
         let updated = all
             .iter()
             .filter(|o| track_of(&o.id).is_some_and(|t| dirty.contains(&t)))
             .cloned()
             .collect();
-        (
-            Changes {
-                updated,
-                removed: removed.into_iter().map(object_id).collect(),
-            },
-            all,
-        )
+        (Changes { updated, removed }, all)
+    }
+
+    /// [`World::take_changes_and_objects`] without copies: the tracks changed, the ids
+    /// removed, and every object.
+    pub fn take_dirty_and_objects(&mut self) -> (BTreeSet<u64>, Vec<String>, Vec<FusedObject>) {
+        let dirty = std::mem::take(&mut self.dirty);
+        let removed = std::mem::take(&mut self.removed);
+        let all = self.objects(&ObjectFilter::default());
+        (dirty, removed.into_iter().map(object_id).collect(), all)
     }
 
     /// Whether anything changed since the last [`World::take_changes`].

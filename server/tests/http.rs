@@ -103,9 +103,7 @@ fn fill(world: &mut World) {
 fn publish(shared: &Shared) {
     let changes = shared.world().take_changes();
     for o in changes.updated {
-        let _ = shared
-            .events
-            .send(Arc::new(ObjectEvent::Updated(Box::new(o))));
+        let _ = shared.events.send(Arc::new(ObjectEvent::updated(&o)));
     }
     for id in changes.removed {
         let _ = shared.events.send(Arc::new(ObjectEvent::Removed(id)));
@@ -886,7 +884,7 @@ async fn events_stream_changes_and_report_lag() {
         let _ = f
             .shared
             .events
-            .send(Arc::new(ObjectEvent::Updated(Box::new(object.clone()))));
+            .send(Arc::new(ObjectEvent::updated(&object)));
     }
     let frames = next_frames().await;
     assert_eq!(frames[0].0, "lagged");
