@@ -25,7 +25,8 @@
 #
 # Settings (environment): N (default 2000000), ROBOTS (100), OBJECTS (1000), RATE (0: as fast as
 # possible, else total observations/s offered to the server; the raw run is always unpaced),
-# SESSIONS (4), SEED (1), WARMUP (20000 observations before the measured run, at WARMUP_RATE
+# SESSIONS (4), SEED (1), PUBLISHER_NICE (0: the measured publisher's `nice` level; the generator
+# stands for robots that run elsewhere, so a positive level gives the server the CPU first), WARMUP (20000 observations before the measured run, at WARMUP_RATE
 # 5000/s), MAX_PUBLISH_SECS (300: the measured publish stops there even if N are not out, e.g.
 # when the server pushes back), ZENOH_PORT (7447), RAW_PORT (7448), HTTP (127.0.0.1:18080), POLL_INTERVAL_MS (20), RAW_ONLY (1: part (a) only),
 # KEEP_TMP (1: keep the work folder with every JSON summary and log), SERVER (the server binary,
@@ -50,6 +51,7 @@ RAW_PORT=${RAW_PORT:-7448}
 HTTP=${HTTP:-127.0.0.1:18080}
 POLL_INTERVAL_MS=${POLL_INTERVAL_MS:-20}
 RAW_ONLY=${RAW_ONLY:-0}
+PUBLISHER_NICE=${PUBLISHER_NICE:-0}
 KEEP_TMP=${KEEP_TMP:-0}
 
 LOADGEN=target/release/cartomatic-loadgen
@@ -181,7 +183,7 @@ PIDS+=("$metrics_pid")
 poll_pid=$!
 PIDS+=("$poll_pid")
 # Frames after the warm-up's: the server treats a repeated (robot, frame, object) as a duplicate.
-"$LOADGEN" publish --connect "tcp/127.0.0.1:$ZENOH_PORT" --count "$N" --rate "$RATE" "${common[@]}" \
+nice -n "$PUBLISHER_NICE" "$LOADGEN" publish --connect "tcp/127.0.0.1:$ZENOH_PORT" --count "$N" --rate "$RATE" "${common[@]}" \
     --duration "$MAX_PUBLISH_SECS" --seq-start 1000000 --started-file "$TMP/started" \
     >"$TMP/publish.json" 2>"$TMP/publish.log" ||
     die "the publisher failed (see $TMP/publish.log)"
