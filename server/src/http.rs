@@ -794,10 +794,16 @@ async fn openapi_json(Extension(doc): Extension<OpenApiJson>) -> Response {
         content_type = "text/plain; version=0.0.4; charset=utf-8"))
 )]
 async fn metrics(State(shared): State<Arc<Shared>>) -> Response {
-    let counts = shared.world().counts();
-    shared
-        .metrics
-        .set_tracks(counts.tentative, counts.ambiguous, counts.resolved);
+    // The core's tick sets the track gauges from the list it builds; only without a current
+    // snapshot are they counted here (`World::counts` builds every object under the world
+    // lock, which a scrape every 50 ms made 1.5 % of the load benchmark and a wait for the
+    // core thread).
+    if shared.snapshot(crate::service::SNAPSHOT_MAX_AGE).is_none() {
+        let counts = shared.world().counts();
+        shared
+            .metrics
+            .set_tracks(counts.tentative, counts.ambiguous, counts.resolved);
+    }
     (
         [(CONTENT_TYPE, HeaderValue::from_static(METRICS_CONTENT_TYPE))],
         shared.metrics.encode(),
