@@ -13,7 +13,7 @@
 //! observations a second the stream stays readable); every `snapshot_period` (1 s) it logs the
 //! changed objects on `/objects`, a `foxglove.SceneUpdate` on `/scene`, and flushes the log.
 
-use crate::log::{Channel, LogWriter, frame_transform, log_message, scene_update};
+use crate::log::{Channel, LogWriter, frame_transform, log_message, scene_update_json};
 use crate::records::{AdminRecord, REJECTED_PAYLOAD_KEEP, RejectedRecord};
 use crate::service::{Input, ObjectEvent, Refetch, Shared, now_ns};
 use crate::validate::{self, Limits, Reason, Rejection};
@@ -549,17 +549,17 @@ impl Core {
         {
             for (o, json) in objects.iter().zip(parts) {
                 if track_of(&o.id).is_some_and(|t| changed.contains(&t)) {
-                    updated.push(o.clone());
+                    updated.push(o);
                     bytes.push(bytes::Bytes::from_owner(Arc::clone(json)));
                 }
             }
         }
         if !updated.is_empty() || !removed.is_empty() {
-            let scene = scene_update(&updated, &removed, t);
+            let scene = scene_update_json(updated.iter().copied(), &removed, t);
             for b in bytes {
                 self.write(Entry::Raw(Channel::Objects, t, b));
             }
-            self.write(Entry::Json(Channel::Scene, t, scene));
+            self.write(Entry::Raw(Channel::Scene, t, scene.into()));
         }
         self.flush_log();
     }

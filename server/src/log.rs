@@ -946,10 +946,6 @@ fn quaternion_xyzw(q: [f64; 4]) -> Value {
     json!({"x": finite(q[0]), "y": finite(q[1]), "z": finite(q[2]), "w": finite(q[3])})
 }
 
-fn rgba(c: [f64; 4]) -> Value {
-    json!({"r": c[0], "g": c[1], "b": c[2], "a": c[3]})
-}
-
 /// Smallest drawn cube side (m), so that a point-like object stays visible.
 pub const MIN_CUBE_SIDE: f64 = 0.05;
 
@@ -1004,10 +1000,152 @@ fn status_name(status: ObjectStatus) -> &'static str {
 /// ([`object_label`]) above it and its status, confidence, observations and robots as
 /// metadata; and a deletion for each of `deleted_ids`.
 pub fn scene_update(objects: &[FusedObject], deleted_ids: &[String], stamp_ns: u64) -> Value {
-    let timestamp = foxglove_time(stamp_ns);
-    let identity = [0.0, 0.0, 0.0, 1.0];
-    let entities: Vec<Value> = objects
-        .iter()
+    serde_json::to_value(scene(objects.iter(), deleted_ids, stamp_ns)).unwrap_or_default()
+}
+
+/// [`scene_update`] serialised: what the core thread logs once a second for every object
+/// changed, written straight from typed records (building `serde_json::Value` trees for a
+/// thousand objects was 4 % of the server under load).
+pub fn scene_update_json<'a>(
+    objects: impl IntoIterator<Item = &'a FusedObject>,
+    deleted_ids: &'a [String],
+    stamp_ns: u64,
+) -> Vec<u8> {
+    serde_json::to_vec(&scene(objects, deleted_ids, stamp_ns)).unwrap_or_default()
+}
+
+/// The records of a `foxglove.SceneUpdate`, as [`Channel::Scene`]'s schema spells them.
+mod scene_json {
+    use serde::Serialize;
+
+    #[derive(Serialize)]
+    pub struct Time {
+        pub sec: u64,
+        pub nsec: u64,
+    }
+
+    impl Time {
+        pub fn of(ns: u64) -> Self {
+            Self {
+                sec: ns / 1_000_000_000,
+                nsec: ns % 1_000_000_000,
+            }
+        }
+    }
+
+    #[derive(Serialize)]
+    pub struct Xyz {
+        pub x: f64,
+        pub y: f64,
+        pub z: f64,
+    }
+
+    #[derive(Serialize)]
+    pub struct Quat {
+        pub x: f64,
+        pub y: f64,
+        pub z: f64,
+        pub w: f64,
+    }
+
+    #[derive(Serialize)]
+    pub struct Rgba {
+        pub r: f64,
+        pub g: f64,
+        pub b: f64,
+        pub a: f64,
+    }
+
+    #[derive(Serialize)]
+    pub struct PoseJ {
+        pub position: Xyz,
+        pub orientation: Quat,
+    }
+
+    #[derive(Serialize)]
+    pub struct KeyValue<'a> {
+        pub key: &'static str,
+        pub value: std::borrow::Cow<'a, str>,
+    }
+
+    #[derive(Serialize)]
+    pub struct Cube {
+        pub pose: PoseJ,
+        pub size: Xyz,
+        pub color: Rgba,
+    }
+
+    #[derive(Serialize)]
+    pub struct Text {
+        pub pose: PoseJ,
+        pub billboard: bool,
+        pub font_size: f64,
+        pub scale_invariant: bool,
+        pub color: Rgba,
+        pub text: String,
+    }
+
+    /// The primitive lists this map does not use (always empty).
+    pub const NONE: [u8; 0] = [];
+
+    #[derive(Serialize)]
+    pub struct Entity<'a> {
+        pub timestamp: Time,
+        pub frame_id: &'static str,
+        pub id: &'a str,
+        pub lifetime: Time,
+        pub frame_locked: bool,
+        pub metadata: [KeyValue<'a>; 5],
+        pub arrows: [u8; 0],
+        pub cubes: [Cube; 1],
+        pub spheres: [u8; 0],
+        pub cylinders: [u8; 0],
+        pub lines: [u8; 0],
+        pub triangles: [u8; 0],
+        pub texts: [Text; 1],
+        pub models: [u8; 0],
+    }
+
+    #[derive(Serialize)]
+    pub struct Deletion<'a> {
+        pub timestamp: Time,
+        #[serde(rename = "type")]
+        pub kind: u8,
+        pub id: &'a str,
+    }
+
+    #[derive(Serialize)]
+    pub struct SceneUpdate<'a> {
+        pub deletions: Vec<Deletion<'a>>,
+        pub entities: Vec<Entity<'a>>,
+    }
+}
+
+fn scene<'a>(
+    objects: impl IntoIterator<Item = &'a FusedObject>,
+    deleted_ids: &'a [String],
+    stamp_ns: u64,
+) -> scene_json::SceneUpdate<'a> {
+    use scene_json::*;
+    let xyz = |v: [f64; 3]| Xyz {
+        x: finite(v[0]),
+        y: finite(v[1]),
+        z: finite(v[2]),
+    };
+    let identity = || Quat {
+        x: 0.0,
+        y: 0.0,
+        z: 0.0,
+        w: 1.0,
+    };
+    let rgba = |c: [f64; 4]| Rgba {
+        r: c[0],
+        g: c[1],
+        b: c[2],
+        a: c[3],
+    };
+    let entities = objects
+        .into_iter()
         .map(|o| {
             let size = o.size.map(|s| finite(s).max(MIN_CUBE_SIDE));
             let mut colour = class_colour(o.class.as_deref());
@@ -1021,46 +1159,74 @@ pub fn scene_update(objects: &[FusedObject], deleted_ids: &[String], stamp_ns: u
                 o.position[1],
                 finite(o.position[2]) + size[2] / 2.0 + 0.1,
             ];
-            json!({
-                "timestamp": timestamp,
-                "frame_id": "map",
-                "id": o.id,
-                "lifetime": foxglove_time(0),
-                "frame_locked": false,
-                "metadata": [
-                    {"key": "class", "value": o.class.as_deref().unwrap_or("")},
-                    {"key": "status", "value": status_name(o.status)},
-                    {"key": "confidence", "value": format!("{:.3}", finite(o.confidence))},
-                    {"key": "observations", "value": o.observations.to_string()},
-                    {"key": "robots", "value": o.robots.join(",")},
+            Entity {
+                timestamp: Time::of(stamp_ns),
+                frame_id: "map",
+                id: &o.id,
+                lifetime: Time::of(0),
+                frame_locked: false,
+                metadata: [
+                    KeyValue {
+                        key: "class",
+                        value: o.class.as_deref().unwrap_or("").into(),
+                    },
+                    KeyValue {
+                        key: "status",
+                        value: status_name(o.status).into(),
+                    },
+                    KeyValue {
+                        key: "confidence",
+                        value: format!("{:.3}", finite(o.confidence)).into(),
+                    },
+                    KeyValue {
+                        key: "observations",
+                        value: o.observations.to_string().into(),
+                    },
+                    KeyValue {
+                        key: "robots",
+                        value: o.robots.join(",").into(),
+                    },
                 ],
-                "arrows": [],
-                "cubes": [{
-                    "pose": {"position": xyz(o.position), "orientation": quaternion_xyzw(identity)},
-                    "size": xyz(size),
-                    "color": rgba(colour),
+                arrows: NONE,
+                cubes: [Cube {
+                    pose: PoseJ {
+                        position: xyz(o.position),
+                        orientation: identity(),
+                    },
+                    size: xyz(size),
+                    color: rgba(colour),
                 }],
-                "spheres": [],
-                "cylinders": [],
-                "lines": [],
-                "triangles": [],
-                "texts": [{
-                    "pose": {"position": xyz(label_at), "orientation": quaternion_xyzw(identity)},
-                    "billboard": true,
-                    "font_size": 14.0,
-                    "scale_invariant": true,
-                    "color": rgba([1.0, 1.0, 1.0, 1.0]),
-                    "text": object_label(o),
+                spheres: NONE,
+                cylinders: NONE,
+                lines: NONE,
+                triangles: NONE,
+                texts: [Text {
+                    pose: PoseJ {
+                        position: xyz(label_at),
+                        orientation: identity(),
+                    },
+                    billboard: true,
+                    font_size: 14.0,
+                    scale_invariant: true,
+                    color: rgba([1.0, 1.0, 1.0, 1.0]),
+                    text: object_label(o),
                 }],
-                "models": [],
-            })
+                models: NONE,
+            }
         })
         .collect();
-    let deletions: Vec<Value> = deleted_ids
+    let deletions = deleted_ids
         .iter()
-        .map(|id| json!({"timestamp": timestamp, "type": 0, "id": id}))
+        .map(|id| Deletion {
+            timestamp: Time::of(stamp_ns),
+            kind: 0,
+            id,
+        })
         .collect();
-    json!({"deletions": deletions, "entities": entities})
+    SceneUpdate {
+        deletions,
+        entities,
+    }
 }
 
 /// A `foxglove.FrameTransform` placing `<robot_id>/base_link` in `map` at `pose`.

@@ -201,9 +201,39 @@ fn finite(name: &str, values: &[f64]) -> Result<(), Rejection> {
     }
 }
 
+/// For each name length, the classes of that length (index + 1, 0 for none), built from
+/// [`CLASSES`] at compile time: two names share a length at most (a third fails the build).
+const CLASSES_BY_LEN: [[u8; 2]; 32] = {
+    let mut t = [[0u8; 2]; 32];
+    let mut i = 0;
+    while i < CLASSES.len() {
+        let n = CLASSES[i].len();
+        assert!(
+            n < 32 && t[n][1] == 0,
+            "class names: at most two of each length"
+        );
+        if t[n][0] == 0 {
+            t[n][0] = i as u8 + 1;
+        } else {
+            t[n][1] = i as u8 + 1;
+        }
+        i += 1;
+    }
+    t
+};
+
 /// Index of `class` in [`CLASSES`].
+///
+/// By length first, then one or two comparisons: it runs twice per candidate of every
+/// observation (validation, then the likelihood), and the linear search was 1.6 % of the load
+/// benchmark.
 pub fn class_index(class: &str) -> Option<usize> {
-    CLASSES.iter().position(|c| *c == class)
+    let slots = CLASSES_BY_LEN.get(class.len())?;
+    slots
+        .iter()
+        .filter(|&&s| s != 0)
+        .map(|&s| usize::from(s) - 1)
+        .find(|&k| CLASSES[k] == class)
 }
 
 /// Decodes and checks an observation received on `key`.
@@ -387,4 +417,28 @@ pub fn status(key: &str, payload: &[u8], limits: &Limits) -> Result<RobotStatus,
         return Err(reject(Reason::CountOutOfRange, "status fields too long"));
     }
     Ok(st)
+}
+
+#[cfg(test)]
+mod class_index_tests {
+    use super::*;
+
+    #[test]
+    fn class_index_finds_every_class_and_nothing_else() {
+        for (i, c) in CLASSES.iter().enumerate() {
+            assert_eq!(class_index(c), Some(i), "{c}");
+        }
+        for other in [
+            "",
+            "chair",
+            "red_bal",
+            "red_balls",
+            "blue_bo",
+            "Fan",
+            "plant ",
+            "x".repeat(40).as_str(),
+        ] {
+            assert_eq!(class_index(other), None, "{other:?}");
+        }
+    }
 }
