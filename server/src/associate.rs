@@ -25,6 +25,7 @@
 use crate::fusion::{ClassVector, K, posterior};
 use cartomatic_proto::Observation;
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
+use rustc_hash::FxHashMap;
 use serde::{Deserialize, Serialize};
 use std::collections::{HashMap, VecDeque};
 
@@ -213,8 +214,11 @@ pub struct Association {
 pub struct Tracker {
     cfg: AssociationConfig,
     cell: f64,
-    tracks: HashMap<u64, Track>,
-    grid: HashMap<(i32, i32), Vec<u64>>,
+    // Fx hashing (rustc-hash) for the track ids and grid cells, both made here: the grid is
+    // probed 18 times per observation (two 3 × 3 neighbourhoods), where SipHash cost more than
+    // the probe. Robot ids, which come from outside, keep the default hasher.
+    tracks: FxHashMap<u64, Track>,
+    grid: FxHashMap<(i32, i32), Vec<u64>>,
     robot_index: HashMap<String, HashMap<u32, u32>>,
     runs: u64,
     next_id: u64,
@@ -228,8 +232,8 @@ impl Tracker {
         Self {
             cfg,
             cell,
-            tracks: HashMap::new(),
-            grid: HashMap::new(),
+            tracks: FxHashMap::default(),
+            grid: FxHashMap::default(),
             robot_index: HashMap::new(),
             runs: 0,
             next_id: 1,
