@@ -174,6 +174,7 @@ pub async fn refetch_cache(
             source.eid()
         ),
         Refetch::Robot(robot) => format!("{}/@adv/pub/**", keys::observations(robot).map_err(z)?),
+        Refetch::All => format!("{}/@adv/pub/**", keys::ALL_OBSERVATIONS),
     };
     let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel();
     session
@@ -346,6 +347,11 @@ pub async fn start(
                             .replace(sub);
                         // Undeclaring waits on Zenoh: not on a runtime worker.
                         let _ = tokio::task::spawn_blocking(move || drop(old)).await;
+                        // And every cache read in full, past the advanced subscriber: its
+                        // history can still skip samples that a live one overtakes (seen on
+                        // the loaded CI machine: 10 of 1,627 observations of robots that
+                        // published before the server started).
+                        shared.request_refetch(Refetch::All);
                         tracing::info!(
                             "{pending} new Zenoh peer(s) since start: publication caches fetched again"
                         );

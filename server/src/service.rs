@@ -109,6 +109,8 @@ pub enum Refetch {
     /// Every observation cache of a robot: the loss audit ([`World::audit`]) found fewer of
     /// its observations than its status reports say it published.
     Robot(String),
+    /// Every observation cache: the start-up re-sync, once the peer set has settled.
+    All,
 }
 
 /// The object list as of the core's last tick, already serialised: `GET /api/v1/objects`
