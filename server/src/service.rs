@@ -178,17 +178,9 @@ impl Shared {
         self.ready.load(Ordering::Acquire)
     }
 
-    /// Publishes a new object-list snapshot (the core thread, when objects changed).
-    pub fn set_snapshot(&self, objects: Vec<FusedObject>) {
-        let parts: Vec<Vec<u8>> = objects
-            .iter()
-            .map(|o| serde_json::to_vec(o).unwrap_or_default())
-            .collect();
-        self.set_snapshot_parts(objects, &parts);
-    }
-
-    /// [`Shared::set_snapshot`] from each object's JSON, already serialised (the core tick
-    /// serialises each object once for the list, the event stream and the updates).
+    /// Publishes the object list (`GET /api/v1/objects`) from each object's JSON, already
+    /// serialised (the core tick serialises each object once for the list, the event stream
+    /// and the log).
     pub fn set_snapshot_parts<B: AsRef<[u8]>>(
         &self,
         objects: Vec<FusedObject>,

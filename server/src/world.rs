@@ -482,19 +482,8 @@ impl World {
         }
     }
 
-    /// Objects changed since the last call, and the whole list, computing each object once.
-    pub fn take_changes_and_objects(&mut self) -> (Changes, Vec<FusedObject>) {
-        let (dirty, removed, all) = self.take_dirty_and_objects();
-        let updated = all
-            .iter()
-            .filter(|o| track_of(&o.id).is_some_and(|t| dirty.contains(&t)))
-            .cloned()
-            .collect();
-        (Changes { updated, removed }, all)
-    }
-
-    /// [`World::take_changes_and_objects`] without copies: the tracks changed, the ids
-    /// removed, and every object.
+    /// Changes since the last call, and the whole list, each object computed once: the tracks
+    /// changed, the ids removed, and every object.
     pub fn take_dirty_and_objects(&mut self) -> (BTreeSet<u64>, Vec<String>, Vec<FusedObject>) {
         let dirty = std::mem::take(&mut self.dirty);
         let removed = std::mem::take(&mut self.removed);
