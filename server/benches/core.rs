@@ -54,6 +54,25 @@ fn bench(c: &mut Criterion) {
             observation(k, p, &limits).is_ok()
         })
     });
+    // The decode alone: serde_json against the fast path (`cartomatic_server::wire`), on 256
+    // payloads that stay in cache, as a payload just received does.
+    let hot = &data[..256];
+    let mut i = 0;
+    g.bench_function("decode_serde_json", |b| {
+        b.iter(|| {
+            let (_, p) = &hot[i % hot.len()];
+            i += 1;
+            serde_json::from_slice::<Observation>(p).is_ok()
+        })
+    });
+    let mut i = 0;
+    g.bench_function("decode_wire", |b| {
+        b.iter(|| {
+            let (_, p) = &hot[i % hot.len()];
+            i += 1;
+            cartomatic_server::wire::observation(p).is_some()
+        })
+    });
     let decoded: Vec<Observation> = data
         .iter()
         .filter_map(|(k, p)| observation(k, p, &limits).ok())

@@ -146,7 +146,8 @@ enum Entry {
 
 /// What the log thread is asked to do, in order.
 enum LogMsg {
-    Entry(Entry),
+    /// A batch's entries, in order: one channel message per batch, not per observation.
+    Entries(Vec<Entry>),
     /// Flush, then run the callback (admin replies, `Input::Flush`): an acknowledged action is
     /// on disk.
     Flush(Option<Box<dyn FnOnce() + Send>>),
@@ -175,28 +176,30 @@ impl LogSink {
                 };
                 loop {
                     match rx.recv_timeout(Duration::from_millis(200)) {
-                        Ok(LogMsg::Entry(e)) => {
-                            let before = log.bytes_written();
-                            let r = match &e {
-                                Entry::Raw(ch, t, bytes) => log.write(*ch, *t, bytes),
-                                Entry::Json(ch, t, v) => match serde_json::to_vec(v) {
-                                    Ok(bytes) => log.write(*ch, *t, &bytes),
+                        Ok(LogMsg::Entries(entries)) => {
+                            for e in &entries {
+                                let before = log.bytes_written();
+                                let r = match e {
+                                    Entry::Raw(ch, t, bytes) => log.write(*ch, *t, bytes),
+                                    Entry::Json(ch, t, v) => match serde_json::to_vec(v) {
+                                        Ok(bytes) => log.write(*ch, *t, &bytes),
+                                        Err(err) => {
+                                            tracing::warn!("log record not serialisable: {err}");
+                                            Ok(())
+                                        }
+                                    },
+                                };
+                                match r {
+                                    Ok(()) => shared
+                                        .metrics
+                                        .log_bytes
+                                        .inc_by(log.bytes_written().saturating_sub(before)),
                                     Err(err) => {
-                                        tracing::warn!("log record not serialisable: {err}");
-                                        Ok(())
+                                        fail(&mut errors, "write", &err);
+                                        0
                                     }
-                                },
-                            };
-                            match r {
-                                Ok(()) => shared
-                                    .metrics
-                                    .log_bytes
-                                    .inc_by(log.bytes_written().saturating_sub(before)),
-                                Err(err) => {
-                                    fail(&mut errors, "write", &err);
-                                    0
-                                }
-                            };
+                                };
+                            }
                         }
                         Ok(LogMsg::Flush(then)) => {
                             if let Err(err) = log.flush() {
@@ -245,8 +248,14 @@ struct Core {
 
 impl Core {
     fn write(&mut self, e: Entry) {
-        if let Some(log) = &self.log {
-            let _ = log.tx.send(LogMsg::Entry(e));
+        self.write_all(vec![e]);
+    }
+
+    fn write_all(&mut self, entries: Vec<Entry>) {
+        if let Some(log) = &self.log
+            && !entries.is_empty()
+        {
+            let _ = log.tx.send(LogMsg::Entries(entries));
         }
     }
 
@@ -427,9 +436,7 @@ impl Core {
                 }
             }
         }
-        for e in entries {
-            self.write(e);
-        }
+        self.write_all(entries);
         if admin_done {
             // An acknowledged admin action is on disk: the replies go after the flush.
             self.flush_log_then(Some(Box::new(move || {

@@ -34,12 +34,22 @@ pub fn split_key(data: &[u8]) -> (&str, &[u8]) {
     (DEFAULT_KEY, data)
 }
 
-/// Target `observation`: decode and validate a payload as the ingest does
+/// Target `observation`: the fast decoder ([`crate::wire`]) against serde_json, then decode
+/// and validate a payload as the ingest does
 /// ([`validate::observation`], default [`Limits`]); an accepted observation is then fused twice
 /// (two frames of the same robot) into an empty [`World`], and the map must stay sane
 /// ([`check_objects`]). What validation lets through must never break the fusion core.
 pub fn observation(data: &[u8]) {
     let (key, payload) = split_key(data);
+    // The fast decoder answers only where serde_json gives the same observation.
+    if let Some(fast) = crate::wire::observation(payload) {
+        // Compared as JSON too, which tells -0.0 from 0.0 (`==` does not).
+        let slow = serde_json::from_slice::<Observation>(payload);
+        let same = slow.as_ref().is_ok_and(|s| {
+            *s == fast && serde_json::to_vec(s).ok() == serde_json::to_vec(&fast).ok()
+        });
+        assert!(same, "wire decoded {fast:?}, serde_json {slow:?}");
+    }
     let limits = Limits::default();
     let Ok(obs) = validate::observation(key, payload, &limits) else {
         return;

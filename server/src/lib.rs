@@ -22,4 +22,5 @@ pub mod records;
 pub mod replay;
 pub mod service;
 pub mod validate;
+pub mod wire;
 pub mod world;

@@ -24,7 +24,7 @@ use rand_chacha::ChaCha8Rng;
 use robot_agent::node::{ZenohArgs, now_ns};
 use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet};
-use std::io::Write as _;
+use std::io::{Read as _, Write as _};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Barrier, Mutex};
@@ -1199,6 +1199,10 @@ fn poll(a: &PollArgs) -> Result<()> {
         .map(|d| start + Duration::from_secs_f64(d.max(0.0)));
     let mut latencies = Vec::new();
     let (mut requests, mut errors) = (0u64, 0u64);
+    // The body goes into a buffer kept from one request to the next (sized from
+    // Content-Length), so that the measured time is the server's answer and its transfer, not
+    // this client growing, zeroing and faulting in a fresh 2 MB vector each time.
+    let mut body = Vec::new();
     let mut last_ok: Option<Vec<u8>> = None;
     let mut last_status = None;
     let mut last_error = None;
@@ -1210,18 +1214,28 @@ fn poll(a: &PollArgs) -> Result<()> {
         next += interval;
         let t = Instant::now();
         requests += 1;
+        body.clear();
         let outcome = agent.get(&a.url).call().and_then(|mut r| {
             let status = r.status().as_u16();
-            let body = r.body_mut().with_config().limit(1 << 30).read_to_vec()?;
-            Ok((status, body))
+            if let Some(n) = r.body().content_length() {
+                body.reserve(usize::try_from(n).unwrap_or(0).min(1 << 30));
+            }
+            r.body_mut()
+                .with_config()
+                .limit(1 << 30)
+                .reader()
+                .read_to_end(&mut body)?;
+            Ok(status)
         });
         let ms = t.elapsed().as_secs_f64() * 1e3;
         match outcome {
-            Ok((status, body)) => {
+            Ok(status) => {
                 last_status = Some(status);
                 if (200..300).contains(&status) {
                     latencies.push(ms);
-                    last_ok = Some(body);
+                    let mut previous = last_ok.take().unwrap_or_default();
+                    std::mem::swap(&mut previous, &mut body);
+                    last_ok = Some(previous);
                 } else {
                     errors += 1;
                     last_error = Some(format!("HTTP {status}"));
