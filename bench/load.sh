@@ -26,7 +26,11 @@
 # Settings (environment): N (default 2000000), ROBOTS (100), OBJECTS (1000), RATE (0: as fast as
 # possible, else total observations/s offered to the server; the raw run is always unpaced),
 # SESSIONS (4), SEED (1), PUBLISHER_NICE (0: the measured publisher's `nice` level; the generator
-# stands for robots that run elsewhere, so a positive level gives the server the CPU first), WARMUP (20000 observations before the measured run, at WARMUP_RATE
+# stands for robots that run elsewhere, so a positive level gives the server the CPU first),
+# POLLER_NICE (-10: the poller's `nice` level; it stands for the mapping team's client on its own
+# machine, and at level 0 on this 2-core VM its own wait for a CPU, behind the publisher and the
+# server, made the tail of the GET latency: see BENCHMARKS.md; a level below 0 needs root or
+# CAP_SYS_NICE, and without them the poller runs at 0 with a warning), WARMUP (20000 observations before the measured run, at WARMUP_RATE
 # 5000/s), MAX_PUBLISH_SECS (300: the measured publish stops there even if N are not out, e.g.
 # when the server pushes back), ZENOH_PORT (7447), RAW_PORT (7448), HTTP (127.0.0.1:18080), POLL_INTERVAL_MS (20), RAW_ONLY (1: part (a) only),
 # KEEP_TMP (1: keep the work folder with every JSON summary and log), SERVER (the server binary,
@@ -52,6 +56,7 @@ HTTP=${HTTP:-127.0.0.1:18080}
 POLL_INTERVAL_MS=${POLL_INTERVAL_MS:-20}
 RAW_ONLY=${RAW_ONLY:-0}
 PUBLISHER_NICE=${PUBLISHER_NICE:-0}
+POLLER_NICE=${POLLER_NICE:--10}
 KEEP_TMP=${KEEP_TMP:-0}
 
 LOADGEN=target/release/cartomatic-loadgen
@@ -178,7 +183,13 @@ echo "load.sh: publishing $N observations from $ROBOTS robots, polling /api/v1/o
     --timeout 900 >"$TMP/metrics.json" 2>"$TMP/metrics.log" &
 metrics_pid=$!
 PIDS+=("$metrics_pid")
-"$LOADGEN" poll --url "http://$HTTP/api/v1/objects" --interval-ms "$POLL_INTERVAL_MS" \
+poller_nice=$POLLER_NICE
+if ! nice -n "$poller_nice" true 2>/dev/null || [[ -n $(nice -n "$poller_nice" true 2>&1) ]]; then
+    echo "load.sh: warning: cannot run the poller at nice $poller_nice (needs root or CAP_SYS_NICE); it runs at 0" >&2
+    poller_nice=0
+fi
+echo "load.sh: poller at nice $poller_nice, publisher at nice $PUBLISHER_NICE" >&2
+nice -n "$poller_nice" "$LOADGEN" poll --url "http://$HTTP/api/v1/objects" --interval-ms "$POLL_INTERVAL_MS" \
     --start-file "$TMP/started" --start-timeout 120 >"$TMP/poll.json" 2>"$TMP/poll.log" &
 poll_pid=$!
 PIDS+=("$poll_pid")

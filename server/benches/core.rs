@@ -56,7 +56,23 @@ fn bench(c: &mut Criterion) {
     });
     // The decode alone: serde_json against the fast path (`cartomatic_server::wire`), on 256
     // payloads that stay in cache, as a payload just received does.
-    let hot = &data[..256];
+    // Full-precision numbers, as real agents and the load generator write them (the template's
+    // are short): every float nudged off its round value.
+    let precise: Vec<(String, Vec<u8>)> = data[..256]
+        .iter()
+        .filter_map(|(k, p)| {
+            let mut o: Observation = serde_json::from_slice(p).ok()?;
+            let nudge = |v: &mut f64| *v *= 1.0 + 1e-9 * std::f64::consts::PI;
+            o.position.iter_mut().for_each(nudge);
+            o.position_covariance.iter_mut().flatten().for_each(nudge);
+            o.size.iter_mut().for_each(nudge);
+            o.features.iter_mut().for_each(nudge);
+            o.candidates.iter_mut().for_each(|c| nudge(&mut c.score));
+            o.robot_pose.orientation.iter_mut().for_each(nudge);
+            Some((k.clone(), serde_json::to_vec(&o).ok()?))
+        })
+        .collect();
+    let hot = &precise[..];
     let mut i = 0;
     g.bench_function("decode_serde_json", |b| {
         b.iter(|| {

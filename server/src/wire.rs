@@ -82,6 +82,23 @@ fn special_bytes(w: u64) -> u64 {
     zero(quote) | zero(backslash) | (w.wrapping_sub(LO * 0x20) & !w & HI)
 }
 
+/// The value of eight ASCII digits, or `None` if one of them is not a digit (SWAR, as in
+/// Lemire's fast_float: a digit check on the whole word, then three multiply-and-shift steps
+/// that combine pairs, quads and octets).
+fn eight_digits(s: &[u8]) -> Option<u64> {
+    let mut w = [0; 8];
+    w.copy_from_slice(s.get(..8)?);
+    let v = u64::from_le_bytes(w);
+    let below = v.wrapping_sub(0x3030_3030_3030_3030);
+    let above = v.wrapping_add(0x4646_4646_4646_4646);
+    if (below | above) & 0x8080_8080_8080_8080 != 0 {
+        return None;
+    }
+    let v = (below & 0x0f0f_0f0f_0f0f_0f0f).wrapping_mul(2561) >> 8;
+    let v = (v & 0x00ff_00ff_00ff_00ff).wrapping_mul(6_553_601) >> 16;
+    Some((v & 0x0000_ffff_0000_ffff).wrapping_mul(42_949_672_960_001) >> 32)
+}
+
 impl<'a> Cursor<'a> {
     /// Skips JSON whitespace (exactly what serde_json skips).
     fn ws(&mut self) {
@@ -170,6 +187,16 @@ impl<'a> Cursor<'a> {
             i += 1;
             let from = i;
             while let Some(d) = digit(i) {
+                // Eight digits at a time once they are significant: most observation numbers
+                // are full-precision doubles, 16 or 17 digits after the point.
+                if mantissa != 0
+                    && let Some(v) = b.get(i..i + 8).and_then(eight_digits)
+                {
+                    mantissa = mantissa.wrapping_mul(100_000_000).wrapping_add(v);
+                    digits += 8;
+                    i += 8;
+                    continue;
+                }
                 // Leading zeros of the fraction are not significant.
                 if mantissa != 0 || d != 0 {
                     mantissa = mantissa.wrapping_mul(10).wrapping_add(d);
@@ -516,6 +543,25 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn eight_digits_at_once_read_as_one_by_one() {
+        let mut x = 0x9e37_79b9_7f4a_7c15_u64;
+        for _ in 0..100_000 {
+            x = x.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+            let text = format!("{:08}", x % 100_000_000);
+            assert_eq!(
+                eight_digits(text.as_bytes()),
+                Some(x % 100_000_000),
+                "{text}"
+            );
+            let mut bad = text.into_bytes();
+            bad[(x >> 40) as usize % 8] =
+                [b'/', b':', b' ', b'.', 0xb0, 0x80][(x >> 50) as usize % 6];
+            assert_eq!(eight_digits(&bad), None, "{bad:?}");
+        }
+        assert_eq!(eight_digits(b"1234567"), None);
     }
 
     #[test]

@@ -1148,6 +1148,9 @@ struct PollSummary {
     /// Length of the `objects` array of the last successful answer.
     last_objects: Option<usize>,
     last_error: Option<String>,
+    /// The ten slowest answers: `[seconds from the start, ms]`, slowest first (to see whether
+    /// the tail is periodic).
+    slowest: Vec<[f64; 2]>,
 }
 
 /// The `q` quantile of sorted `v` (nearest rank).
@@ -1203,6 +1206,7 @@ fn poll(a: &PollArgs) -> Result<()> {
     // Content-Length), so that the measured time is the server's answer and its transfer, not
     // this client growing, zeroing and faulting in a fresh 2 MB vector each time.
     let mut body = Vec::new();
+    let mut timeline: Vec<[f64; 2]> = Vec::new();
     let mut last_ok: Option<Vec<u8>> = None;
     let mut last_status = None;
     let mut last_error = None;
@@ -1233,6 +1237,7 @@ fn poll(a: &PollArgs) -> Result<()> {
                 last_status = Some(status);
                 if (200..300).contains(&status) {
                     latencies.push(ms);
+                    timeline.push([(t - start).as_secs_f64(), ms]);
                     let mut previous = last_ok.take().unwrap_or_default();
                     std::mem::swap(&mut previous, &mut body);
                     last_ok = Some(previous);
@@ -1251,6 +1256,8 @@ fn poll(a: &PollArgs) -> Result<()> {
     let mean =
         (!latencies.is_empty()).then(|| latencies.iter().sum::<f64>() / latencies.len() as f64);
     latencies.sort_by(f64::total_cmp);
+    timeline.sort_by(|a, b| b[1].total_cmp(&a[1]));
+    timeline.truncate(10);
     let last_objects = last_ok.as_ref().and_then(|b| {
         serde_json::from_slice::<serde_json::Value>(b)
             .ok()?
@@ -1273,6 +1280,7 @@ fn poll(a: &PollArgs) -> Result<()> {
         last_bytes: last_ok.as_ref().map(Vec::len),
         last_objects,
         last_error,
+        slowest: timeline,
     })
 }
 
