@@ -90,6 +90,12 @@ impl ServerConfig {
 
     /// Checks the parameters.
     pub fn validate(&self) -> Result<(), String> {
+        if !(-20..=19).contains(&self.http.thread_nice) {
+            return Err(format!(
+                "[http] thread_nice {}: expected -20 to 19",
+                self.http.thread_nice
+            ));
+        }
         self.association.validate()?;
         self.fusion.validate()?;
         for a in 0..3 {

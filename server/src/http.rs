@@ -75,6 +75,11 @@ pub struct HttpConfig {
     pub admin_token_file: Option<PathBuf>,
     /// Environment variable holding the admin bearer token; it wins over the file.
     pub admin_token_env: String,
+    /// `nice` level of the threads that answer HTTP (the tokio runtime of `server serve`; the
+    /// ingest runs on Zenoh's threads and the core's own), from -20 to 19; 0 (the default)
+    /// leaves them as started. Below 0 the API stays responsive while ingest saturates the
+    /// CPUs; it needs root or `CAP_SYS_NICE` (else a warning, and the level stays 0).
+    pub thread_nice: i32,
 }
 
 impl Default for HttpConfig {
@@ -85,6 +90,7 @@ impl Default for HttpConfig {
             request_timeout_ms: 10_000,
             admin_token_file: None,
             admin_token_env: DEFAULT_ADMIN_TOKEN_ENV.to_owned(),
+            thread_nice: 0,
         }
     }
 }

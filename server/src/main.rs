@@ -170,8 +170,25 @@ fn load_config(path: Option<&PathBuf>) -> Result<ServerConfig> {
     }
 }
 
-async fn serve(a: ServeArgs) -> Result<()> {
-    let mut cfg = load_config(a.config.as_ref())?;
+/// Sets the calling thread's `nice` level (Linux: `setpriority` on the thread id); warns
+/// once if it is refused.
+fn set_thread_nice(nice: i32) {
+    static WARNED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+    if nice == 0 {
+        return;
+    }
+    let tid = rustix::thread::gettid();
+    if let Err(e) = rustix::process::setpriority_process(Some(tid), nice)
+        && !WARNED.swap(true, std::sync::atomic::Ordering::Relaxed)
+    {
+        tracing::warn!(
+            "[http] thread_nice = {nice} refused ({e}): the HTTP threads keep their priority \
+             (a level below 0 needs root or CAP_SYS_NICE)"
+        );
+    }
+}
+
+async fn serve(a: ServeArgs, mut cfg: ServerConfig) -> Result<()> {
     if let Some(h) = a.http {
         cfg.http.bind = h;
     }
@@ -408,11 +425,17 @@ fn main() -> std::process::ExitCode {
         .init();
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Serve(a) => tokio::runtime::Builder::new_multi_thread()
-            .enable_all()
-            .build()
-            .context("tokio runtime")
-            .and_then(|rt| rt.block_on(serve(a))),
+        // The configuration first: the runtime's threads take `[http] thread_nice` as they
+        // start.
+        Command::Serve(a) => load_config(a.config.as_ref()).and_then(|cfg| {
+            let nice = cfg.http.thread_nice;
+            tokio::runtime::Builder::new_multi_thread()
+                .enable_all()
+                .on_thread_start(move || set_thread_nice(nice))
+                .build()
+                .context("tokio runtime")
+                .and_then(|rt| rt.block_on(serve(a, cfg)))
+        }),
         Command::Demo(a) => tokio::runtime::Builder::new_multi_thread()
             .enable_all()
             .build()

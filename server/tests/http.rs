@@ -1432,6 +1432,17 @@ fn config_defaults_and_toml() {
     assert_eq!(c.request_timeout_ms, 500);
     assert_eq!(c.body_limit_bytes, d.body_limit_bytes);
     assert!(toml::from_str::<HttpConfig>("bnid = \"x\"").is_err());
+    // `thread_nice`: 0 (unchanged) by default, -20 to 19, and the load benchmark's -10.
+    assert_eq!(d.thread_nice, 0);
+    use cartomatic_server::config::ServerConfig;
+    let c = ServerConfig::parse("[http]\nthread_nice = -10\n").unwrap();
+    assert_eq!(c.http.thread_nice, -10);
+    for bad in [-21, 20] {
+        let e = ServerConfig::parse(&format!("[http]\nthread_nice = {bad}\n")).unwrap_err();
+        assert!(e.contains("thread_nice"), "{e}");
+    }
+    let bench = std::fs::read_to_string("../bench/load-server.toml").unwrap();
+    assert_eq!(ServerConfig::parse(&bench).unwrap().http.thread_nice, -10);
 }
 
 #[test]
