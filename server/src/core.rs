@@ -247,10 +247,6 @@ struct Core {
 }
 
 impl Core {
-    fn write(&mut self, e: Entry) {
-        self.write_all(vec![e]);
-    }
-
     fn write_all(&mut self, entries: Vec<Entry>) {
         if let Some(log) = &self.log
             && !entries.is_empty()
@@ -550,23 +546,22 @@ impl Core {
         let changed = std::mem::take(&mut self.snapshot_updated);
         let removed = std::mem::take(&mut self.snapshot_removed);
         let mut updated = Vec::new();
-        let mut bytes = Vec::new();
+        let mut entries = Vec::new();
         if let Some((objects, parts)) = &self.last_objects
             && !changed.is_empty()
         {
             for (o, json) in objects.iter().zip(parts) {
                 if track_of(&o.id).is_some_and(|t| changed.contains(&t)) {
                     updated.push(o);
-                    bytes.push(bytes::Bytes::from_owner(Arc::clone(json)));
+                    let bytes = bytes::Bytes::from_owner(Arc::clone(json));
+                    entries.push(Entry::Raw(Channel::Objects, t, bytes));
                 }
             }
         }
         if !updated.is_empty() || !removed.is_empty() {
             let scene = scene_update_json(updated.iter().copied(), &removed, t);
-            for b in bytes {
-                self.write(Entry::Raw(Channel::Objects, t, b));
-            }
-            self.write(Entry::Raw(Channel::Scene, t, scene.into()));
+            entries.push(Entry::Raw(Channel::Scene, t, scene.into()));
+            self.write_all(entries);
         }
         self.flush_log();
     }

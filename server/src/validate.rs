@@ -239,14 +239,14 @@ pub fn class_index(class: &str) -> Option<usize> {
 /// Decodes and checks an observation received on `key`.
 pub fn observation(key: &str, payload: &[u8], limits: &Limits) -> Result<Observation, Rejection> {
     let key_robot = robot_of_key(key)?;
-    let obs: Observation = match payload.len() <= limits.max_payload_bytes {
-        // The fast path for what agents write; serde_json for the rest (the same value, or
-        // the error), see `crate::wire`.
-        true => match crate::wire::observation(payload) {
-            Some(obs) => obs,
-            None => decode(payload, limits)?,
-        },
-        false => decode(payload, limits)?,
+    // The fast path for what agents write; serde_json (`decode`, which also refuses an
+    // oversized payload) for the rest: the same value, or the error. See `crate::wire`.
+    let fast = (payload.len() <= limits.max_payload_bytes)
+        .then(|| crate::wire::observation(payload))
+        .flatten();
+    let obs: Observation = match fast {
+        Some(obs) => obs,
+        None => decode(payload, limits)?,
     };
     check_observation(&obs, Some(key_robot), limits)?;
     Ok(obs)

@@ -18,7 +18,7 @@
 //! zeros, `1.`, `.5`, `+1`, out of `f64`'s range), arrays in place of objects, and trailing
 //! bytes. Floats are parsed by the standard library, which rounds correctly, as serde_json
 //! does with `float_roundtrip` (on in this workspace); integers into `f64` fields give the same
-//! value either way. `tests/wire.rs` and the `observation` fuzz target check the equality.
+//! value either way. The tests below and the `observation` fuzz target check the equality.
 
 use cartomatic_proto::{Candidate, Observation, Pose};
 
@@ -80,6 +80,14 @@ fn special_bytes(w: u64) -> u64 {
     let backslash = w ^ (LO * u64::from(b'\\'));
     let zero = |x: u64| x.wrapping_sub(LO) & !x & HI;
     zero(quote) | zero(backslash) | (w.wrapping_sub(LO * 0x20) & !w & HI)
+}
+
+/// The value of the ASCII digit at `b[i]`, if it is one.
+fn digit_at(b: &[u8], i: usize) -> Option<u64> {
+    match b.get(i) {
+        Some(&d @ b'0'..=b'9') => Some(u64::from(d - b'0')),
+        _ => None,
+    }
 }
 
 /// The value of eight ASCII digits, or `None` if one of them is not a digit (SWAR, as in
@@ -159,10 +167,7 @@ impl<'a> Cursor<'a> {
         let b = self.b;
         let start = self.i;
         let mut i = start;
-        let digit = |i: usize| match b.get(i) {
-            Some(&d @ b'0'..=b'9') => Some(u64::from(d - b'0')),
-            _ => None,
-        };
+        let digit = |i: usize| digit_at(b, i);
         let negative = b.get(i) == Some(&b'-');
         if negative {
             i += 1;
@@ -251,10 +256,7 @@ impl<'a> Cursor<'a> {
         self.ws();
         let b = self.b;
         let mut i = self.i;
-        let digit = |i: usize| match b.get(i) {
-            Some(&d @ b'0'..=b'9') => Some(u64::from(d - b'0')),
-            _ => None,
-        };
+        let digit = |i: usize| digit_at(b, i);
         let mut v = digit(i)?;
         i += 1;
         if v == 0 && digit(i).is_some() {

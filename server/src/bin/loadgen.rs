@@ -1200,12 +1200,12 @@ fn poll(a: &PollArgs) -> Result<()> {
     let end = a
         .duration
         .map(|d| start + Duration::from_secs_f64(d.max(0.0)));
-    let mut latencies = Vec::new();
     let (mut requests, mut errors) = (0u64, 0u64);
     // The body goes into a buffer kept from one request to the next (sized from
     // Content-Length), so that the measured time is the server's answer and its transfer, not
     // this client growing, zeroing and faulting in a fresh 2 MB vector each time.
     let mut body = Vec::new();
+    // `[seconds from the start, ms]` of each successful answer.
     let mut timeline: Vec<[f64; 2]> = Vec::new();
     let mut last_ok: Option<Vec<u8>> = None;
     let mut last_status = None;
@@ -1236,11 +1236,9 @@ fn poll(a: &PollArgs) -> Result<()> {
             Ok(status) => {
                 last_status = Some(status);
                 if (200..300).contains(&status) {
-                    latencies.push(ms);
                     timeline.push([(t - start).as_secs_f64(), ms]);
-                    let mut previous = last_ok.take().unwrap_or_default();
-                    std::mem::swap(&mut previous, &mut body);
-                    last_ok = Some(previous);
+                    // Keeps this answer; the buffer of the one before takes the next.
+                    std::mem::swap(&mut body, last_ok.get_or_insert_with(Vec::new));
                 } else {
                     errors += 1;
                     last_error = Some(format!("HTTP {status}"));
@@ -1253,6 +1251,7 @@ fn poll(a: &PollArgs) -> Result<()> {
         }
     }
     let elapsed = start.elapsed().as_secs_f64();
+    let mut latencies: Vec<f64> = timeline.iter().map(|&[_, ms]| ms).collect();
     let mean =
         (!latencies.is_empty()).then(|| latencies.iter().sum::<f64>() / latencies.len() as f64);
     latencies.sort_by(f64::total_cmp);
