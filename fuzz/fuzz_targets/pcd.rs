@@ -1,4 +1,4 @@
-//! The PCD reader (`robot_agent::io::parse_pcd`): ascii, binary and binary_compressed (LZF).
+//! The PCD reader (`cartomatic_perception::io::parse_pcd`): ascii, binary and binary_compressed (LZF).
 #![no_main]
 
-libfuzzer_sys::fuzz_target!(|data: &[u8]| robot_agent::io::fuzz_cloud(data, "fuzz.pcd"));
+libfuzzer_sys::fuzz_target!(|data: &[u8]| cartomatic_perception::io::fuzz_cloud(data, "fuzz.pcd"));

@@ -1,4 +1,4 @@
-//! The PLY reader (`robot_agent::io::parse_ply`): ascii and binary, both byte orders.
+//! The PLY reader (`cartomatic_perception::io::parse_ply`): ascii and binary, both byte orders.
 #![no_main]
 
-libfuzzer_sys::fuzz_target!(|data: &[u8]| robot_agent::io::fuzz_cloud(data, "fuzz.ply"));
+libfuzzer_sys::fuzz_target!(|data: &[u8]| cartomatic_perception::io::fuzz_cloud(data, "fuzz.ply"));

@@ -18,6 +18,8 @@
 //! ```
 
 pub mod keys;
+pub mod model;
+pub mod wire;
 
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
@@ -142,6 +144,26 @@ pub enum ObjectStatus {
     Ambiguous,
     /// One class has reached the confidence threshold.
     Resolved,
+}
+
+impl ObjectStatus {
+    /// Every status, in the order of the lifecycle.
+    pub const ALL: [Self; 3] = [Self::Tentative, Self::Ambiguous, Self::Resolved];
+
+    /// The name on the wire (`tentative`, `ambiguous`, `resolved`), also the metric label.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            Self::Tentative => "tentative",
+            Self::Ambiguous => "ambiguous",
+            Self::Resolved => "resolved",
+        }
+    }
+}
+
+impl std::fmt::Display for ObjectStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
 }
 
 /// One class of a fused object's posterior.

@@ -4,11 +4,11 @@
 //! Zenoh put itself is timed by the agent's own status (`processing_ms_p50`).
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used)]
 
+use cartomatic_classify::model::{ClassifierSpec, Model};
+use cartomatic_classify::{Dataset, FeatureSets};
+use cartomatic_sim::{SimConfig, Simulation};
 use criterion::{Criterion, criterion_group, criterion_main};
-use robot_agent::classify::model::{ClassifierSpec, Model};
-use robot_agent::classify::{Dataset, FeatureSets};
 use robot_agent::node::{AgentConfig, FrameProcessor};
-use robot_agent::sim::{SimConfig, Simulation};
 use std::path::Path;
 
 fn frame_to_publish(c: &mut Criterion) {

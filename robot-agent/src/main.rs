@@ -1,13 +1,13 @@
 //! `robot-agent`: the Cartomatic agent that runs on each robot, and its tools.
 
 use anyhow::{Context, Result, bail};
-use clap::{Args, Parser, Subcommand};
-use robot_agent::eval::{best_iou_per_object, mosd_object_id};
-use robot_agent::geometry::Extrinsic;
-use robot_agent::io::read_cloud;
-use robot_agent::{
+use cartomatic_perception::eval::{best_iou_per_object, mosd_object_id};
+use cartomatic_perception::geometry::Extrinsic;
+use cartomatic_perception::io::read_cloud;
+use cartomatic_perception::{
     FloorMode, FrameResult, Perception, PerceptionConfig, PointCloud, SegmentationMode,
 };
+use clap::{Args, Parser, Subcommand};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -96,11 +96,11 @@ struct SimArgs {
 }
 
 impl SimArgs {
-    fn simulation(&self) -> robot_agent::sim::Simulation {
-        let mut c = robot_agent::sim::SimConfig::default();
+    fn simulation(&self) -> cartomatic_sim::Simulation {
+        let mut c = cartomatic_sim::SimConfig::default();
         c.arena.objects = self.objects;
         c.robots = self.robots.max(1);
-        robot_agent::sim::Simulation::new(self.seed, &c)
+        cartomatic_sim::Simulation::new(self.seed, &c)
     }
 }
 
@@ -286,7 +286,7 @@ fn inspect(a: InspectArgs) -> Result<()> {
         let file = std::fs::File::create(out)
             .with_context(|| format!("cannot create {}", out.display()))?;
         let indices: Vec<Vec<u32>> = frame.objects.iter().map(|o| o.indices.clone()).collect();
-        robot_agent::preview::write_png(
+        cartomatic_perception::preview::write_png(
             std::io::BufWriter::new(file),
             &cloud,
             perception.kept(),
@@ -513,13 +513,16 @@ fn sim_frame(a: SimFrameArgs) -> Result<()> {
         );
     }
     let frame = sim.frame(r, a.time);
-    robot_agent::io::write_pcd(&a.out, &frame.cloud)
+    cartomatic_perception::io::write_pcd(&a.out, &frame.cloud)
         .with_context(|| format!("cannot write {}", a.out.display()))?;
     if let Some(out) = &a.preview {
         let file = std::fs::File::create(out)
             .with_context(|| format!("cannot create {}", out.display()))?;
-        robot_agent::preview::write_labels_png(std::io::BufWriter::new(file), &frame.cloud)
-            .with_context(|| format!("cannot write preview {}", out.display()))?;
+        cartomatic_perception::preview::write_labels_png(
+            std::io::BufWriter::new(file),
+            &frame.cloud,
+        )
+        .with_context(|| format!("cannot write preview {}", out.display()))?;
     }
     let p = frame.true_pose;
     let q = frame.reported_pose;
@@ -548,9 +551,9 @@ fn sim_truth(a: SimTruthArgs) -> Result<()> {
 }
 
 fn dataset(a: DatasetArgs) -> Result<()> {
-    use robot_agent::features::FEATURE_NAMES;
-    use robot_agent::sim::CLASSES;
-    use robot_agent::sim::dataset::{DatasetConfig, build, one_nn_accuracy};
+    use cartomatic_perception::features::FEATURE_NAMES;
+    use cartomatic_sim::CLASSES;
+    use cartomatic_sim::dataset::{DatasetConfig, build, one_nn_accuracy};
     if a.views == 0 || a.arenas == 0 {
         bail!("--views and --arenas must be at least 1");
     }
@@ -571,7 +574,7 @@ fn dataset(a: DatasetArgs) -> Result<()> {
         split_levels: a.split_levels,
         ..DatasetConfig::default()
     };
-    let sim_config = robot_agent::sim::SimConfig::default();
+    let sim_config = cartomatic_sim::SimConfig::default();
     let bar = indicatif::ProgressBar::new((a.arenas * sim_config.arena.objects * a.views) as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
@@ -597,7 +600,7 @@ fn dataset(a: DatasetArgs) -> Result<()> {
         }
     }
     header.extend(["seed", "object", "view", "distance_m", "purity", "split"].map(String::from));
-    let row = |s: &robot_agent::sim::dataset::Sample| -> String {
+    let row = |s: &cartomatic_sim::dataset::Sample| -> String {
         let mut cells: Vec<String> = vec![CLASSES[s.class].to_string()];
         cells.extend(s.features.iter().chain(&s.split).map(|v| format!("{v:.6}")));
         cells.extend([
@@ -628,7 +631,7 @@ fn dataset(a: DatasetArgs) -> Result<()> {
             std::fs::create_dir_all(&dir)
                 .with_context(|| format!("cannot create {}", dir.display()))?;
             let path = dir.join(format!("s{}_o{}_v{}.pcd", s.seed, s.object, s.view));
-            robot_agent::io::write_pcd(&path, &s.cloud)
+            cartomatic_perception::io::write_pcd(&path, &s.cloud)
                 .with_context(|| format!("cannot write {}", path.display()))?;
         }
     }

@@ -9,13 +9,16 @@
 //! - One frame at a time: when processing falls behind the source's rate, the frames that came
 //!   due meanwhile are dropped and counted, never queued.
 
-use crate::classify::model::Model;
-use crate::geometry::Extrinsic;
-use crate::pipeline::{Perception, PerceptionConfig};
-use crate::placement::{FrameContext, PlacementConfig, map_from_robot, observation, place};
-use crate::sim::{Renderer, Simulation};
-use crate::{FloorMode, PointCloud};
+use cartomatic_classify::model::Model;
+use cartomatic_perception::geometry::Extrinsic;
+use cartomatic_perception::pipeline::{Perception, PerceptionConfig};
+use cartomatic_perception::placement::{
+    FrameContext, PlacementConfig, map_from_robot, observation, place,
+};
+use cartomatic_perception::{FloorMode, PointCloud};
 use cartomatic_proto::{Observation, Pose, RobotStatus, keys};
+use cartomatic_sim::{Renderer, Simulation};
+use cartomatic_zenoh::presets;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -23,14 +26,14 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use zenoh::Wait;
 use zenoh::bytes::Encoding;
-use zenoh_ext::{AdvancedPublisherBuilderExt, CacheConfig, MissDetectionConfig};
+use zenoh_ext::AdvancedPublisherBuilderExt;
 
 /// Errors of the networked agent.
 #[derive(Debug, thiserror::Error)]
 pub enum NodeError {
-    /// A bad Zenoh configuration (file or flags).
-    #[error("zenoh configuration: {0}")]
-    Config(String),
+    /// A bad Zenoh configuration (file or flags), or a session that could not be opened.
+    #[error(transparent)]
+    Session(#[from] cartomatic_zenoh::ZenohError),
     /// Zenoh failed (open, declare).
     #[error("zenoh: {0}")]
     Zenoh(String),
@@ -56,79 +59,6 @@ pub enum NodeError {
 
 fn zerr(e: impl std::fmt::Display) -> NodeError {
     NodeError::Zenoh(e.to_string())
-}
-
-/// How to reach the Zenoh network: a standard Zenoh JSON5 configuration file, and/or flags that
-/// override it. Shared by the agent and the server.
-#[derive(Debug, Clone, Default, clap::Args)]
-pub struct ZenohArgs {
-    /// A Zenoh configuration file (JSON5, Zenoh's own format); the flags below override it.
-    #[arg(long, value_name = "FILE")]
-    pub zenoh_config: Option<PathBuf>,
-    /// Endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable).
-    #[arg(long, value_name = "ENDPOINT")]
-    pub connect: Vec<String>,
-    /// Endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable).
-    #[arg(long, value_name = "ENDPOINT")]
-    pub listen: Vec<String>,
-    /// Zenoh mode: peer, client or router.
-    #[arg(long, value_name = "MODE")]
-    pub mode: Option<String>,
-    /// Keep multicast scouting on (off unless a configuration file turns it on: on many
-    /// networks, and on this project's machines, it finds nothing and explicit endpoints are
-    /// used).
-    #[arg(long)]
-    pub multicast_scouting: bool,
-}
-
-impl ZenohArgs {
-    /// The Zenoh configuration these arguments describe.
-    pub fn config(&self) -> Result<zenoh::Config, NodeError> {
-        let mut config = match &self.zenoh_config {
-            Some(path) => zenoh::Config::from_file(path)
-                .map_err(|e| NodeError::Config(format!("{}: {e}", path.display())))?,
-            None => {
-                let mut c = zenoh::Config::default();
-                c.insert_json5("scouting/multicast/enabled", "false")
-                    .map_err(|e| NodeError::Config(e.to_string()))?;
-                c
-            }
-        };
-        let set = |c: &mut zenoh::Config, key: &str, value: serde_json::Value| {
-            c.insert_json5(key, &value.to_string())
-                .map_err(|e| NodeError::Config(format!("{key} = {value}: {e}")))
-        };
-        if let Some(mode) = &self.mode {
-            set(&mut config, "mode", serde_json::json!(mode))?;
-        }
-        if !self.connect.is_empty() {
-            set(
-                &mut config,
-                "connect/endpoints",
-                serde_json::json!(self.connect),
-            )?;
-        }
-        if !self.listen.is_empty() {
-            set(
-                &mut config,
-                "listen/endpoints",
-                serde_json::json!(self.listen),
-            )?;
-        }
-        if self.multicast_scouting {
-            set(
-                &mut config,
-                "scouting/multicast/enabled",
-                serde_json::json!(true),
-            )?;
-        }
-        Ok(config)
-    }
-
-    /// Opens a session.
-    pub fn open(&self) -> Result<zenoh::Session, NodeError> {
-        zenoh::open(self.config()?).wait().map_err(zerr)
-    }
 }
 
 /// Where frames come from.
@@ -244,7 +174,7 @@ impl Source {
                 let Some(&(stamp, pose)) = poses.get(k as usize) else {
                     return Next::Bad("bad_pose");
                 };
-                match crate::io::read_cloud(file) {
+                match cartomatic_perception::io::read_cloud(file) {
                     Ok(cloud) => Next::Frame(SourceFrame {
                         cloud,
                         pose,
@@ -300,7 +230,7 @@ pub struct AgentConfig {
 impl AgentConfig {
     /// Defaults for a robot: 5 Hz, the simulator's perception and camera.
     pub fn new(robot_id: &str) -> Self {
-        let sim = crate::sim::SimConfig::default();
+        let sim = cartomatic_sim::SimConfig::default();
         Self {
             robot_id: robot_id.to_string(),
             rate_hz: 5.0,
@@ -356,13 +286,7 @@ impl AgentStats {
     }
 }
 
-/// Nanoseconds since the Unix epoch.
-pub fn now_ns() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_nanos() as u64)
-        .unwrap_or(0)
-}
+pub use cartomatic_zenoh::now_ns;
 
 /// Frame processing without the network: perception, classification and placement of every
 /// object of `frame`; the building block of the agent, its benchmark and its tests.
@@ -402,7 +326,7 @@ pub fn new_session_id() -> u32 {
 impl FrameProcessor {
     /// A processor for `config` and `model`; the model must take the 12 features.
     pub fn new(model: Model, config: &AgentConfig) -> Result<Self, NodeError> {
-        if model.dim() != crate::features::FEATURE_DIM {
+        if model.dim() != cartomatic_perception::features::FEATURE_DIM {
             return Err(NodeError::Model {
                 model_id: model.model_id.clone(),
                 got: model.dim(),
@@ -458,7 +382,14 @@ impl FrameProcessor {
                 continue;
             }
             let placed = place(&o, &m, &self.robot_from_camera, &self.placement);
-            let obs = observation(&ctx, out.len() as u32, &o, &placed, &prediction);
+            let obs = observation(
+                &ctx,
+                out.len() as u32,
+                &o,
+                &placed,
+                &prediction.scores,
+                &prediction.members,
+            );
             out.push((obs, o.indices));
         }
         out
@@ -482,8 +413,8 @@ pub fn run_agent(
     let publisher = session
         .declare_publisher(obs_key)
         .encoding(Encoding::APPLICATION_JSON)
-        .cache(CacheConfig::default().max_samples(config.cache_samples))
-        .sample_miss_detection(MissDetectionConfig::default().heartbeat(Duration::from_millis(500)))
+        .cache(presets::cache(config.cache_samples))
+        .sample_miss_detection(presets::miss_detection())
         .publisher_detection()
         .wait()
         .map_err(zerr)?;
@@ -565,7 +496,7 @@ pub fn run_agent(
             }
             last_pose = Some(Pose {
                 position: [frame.pose[0], frame.pose[1], 0.0],
-                orientation: crate::placement::yaw_quaternion(frame.pose[2]),
+                orientation: cartomatic_perception::placement::yaw_quaternion(frame.pose[2]),
             });
         }
         stats.frames_processed += 1;

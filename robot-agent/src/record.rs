@@ -6,7 +6,7 @@
 //! "yaw"}`) and `/observations` (JSON `Observation`, with the JSON Schema of `proto`). Chunks are
 //! zstd-compressed.
 
-use crate::PointCloud;
+use cartomatic_perception::PointCloud;
 use cartomatic_proto::Observation;
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -123,7 +123,7 @@ impl Recorder {
 
     /// Records a frame and its pose.
     pub fn frame(&mut self, cloud: &PointCloud, pose: &PoseRecord) -> Result<(), RecordError> {
-        let pcd = crate::io::encode_pcd(cloud);
+        let pcd = cartomatic_perception::io::encode_pcd(cloud);
         self.write(self.frames, pose.frame_seq, pose.stamp_ns, &pcd)?;
         let json = serde_json::to_vec(pose).unwrap_or_default();
         self.write(self.poses, pose.frame_seq, pose.stamp_ns, &json)
@@ -176,7 +176,7 @@ impl Recording {
                 continue;
             };
             match m.channel.topic.as_str() {
-                "/frames" => match crate::io::parse_pcd(&m.data, path) {
+                "/frames" => match cartomatic_perception::io::parse_pcd(&m.data, path) {
                     Ok(c) => {
                         clouds.insert(u64::from(m.sequence), c);
                     }

@@ -7,7 +7,7 @@ use crate::ingest::{self, ZenohIngest};
 use crate::log::LogWriter;
 use crate::replay::{ReplayReport, replay_dir};
 use crate::service::{Input, Shared};
-use crate::world::World;
+use cartomatic_fusion::world::World;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -50,7 +50,7 @@ pub struct ServeOptions {
     /// Write a log (off only for tests and benchmarks that want to measure without it).
     pub log: bool,
     /// Walls for the map page, overriding `[arena].floorplan_file` (the demo's arena).
-    pub walls: Option<Vec<crate::floorplan::Wall>>,
+    pub walls: Option<Vec<cartomatic_fusion::floorplan::Wall>>,
 }
 
 /// A running server.
@@ -102,7 +102,7 @@ impl Running {
 /// Loads the models named in the configuration into `world`.
 pub fn load_models(world: &mut World, paths: &[PathBuf]) -> Result<(), StartError> {
     for p in paths {
-        let model = robot_agent::classify::model::Model::load(p)
+        let model = cartomatic_proto::model::ModelInfo::load(p)
             .map_err(|e| StartError::Config(e.to_string()))?;
         world
             .add_model(&model)
@@ -130,11 +130,11 @@ pub async fn start(opts: ServeOptions) -> Result<Running, StartError> {
     }
     let mut world = World::new(cfg.core());
     load_models(&mut world, &cfg.fusion.models)?;
-    let mut plan = crate::floorplan::FloorPlan::bounds(&cfg.arena);
+    let mut plan = cartomatic_fusion::floorplan::FloorPlan::bounds(&cfg.arena);
     plan.walls = match (opts.walls, &cfg.arena.floorplan_file) {
         (Some(walls), _) => walls,
         (None, Some(path)) => {
-            crate::floorplan::FloorPlan::load_walls(path).map_err(StartError::Config)?
+            cartomatic_fusion::floorplan::FloorPlan::load_walls(path).map_err(StartError::Config)?
         }
         (None, None) => Vec::new(),
     };
@@ -219,4 +219,28 @@ pub fn wait_for_peer(session: &zenoh::Session, timeout: std::time::Duration) -> 
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
     false
+}
+
+/// Resolves at Ctrl-C or, on Unix, SIGTERM (systemd's stop).
+pub async fn shutdown_signal() {
+    let ctrl_c = tokio::signal::ctrl_c();
+    #[cfg(unix)]
+    {
+        let mut term =
+            match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+                Ok(t) => t,
+                Err(_) => {
+                    let _ = ctrl_c.await;
+                    return;
+                }
+            };
+        tokio::select! {
+            _ = ctrl_c => {}
+            _ = term.recv() => {}
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = ctrl_c.await;
+    }
 }

@@ -1,13 +1,13 @@
 //! `server.toml`: every table optional, unknown keys refused. Zenoh's own configuration is a
 //! separate JSON5 file (`--zenoh-config`), in Zenoh's format.
 
-use crate::associate::AssociationConfig;
 use crate::core::CoreOptions;
-use crate::fusion::FusionConfig;
 use crate::http::HttpConfig;
 use crate::log::LogConfig;
-use crate::validate::{ArenaBounds, Limits};
-use crate::world::{CoreConfig, DEFAULT_DEDUP_WINDOW};
+use cartomatic_fusion::associate::AssociationConfig;
+use cartomatic_fusion::fusion::FusionConfig;
+use cartomatic_fusion::validate::{ArenaBounds, Limits};
+use cartomatic_fusion::world::{CoreConfig, DEFAULT_DEDUP_WINDOW};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::time::Duration;

@@ -14,11 +14,12 @@
 //! changed objects on `/objects`, a `foxglove.SceneUpdate` on `/scene`, and flushes the log.
 
 use crate::log::{Channel, LogWriter, frame_transform, log_message, scene_update_json};
-use crate::records::{AdminRecord, REJECTED_PAYLOAD_KEEP, RejectedRecord};
+use crate::precheck::{Checked, check, rejected};
 use crate::service::{Input, ObjectEvent, Refetch, Shared, now_ns};
-use crate::validate::{self, Limits, Reason, Rejection};
-use crate::world::{AdminError, Ingested, track_of};
-use cartomatic_proto::{FusedObject, ObjectStatus, Observation, RobotStatus};
+use cartomatic_fusion::records::AdminRecord;
+use cartomatic_fusion::validate::{Limits, Reason, Rejection};
+use cartomatic_fusion::world::{Ingested, track_of};
+use cartomatic_proto::{FusedObject, ObjectStatus};
 use std::collections::BTreeSet;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -63,79 +64,6 @@ pub struct CoreReport {
     pub rejected: u64,
     /// Log write errors.
     pub log_errors: u64,
-}
-
-/// An input already validated off the core thread ([`precheck`]).
-#[derive(Debug)]
-pub struct Prechecked(Checked);
-
-/// Validates an observation or status input (the Zenoh callbacks call this, so decoding runs
-/// in parallel with the core thread); other inputs pass through.
-pub fn precheck(input: Input, limits: &Limits) -> Input {
-    match input {
-        Input::Observation { .. } | Input::Status { .. } => {
-            Input::Checked(Box::new(Prechecked(check(input, limits))))
-        }
-        other => other,
-    }
-}
-
-#[derive(Debug)]
-enum Checked {
-    Observation(Box<Observation>, Vec<u8>, u64, Instant),
-    Status(Box<RobotStatus>, Vec<u8>, u64),
-    Rejected(RejectedRecord, Reason),
-    Alive(String, bool),
-    Admin(
-        crate::records::AdminAction,
-        String,
-        tokio::sync::oneshot::Sender<Result<Option<FusedObject>, AdminError>>,
-    ),
-    Flush(tokio::sync::oneshot::Sender<()>),
-    Shutdown,
-}
-
-fn rejected(key: &str, payload: &[u8], received_ns: u64, r: &Rejection) -> RejectedRecord {
-    let keep = payload.len().min(REJECTED_PAYLOAD_KEEP);
-    RejectedRecord {
-        key: key.chars().take(256).collect(),
-        reason: r.reason.label().to_owned(),
-        detail: r.detail.chars().take(1024).collect(),
-        received_ns,
-        payload_bytes: payload.len() as u64,
-        payload: String::from_utf8_lossy(&payload[..keep]).into_owned(),
-    }
-}
-
-fn check(input: Input, limits: &Limits) -> Checked {
-    match input {
-        Input::Observation {
-            key,
-            payload,
-            received_ns,
-            received,
-        } => match validate::observation(&key, &payload, limits) {
-            Ok(o) => Checked::Observation(Box::new(o), payload, received_ns, received),
-            Err(r) => Checked::Rejected(rejected(&key, &payload, received_ns, &r), r.reason),
-        },
-        Input::Status {
-            key,
-            payload,
-            received_ns,
-        } => match validate::status(&key, &payload, limits) {
-            Ok(s) => Checked::Status(Box::new(s), payload, received_ns),
-            Err(r) => Checked::Rejected(rejected(&key, &payload, received_ns, &r), r.reason),
-        },
-        Input::Alive { robot_id, alive } => Checked::Alive(robot_id, alive),
-        Input::Admin {
-            action,
-            actor,
-            reply,
-        } => Checked::Admin(action, actor, reply),
-        Input::Flush { done } => Checked::Flush(done),
-        Input::Checked(p) => p.0,
-        Input::Shutdown => Checked::Shutdown,
-    }
 }
 
 /// Log writes of one batch, in apply order.

@@ -10,8 +10,8 @@
 
 use crate::log::{self, ReplayRecord};
 use crate::replay::{self, ReplayReport};
-use crate::validate::{self, Limits};
-use crate::world::{CoreConfig, ObjectFilter, World};
+use cartomatic_fusion::validate::{self, Limits};
+use cartomatic_fusion::world::{CoreConfig, ObjectFilter, World};
 use cartomatic_proto::{FusedObject, Observation};
 use std::io::Cursor;
 use std::path::Path;
@@ -34,7 +34,7 @@ pub fn split_key(data: &[u8]) -> (&str, &[u8]) {
     (DEFAULT_KEY, data)
 }
 
-/// Target `observation`: the fast decoder ([`crate::wire`]) against serde_json, then decode
+/// Target `observation`: the fast decoder ([`cartomatic_proto::wire`]) against serde_json, then decode
 /// and validate a payload as the ingest does
 /// ([`validate::observation`], default [`Limits`]); an accepted observation is then fused twice
 /// (two frames of the same robot) into an empty [`World`], and the map must stay sane
@@ -42,7 +42,7 @@ pub fn split_key(data: &[u8]) -> (&str, &[u8]) {
 pub fn observation(data: &[u8]) {
     let (key, payload) = split_key(data);
     // The fast decoder answers only where serde_json gives the same observation.
-    if let Some(fast) = crate::wire::observation(payload) {
+    if let Some(fast) = cartomatic_proto::wire::observation(payload) {
         // Compared as JSON too, which tells -0.0 from 0.0 (`==` does not).
         let slow = serde_json::from_slice::<Observation>(payload);
         let same = slow.as_ref().is_ok_and(|s| {

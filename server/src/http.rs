@@ -6,15 +6,12 @@
 //! [`utoipa_axum::router::OpenApiRouter`], so [`router`] and [`openapi`] come from the same
 //! definitions and the document cannot drift from the routes.
 //!
-//! Readers lock the world only to copy what they need ([`crate::world::World::objects`] and
+//! Readers lock the world only to copy what they need ([`cartomatic_fusion::world::World::objects`] and
 //! friends) and serialise outside the lock; admin actions go through the core thread's queue
 //! ([`Input::Admin`]) so they are applied and logged in order with the observations.
 
 use crate::metrics::HttpLabel;
-use crate::records::AdminAction;
 use crate::service::{Input, ObjectEvent, Shared};
-use crate::validate::class_index;
-use crate::world::{AdminError, ObjectFilter, RobotInfo, WorldCounts};
 use axum::Router;
 use axum::extract::rejection::{JsonRejection, PathRejection, QueryRejection};
 use axum::extract::{
@@ -27,6 +24,9 @@ use axum::middleware::Next;
 use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
 use axum::{Extension, Json};
+use cartomatic_fusion::records::AdminAction;
+use cartomatic_fusion::validate::class_index;
+use cartomatic_fusion::world::{AdminError, ObjectFilter, RobotInfo, WorldCounts};
 use cartomatic_proto::{CLASSES, FusedObject, ObjectStatus, Observation};
 use futures::{Stream, StreamExt};
 use serde::{Deserialize, Serialize};
@@ -473,12 +473,7 @@ fn json_bytes(value: &impl Serialize) -> Result<Response, ApiError> {
 }
 
 fn parse_status(s: &str) -> Option<ObjectStatus> {
-    match s {
-        "tentative" => Some(ObjectStatus::Tentative),
-        "ambiguous" => Some(ObjectStatus::Ambiguous),
-        "resolved" => Some(ObjectStatus::Resolved),
-        _ => None,
-    }
+    ObjectStatus::ALL.into_iter().find(|x| x.as_str() == s)
 }
 
 fn parse_filter(q: ObjectsQuery) -> Result<ObjectFilter, ApiError> {
@@ -535,7 +530,7 @@ async fn list_objects(
     let filter = parse_filter(q)?;
     // The core thread's snapshot (at most 3 ticks old) when it runs: no world lock at all.
     if let Some(snap) = shared.snapshot(crate::service::SNAPSHOT_MAX_AGE) {
-        if filter == crate::world::ObjectFilter::default() {
+        if filter == cartomatic_fusion::world::ObjectFilter::default() {
             return Ok((
                 [(CONTENT_TYPE, HeaderValue::from_static("application/json"))],
                 axum::body::Bytes::from_owner(snap.json.clone()),
@@ -728,9 +723,11 @@ async fn health(State(shared): State<Arc<Shared>>) -> (StatusCode, Json<Health>)
     get,
     path = "/api/v1/floorplan",
     tag = "objects",
-    responses((status = 200, description = "Arena bounds and walls (m, `map`)", body = crate::floorplan::FloorPlan))
+    responses((status = 200, description = "Arena bounds and walls (m, `map`)", body = cartomatic_fusion::floorplan::FloorPlan))
 )]
-async fn floorplan(State(shared): State<Arc<Shared>>) -> Json<crate::floorplan::FloorPlan> {
+async fn floorplan(
+    State(shared): State<Arc<Shared>>,
+) -> Json<cartomatic_fusion::floorplan::FloorPlan> {
     Json(
         shared
             .floorplan

@@ -16,8 +16,8 @@
 //! publishers rather than drop.
 
 use crate::service::{Input, ObjectEvent, Refetch, Shared, now_ns};
-use crate::validate::Limits;
-use crate::world::ObjectFilter;
+use cartomatic_fusion::validate::Limits;
+use cartomatic_fusion::world::ObjectFilter;
 use cartomatic_proto::keys;
 use std::sync::Arc;
 use std::time::Instant;
@@ -96,7 +96,7 @@ fn feed(shared: &Shared, limits: &Limits, key: &str, payload: Vec<u8>) {
         received_ns: now_ns(),
         received: Instant::now(),
     };
-    send(shared, crate::core::precheck(input, limits));
+    send(shared, crate::precheck::precheck(input, limits));
 }
 
 /// How long reported misses are gathered before the caches are fetched, so that a burst of
@@ -113,7 +113,7 @@ const REFETCH_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(10);
 /// makes it skip the older ones without a report. The agent's cache still holds them, so
 /// the server fetches a cache again, in full, on each [`Refetch`] request: one from every miss
 /// Zenoh reports (counted in `cartomatic_zenoh_samples_missed_total`) and one from the core's
-/// loss audit ([`crate::world::World::audit`]) when a robot's status reports more
+/// loss audit ([`cartomatic_fusion::world::World::audit`]) when a robot's status reports more
 /// observations than arrived. De-duplication drops what was already fused. Seen on the loaded
 /// 2-core CI machine: one observation in 1,627 lost when the server started after the agents.
 fn start_gap_filler(

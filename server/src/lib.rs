@@ -1,26 +1,25 @@
-//! Cartomatic fusion server: validation, association, evidence fusion, HTTP API and MCAP log.
+//! Cartomatic fusion server: the runtime around the pure fusion core ([`cartomatic_fusion`]).
 //!
-//! The fusion core (`validate`, `associate`, `fusion`, `world`) is pure: no zenoh, tokio or
-//! axum, tested offline. `ingest`, `http` and `log` are the I/O around it;
-//! `demo` runs the whole system in one process.
+//! - [`ingest`]: Zenoh subscribers (advanced, with history and recovery) and the gap filler;
+//!   payloads are checked on Zenoh's threads ([`precheck`]) and queued.
+//! - [`core`]: the apply thread, the only writer of the world, and the log thread behind it;
+//!   [`service`] is the state they share with the HTTP handlers (the input queue, the world,
+//!   the snapshots, the event broadcast).
+//! - [`http`]: the REST API, server-sent events, the map page, metrics ([`metrics`]) and
+//!   OpenAPI, on axum.
+//! - [`log`]: the MCAP log (writer, reader, Foxglove scene), and [`replay`] of a log folder
+//!   into a world.
+//! - [`config`]: `server.toml`, checked once when loaded; [`app`] starts and stops the whole
+//!   server in-process; [`fuzz`]: the bodies of the fuzz targets.
 
 pub mod app;
-pub mod associate;
 pub mod config;
 pub mod core;
-pub mod dedup;
-pub mod demo;
-pub mod floorplan;
-pub mod fusion;
 pub mod fuzz;
-pub mod hostile;
 pub mod http;
 pub mod ingest;
 pub mod log;
 pub mod metrics;
-pub mod records;
+pub mod precheck;
 pub mod replay;
 pub mod service;
-pub mod validate;
-pub mod wire;
-pub mod world;

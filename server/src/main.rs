@@ -6,13 +6,13 @@
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 use anyhow::{Context, Result, bail};
+use cartomatic_fusion::world::{ObjectFilter, World};
 use cartomatic_server::app::{self, ServeOptions};
 use cartomatic_server::config::ServerConfig;
 use cartomatic_server::log::log_files;
 use cartomatic_server::replay::replay_files;
-use cartomatic_server::world::{ObjectFilter, World};
+use cartomatic_zenoh::ZenohArgs;
 use clap::{Parser, Subcommand, ValueEnum};
-use robot_agent::node::ZenohArgs;
 use std::path::PathBuf;
 
 /// Cartomatic fusion server: associates the robots' observations of the same object, fuses
@@ -32,62 +32,6 @@ enum Command {
     Replay(ReplayArgs),
     /// Print the default configuration as TOML (a starting `server.toml`).
     DefaultConfig,
-    /// The whole system in one process: the server and N simulated robot agents (each with
-    /// its own Zenoh session on loopback) exploring a seeded arena; prints progress and the
-    /// accuracy against the simulator's ground truth. Map page at http://ADDR/.
-    Demo(DemoArgs),
-}
-
-#[derive(Debug, clap::Args)]
-struct DemoArgs {
-    /// Simulated robots (r1 … rN), 1 to 64.
-    #[arg(long, default_value_t = 7)]
-    robots: usize,
-    /// Objects in the arena (spread over the ten classes in turn).
-    #[arg(long, default_value_t = 30)]
-    objects: usize,
-    /// Arena seed (the embedded training database comes from arenas 1 to 3).
-    #[arg(long, default_value_t = 7)]
-    seed: u64,
-    /// Frames per second of each robot's camera.
-    #[arg(long, default_value_t = 5.0)]
-    rate: f64,
-    /// Length of the run (s).
-    #[arg(long, default_value_t = 60.0)]
-    duration: f64,
-    /// HTTP listen address of the server (map page at /).
-    #[arg(long, value_name = "ADDR", default_value = "127.0.0.1:8080")]
-    http: String,
-    /// Write the simulator's ground truth (objects, walls) as JSON here at start.
-    #[arg(long, value_name = "FILE")]
-    truth_out: Option<PathBuf>,
-    /// A model from `robot-agent train` [default: split-and-merge RBF trained on the
-    /// embedded simulated database, cached in the cache folder].
-    #[arg(long, value_name = "FILE")]
-    model: Option<PathBuf>,
-    /// MCAP log folder [default: logs/demo-SEED-UNIXTIME, a fresh one].
-    #[arg(long, value_name = "DIR")]
-    log_dir: Option<PathBuf>,
-    /// Where the trained model is cached [default: $XDG_CACHE_HOME/cartomatic or
-    /// ~/.cache/cartomatic].
-    #[arg(long, value_name = "DIR")]
-    cache_dir: Option<PathBuf>,
-    /// Zenoh port of the server's listener on 127.0.0.1 [default: a free port].
-    #[arg(long)]
-    zenoh_port: Option<u16>,
-    /// Seconds between progress lines.
-    #[arg(long, default_value_t = 5.0)]
-    progress: f64,
-    /// Agents process frames as fast as they can instead of at --rate (not real time; a
-    /// quick look at the outcome, as the end-to-end tests run it).
-    #[arg(long)]
-    unpaced: bool,
-    /// After the run, keep the server (and the map page) up until Ctrl-C.
-    #[arg(long)]
-    stay: bool,
-    /// Print the final report as JSON instead of the table.
-    #[arg(long)]
-    json: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -155,14 +99,6 @@ struct ReplayArgs {
     format: Format,
 }
 
-fn status_label(s: cartomatic_proto::ObjectStatus) -> &'static str {
-    match s {
-        cartomatic_proto::ObjectStatus::Tentative => "tentative",
-        cartomatic_proto::ObjectStatus::Ambiguous => "ambiguous",
-        cartomatic_proto::ObjectStatus::Resolved => "resolved",
-    }
-}
-
 fn load_config(path: Option<&PathBuf>) -> Result<ServerConfig> {
     match path {
         Some(p) => ServerConfig::load(p).map_err(anyhow::Error::msg),
@@ -214,7 +150,7 @@ async fn serve(a: ServeArgs, mut cfg: ServerConfig) -> Result<()> {
         "server ready: HTTP on http://{}  (Ctrl-C to stop)",
         running.http_addr
     );
-    shutdown_signal().await;
+    app::shutdown_signal().await;
     tracing::info!("stopping");
     let report = running.shutdown().await;
     tracing::info!(
@@ -224,92 +160,6 @@ async fn serve(a: ServeArgs, mut cfg: ServerConfig) -> Result<()> {
         report.log_errors
     );
     Ok(())
-}
-
-async fn demo(a: DemoArgs) -> Result<()> {
-    use cartomatic_server::demo::{self, DemoOptions};
-    let log_dir = a.log_dir.unwrap_or_else(|| {
-        let t = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_secs());
-        PathBuf::from(format!("logs/demo-{}-{t}", a.seed))
-    });
-    if !(a.progress.is_finite() && a.progress > 0.0) {
-        bail!("--progress must be a positive number of seconds");
-    }
-    let opts = DemoOptions {
-        robots: a.robots,
-        objects: a.objects,
-        seed: a.seed,
-        rate_hz: a.rate,
-        duration_s: a.duration,
-        http: a.http,
-        truth_out: a.truth_out,
-        model: a.model,
-        log_dir,
-        cache_dir: a.cache_dir.unwrap_or_else(demo::default_cache_dir),
-        zenoh_port: a.zenoh_port.unwrap_or(0),
-        unpaced: a.unpaced,
-        progress_every: Some(std::time::Duration::from_secs_f64(a.progress)),
-    };
-    eprintln!(
-        "demo: {} robots at {} Hz for {} s in arena {} ({} objects); preparing the model…",
-        opts.robots, opts.rate_hz, opts.duration_s, opts.seed, opts.objects
-    );
-    let d = demo::start(opts).await.context("starting the demo")?;
-    eprintln!(
-        "demo: running — live map at http://{}/  (log {})",
-        d.server.http_addr,
-        d.server
-            .shared
-            .log_path
-            .lock()
-            .ok()
-            .and_then(|p| p.clone())
-            .unwrap_or_default()
-            .display()
-    );
-    let (report, server) = d
-        .run_to_end(std::time::Duration::from_secs(10))
-        .await
-        .context("running the demo")?;
-    if a.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
-    } else {
-        println!("\ndemo finished:\n{}", demo::summary_table(&report));
-    }
-    if a.stay {
-        eprintln!(
-            "demo: the map stays up at http://{}/ (Ctrl-C to stop)",
-            server.http_addr
-        );
-        shutdown_signal().await;
-    }
-    server.shutdown().await;
-    Ok(())
-}
-
-async fn shutdown_signal() {
-    let ctrl_c = tokio::signal::ctrl_c();
-    #[cfg(unix)]
-    {
-        let mut term =
-            match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-                Ok(t) => t,
-                Err(_) => {
-                    let _ = ctrl_c.await;
-                    return;
-                }
-            };
-        tokio::select! {
-            _ = ctrl_c => {}
-            _ = term.recv() => {}
-        }
-    }
-    #[cfg(not(unix))]
-    {
-        let _ = ctrl_c.await;
-    }
 }
 
 fn replay(a: ReplayArgs) -> Result<()> {
@@ -381,7 +231,7 @@ fn replay(a: ReplayArgs) -> Result<()> {
                     "{},{},{},{:.4},{:.3},{:.3},{:.3},{},{}",
                     o.id,
                     o.class.as_deref().unwrap_or(""),
-                    status_label(o.status),
+                    o.status.as_str(),
                     o.confidence,
                     o.position[0],
                     o.position[1],
@@ -401,7 +251,7 @@ fn replay(a: ReplayArgs) -> Result<()> {
                     "{:<11} {:<16} {:<10} {:>6.3} {:>8.3} {:>8.3} {:>6.3} {:>5}  {}",
                     o.id,
                     o.class.as_deref().unwrap_or("-"),
-                    status_label(o.status),
+                    o.status.as_str(),
                     o.confidence,
                     o.position[0],
                     o.position[1],
@@ -436,11 +286,6 @@ fn main() -> std::process::ExitCode {
                 .context("tokio runtime")
                 .and_then(|rt| rt.block_on(serve(a, cfg)))
         }),
-        Command::Demo(a) => tokio::runtime::Builder::new_multi_thread()
-            .enable_all()
-            .build()
-            .context("tokio runtime")
-            .and_then(|rt| rt.block_on(demo(a))),
         Command::Replay(a) => replay(a),
         Command::DefaultConfig => toml::to_string_pretty(&ServerConfig::default())
             .context("serialising the default configuration")

@@ -1,6 +1,6 @@
 //! Prometheus metrics (`GET /metrics`), with the `prometheus-client` crate.
 
-use crate::validate::Reason;
+use cartomatic_fusion::validate::Reason;
 use prometheus_client::encoding::EncodeLabelSet;
 use prometheus_client::metrics::counter::Counter;
 use prometheus_client::metrics::family::Family;

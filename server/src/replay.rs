@@ -9,8 +9,8 @@
 //! and de-duplication keeps the rest exactly once.
 
 use crate::log::{Channel, LogError, ReplayRecord, log_files, read_file};
-use crate::records::AdminRecord;
-use crate::world::World;
+use cartomatic_fusion::records::AdminRecord;
+use cartomatic_fusion::world::World;
 use cartomatic_proto::{Observation, RobotStatus};
 use serde::Serialize;
 use std::path::{Path, PathBuf};

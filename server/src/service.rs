@@ -3,8 +3,8 @@
 //! and the log, so the log order is the order in which inputs were applied.
 
 use crate::metrics::Metrics;
-use crate::records::AdminAction;
-use crate::world::{AdminError, World};
+use cartomatic_fusion::records::AdminAction;
+use cartomatic_fusion::world::{AdminError, World};
 use cartomatic_proto::FusedObject;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -54,8 +54,8 @@ pub enum Input {
         /// Signalled when done.
         done: tokio::sync::oneshot::Sender<()>,
     },
-    /// An observation or status validated off the core thread ([`crate::core::precheck`]).
-    Checked(Box<crate::core::Prechecked>),
+    /// An observation or status validated off the core thread ([`crate::precheck::precheck`]).
+    Checked(Box<crate::precheck::Prechecked>),
     /// Stop the core thread after finishing the log.
     Shutdown,
 }
@@ -96,7 +96,7 @@ pub struct Shared {
     pub log_path: Mutex<Option<std::path::PathBuf>>,
     snapshot: std::sync::RwLock<Option<Arc<ObjectsSnapshot>>>,
     /// What `GET /api/v1/floorplan` serves.
-    pub floorplan: std::sync::RwLock<crate::floorplan::FloorPlan>,
+    pub floorplan: std::sync::RwLock<cartomatic_fusion::floorplan::FloorPlan>,
     /// Where cache refetch requests go (set when Zenoh ingest starts).
     refetch: std::sync::OnceLock<tokio::sync::mpsc::UnboundedSender<Refetch>>,
 }
@@ -145,8 +145,8 @@ impl Shared {
             started: Instant::now(),
             log_path: Mutex::new(None),
             snapshot: std::sync::RwLock::new(None),
-            floorplan: std::sync::RwLock::new(crate::floorplan::FloorPlan::bounds(
-                &crate::validate::ArenaBounds::default(),
+            floorplan: std::sync::RwLock::new(cartomatic_fusion::floorplan::FloorPlan::bounds(
+                &cartomatic_fusion::validate::ArenaBounds::default(),
             )),
             refetch: std::sync::OnceLock::new(),
         });
@@ -248,10 +248,4 @@ impl Shared {
 /// (see `core`), so this is well above the 100 ms tick.
 pub const SNAPSHOT_MAX_AGE: std::time::Duration = std::time::Duration::from_secs(1);
 
-/// Nanoseconds since the Unix epoch, now.
-pub fn now_ns() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
-        .unwrap_or(0)
-}
+pub use cartomatic_zenoh::now_ns;

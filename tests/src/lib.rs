@@ -1,13 +1,13 @@
 //! End-to-end tests of Cartomatic (issue #7): the server and simulated robot agents on real
 //! Zenoh sessions and a real HTTP server, on loopback. This library holds what the tests in
 //! `tests/` share: the run of a scenario and its checks. The pieces are the ones `server demo`
-//! runs ([`cartomatic_server::demo`]), so what passes here is what a user sees.
+//! runs ([`cartomatic_demo::demo`]), so what passes here is what a user sees.
 
+use cartomatic_classify::model::Model;
+use cartomatic_demo::demo::{self, AgentHandle, Score, TruthObject};
+use cartomatic_fusion::world::ObjectFilter;
 use cartomatic_server::app::{self, Running, ServeOptions};
-use cartomatic_server::demo::{self, AgentHandle, Score, TruthObject};
-use cartomatic_server::world::ObjectFilter;
-use robot_agent::classify::model::Model;
-use robot_agent::sim::Simulation;
+use cartomatic_sim::Simulation;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -187,7 +187,7 @@ pub async fn settle(server: &Running, published: u64, timeout: Duration) -> (u64
 /// The server's rejections so far, `reason=count` for each reason with any.
 pub fn rejected_by_reason(server: &Running) -> String {
     let m = &server.shared.metrics;
-    cartomatic_server::validate::Reason::ALL
+    cartomatic_fusion::validate::Reason::ALL
         .iter()
         .filter_map(|r| {
             let n = m

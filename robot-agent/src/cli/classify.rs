@@ -1,14 +1,14 @@
 //! The classifier commands: `train`, `eval` and `compare` (thesis chapters 3-5).
 
 use anyhow::{Context, Result, bail};
+use cartomatic_classify::classomatic::{ClassomaticParams, Frontier};
+use cartomatic_classify::model::{ClassifierSpec, Model, Trained};
+use cartomatic_classify::rbf::RbfParams;
+use cartomatic_classify::report::Report;
+use cartomatic_classify::split_merge::SplitMergeParams;
+use cartomatic_classify::svm::SvmParams;
+use cartomatic_classify::{Dataset, FeatureSets};
 use clap::{Args, ValueEnum};
-use robot_agent::classify::classomatic::{ClassomaticParams, Frontier};
-use robot_agent::classify::model::{ClassifierSpec, Model, Trained};
-use robot_agent::classify::rbf::RbfParams;
-use robot_agent::classify::report::Report;
-use robot_agent::classify::split_merge::SplitMergeParams;
-use robot_agent::classify::svm::SvmParams;
-use robot_agent::classify::{Dataset, FeatureSets};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -573,12 +573,12 @@ pub fn bench_classify(a: BenchClassifyArgs) -> Result<()> {
     let mut part = train.clone();
     part.x.truncate(n * train.dim);
     part.y.truncate(n);
-    let part = robot_agent::classify::Normaliser::fit(&part).apply(&part);
+    let part = cartomatic_classify::Normaliser::fit(&part).apply(&part);
     let mut times = Vec::new();
     for _ in 0..20 {
         let t = std::time::Instant::now();
         std::hint::black_box(
-            robot_agent::classify::split_merge::SplitMergeClassifier::train(
+            cartomatic_classify::split_merge::SplitMergeClassifier::train(
                 &part,
                 &sets,
                 &SplitMergeParams::default(),

@@ -1,10 +1,11 @@
 //! `robot-agent run`: the agent on one robot.
 
 use anyhow::{Context, Result, bail};
+use cartomatic_classify::model::Model;
+use cartomatic_sim::{SimConfig, Simulation};
+use cartomatic_zenoh::ZenohArgs;
 use clap::Args;
-use robot_agent::classify::model::Model;
-use robot_agent::node::{AgentConfig, Source, ZenohArgs, run_agent};
-use robot_agent::sim::{SimConfig, Simulation};
+use robot_agent::node::{AgentConfig, Source, run_agent};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -61,9 +62,9 @@ pub struct RunArgs {
 #[derive(Debug, Default, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 struct AgentFile {
-    perception: Option<robot_agent::PerceptionConfig>,
-    placement: Option<robot_agent::placement::PlacementConfig>,
-    extrinsic: Option<robot_agent::geometry::Extrinsic>,
+    perception: Option<cartomatic_perception::PerceptionConfig>,
+    placement: Option<cartomatic_perception::placement::PlacementConfig>,
+    extrinsic: Option<cartomatic_perception::geometry::Extrinsic>,
 }
 
 pub fn run(a: RunArgs) -> Result<()> {

@@ -1,0 +1,900 @@
+//! `server demo`: the whole system in one process (issue #7).
+//!
+//! A seeded simulated arena ([`cartomatic_sim`]), one robot agent per simulated robot, each
+//! on its own thread with **its own Zenoh session** connected to the server's listener on
+//! loopback and running [`robot_agent::node::run_agent`] (the code of `robot-agent run`), and
+//! the server started by [`cartomatic_server::app::start`] (the code of `server serve`). Nothing is
+//! short-circuited: every observation crosses Zenoh, validation, association, fusion and the
+//! MCAP log, and the map page at `/` shows it live.
+//!
+//! The scoring here is also what the end-to-end tests assert ([`score`], [`SingleView`]):
+//! - an object *seen at least `min_views` times* is correct when it is `resolved` with the
+//!   class of the nearest true object (floor-plane distance);
+//! - a *duplicate* is a confirmed object (not tentative) whose nearest true object, within
+//!   [`MATCH_RADIUS_M`], is already the nearest of another confirmed object;
+//! - a *false object* is a confirmed object with no true object within [`MATCH_RADIUS_M`];
+//! - the *single-view accuracy* is the share of published observations whose best candidate
+//!   (the first of the set, which is sorted by score) is the class of the nearest true object:
+//!   the most favourable reading of one view, so that the fused accuracy is compared with the
+//!   classifier at its best.
+
+use cartomatic_classify::model::{ClassifierSpec, Model};
+use cartomatic_classify::{Dataset, FeatureSets};
+use cartomatic_fusion::floorplan::Wall;
+use cartomatic_fusion::world::ObjectFilter;
+use cartomatic_proto::{CLASSES, FusedObject, ObjectStatus, Observation, keys};
+use cartomatic_server::app::{self, Running, ServeOptions, StartError};
+use cartomatic_server::config::ServerConfig;
+use cartomatic_sim::{SimConfig, Simulation};
+use cartomatic_zenoh::ZenohArgs;
+use robot_agent::node::{AgentConfig, AgentStats, Source, run_agent};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// A fused object farther than this from every true object is a false object (m).
+pub const MATCH_RADIUS_M: f64 = 0.5;
+
+/// The simulated training database checked in under `data/sim-db` (seed 1: arenas 1–3),
+/// embedded so that the demo trains its model on a fresh clone from anywhere.
+const SIM_DB_TRAIN: &str = include_str!("../../data/sim-db/train.csv");
+
+/// The demo's classifier: split-and-merge RBF networks, `k = 5.5` (the README's model).
+const DEMO_CLASSIFIER: (&str, &str) = ("rbf-split-merge", "k=5.5");
+
+/// Everything that can stop the demo.
+#[derive(Debug, thiserror::Error)]
+pub enum DemoError {
+    /// The model could not be loaded or trained.
+    #[error("model: {0}")]
+    Model(String),
+    /// The server did not start.
+    #[error(transparent)]
+    Start(#[from] StartError),
+    /// A Zenoh session or declaration failed.
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+    /// A file could not be written.
+    #[error("{0}")]
+    Io(String),
+    /// A parameter is out of range.
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// The demo's parameters (`server demo --help`).
+#[derive(Debug, Clone)]
+pub struct DemoOptions {
+    /// Simulated robots (`r1` …).
+    pub robots: usize,
+    /// Objects in the arena.
+    pub objects: usize,
+    /// Arena seed (the training database uses arenas 1–3).
+    pub seed: u64,
+    /// Frames per second of each robot.
+    pub rate_hz: f64,
+    /// Length of the run (s of simulated time; wall time too unless `unpaced`).
+    pub duration_s: f64,
+    /// HTTP bind address.
+    pub http: String,
+    /// Write the ground truth JSON here at start.
+    pub truth_out: Option<PathBuf>,
+    /// A model file; none trains one on the embedded database (cached in `cache_dir`).
+    pub model: Option<PathBuf>,
+    /// MCAP log folder (a fresh one per run by default).
+    pub log_dir: PathBuf,
+    /// Where the trained model is cached.
+    pub cache_dir: PathBuf,
+    /// Zenoh port of the server's listener on 127.0.0.1 (0: a free one).
+    pub zenoh_port: u16,
+    /// Agents process frames as fast as they can (tests): the run is not real time.
+    pub unpaced: bool,
+    /// Print a progress line this often (none: quiet).
+    pub progress_every: Option<Duration>,
+}
+
+impl Default for DemoOptions {
+    fn default() -> Self {
+        Self {
+            robots: 7,
+            objects: 30,
+            seed: 7,
+            rate_hz: 5.0,
+            duration_s: 60.0,
+            http: "127.0.0.1:8080".into(),
+            truth_out: None,
+            model: None,
+            log_dir: PathBuf::from("logs/demo"),
+            cache_dir: default_cache_dir(),
+            zenoh_port: 0,
+            unpaced: false,
+            progress_every: Some(Duration::from_secs(5)),
+        }
+    }
+}
+
+/// `$XDG_CACHE_HOME/cartomatic`, else `~/.cache/cartomatic`, else `./.cartomatic-cache`.
+pub fn default_cache_dir() -> PathBuf {
+    if let Some(x) = std::env::var_os("XDG_CACHE_HOME").filter(|v| !v.is_empty()) {
+        return PathBuf::from(x).join("cartomatic");
+    }
+    if let Some(h) = std::env::var_os("HOME").filter(|v| !v.is_empty()) {
+        return PathBuf::from(h).join(".cache").join("cartomatic");
+    }
+    PathBuf::from(".cartomatic-cache")
+}
+
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
+/// The model of the demo: `path` if given, else the cached one trained on the embedded
+/// simulated database (trained and cached on first use). Returns it and its file.
+pub fn demo_model(path: Option<&Path>, cache_dir: &Path) -> Result<(Model, PathBuf), DemoError> {
+    if let Some(p) = path {
+        let m = Model::load(p).map_err(|e| DemoError::Model(format!("{}: {e}", p.display())))?;
+        return Ok((m, p.to_owned()));
+    }
+    let (name, param) = DEMO_CLASSIFIER;
+    let key = fnv1a(format!("{SIM_DB_TRAIN}\n{name} {param}").as_bytes());
+    let file = cache_dir.join(format!("demo-model-{key:016x}.json"));
+    if let Ok(m) = Model::load(&file) {
+        return Ok((m, file));
+    }
+    let data = Dataset::parse_csv(SIM_DB_TRAIN, Path::new("data/sim-db/train.csv"))
+        .map_err(|e| DemoError::Model(e.to_string()))?;
+    let spec = ClassifierSpec::parse(name, &[param.to_owned()])
+        .map_err(|e| DemoError::Model(e.to_string()))?;
+    let model = Model::train(
+        &data,
+        &spec,
+        &FeatureSets::default_for(data.dim),
+        5,
+        1,
+        |_, _| {},
+    )
+    .map_err(|e| DemoError::Model(e.to_string()))?;
+    std::fs::create_dir_all(cache_dir)
+        .map_err(|e| DemoError::Io(format!("{}: {e}", cache_dir.display())))?;
+    model
+        .save(&file)
+        .map_err(|e| DemoError::Model(format!("{}: {e}", file.display())))?;
+    Ok((model, file))
+}
+
+/// One true object of the arena.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TruthObject {
+    /// The simulator's object id.
+    pub id: u32,
+    /// Class index in [`CLASSES`].
+    pub class: usize,
+    /// Footprint centre (m, `map`).
+    pub xy: [f64; 2],
+}
+
+/// The true objects of a simulation.
+pub fn truth_of(sim: &Simulation) -> Vec<TruthObject> {
+    sim.arena
+        .objects
+        .iter()
+        .map(|o| TruthObject {
+            id: o.id,
+            class: o.class,
+            xy: [f64::from(o.xy[0]), f64::from(o.xy[1])],
+        })
+        .collect()
+}
+
+/// The walls of a simulation, for the map page.
+pub fn walls_of(sim: &Simulation) -> Vec<Wall> {
+    sim.arena
+        .walls
+        .iter()
+        .map(|w| Wall {
+            from: [f64::from(w.from[0]), f64::from(w.from[1])],
+            to: [f64::from(w.to[0]), f64::from(w.to[1])],
+            thickness: f64::from(w.thickness),
+        })
+        .collect()
+}
+
+/// The nearest true object to `xy` and its distance.
+pub fn nearest(truth: &[TruthObject], xy: [f64; 2]) -> Option<(usize, f64)> {
+    truth
+        .iter()
+        .enumerate()
+        .map(|(i, t)| (i, (t.xy[0] - xy[0]).hypot(t.xy[1] - xy[1])))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+}
+
+/// How a fused map compares with the truth (see the module documentation).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Score {
+    /// Objects in the map.
+    pub objects: usize,
+    /// Confirmed objects (ambiguous or resolved).
+    pub confirmed: usize,
+    /// Objects seen at least `min_views` times.
+    pub eligible: usize,
+    /// Of those, resolved with the true class.
+    pub correct: usize,
+    /// Of those, resolved with another class.
+    pub wrong: usize,
+    /// Of those, not resolved yet.
+    pub unresolved: usize,
+    /// Of those, farther than 0.25 m from their true object.
+    pub far: usize,
+    /// Largest floor-plane error of those (m).
+    pub max_position_error_m: f64,
+    /// Mean floor-plane error of those (m).
+    pub mean_position_error_m: f64,
+    /// Confirmed objects on a true object another confirmed object already claims.
+    pub duplicates: usize,
+    /// Confirmed objects with no true object within [`MATCH_RADIUS_M`].
+    pub false_objects: usize,
+    /// True objects some confirmed object matches.
+    pub truth_found: usize,
+    /// True objects in the arena.
+    pub truth: usize,
+}
+
+impl Score {
+    /// `correct / eligible` (0 when nothing is eligible).
+    pub fn accuracy(&self) -> f64 {
+        if self.eligible == 0 {
+            0.0
+        } else {
+            self.correct as f64 / self.eligible as f64
+        }
+    }
+}
+
+/// Scores `objects` against `truth`, counting objects seen at least `min_views` times.
+pub fn score(objects: &[FusedObject], truth: &[TruthObject], min_views: u64) -> Score {
+    let mut s = Score {
+        objects: objects.len(),
+        truth: truth.len(),
+        ..Score::default()
+    };
+    let mut claimed = vec![false; truth.len()];
+    let mut err_sum = 0.0;
+    for o in objects {
+        let Some((i, d)) = nearest(truth, [o.position[0], o.position[1]]) else {
+            continue;
+        };
+        if o.status != ObjectStatus::Tentative {
+            s.confirmed += 1;
+            if d > MATCH_RADIUS_M {
+                s.false_objects += 1;
+            } else if claimed[i] {
+                s.duplicates += 1;
+            } else {
+                claimed[i] = true;
+            }
+        }
+        if o.observations >= min_views {
+            s.eligible += 1;
+            err_sum += d;
+            s.max_position_error_m = s.max_position_error_m.max(d);
+            if d > 0.25 {
+                s.far += 1;
+            }
+            match (&o.class, o.status) {
+                (Some(c), ObjectStatus::Resolved) if c == CLASSES[truth[i].class] => s.correct += 1,
+                (_, ObjectStatus::Resolved) => s.wrong += 1,
+                _ => s.unresolved += 1,
+            }
+        }
+    }
+    s.truth_found = claimed.iter().filter(|&&c| c).count();
+    if s.eligible > 0 {
+        s.mean_position_error_m = err_sum / s.eligible as f64;
+    }
+    s
+}
+
+/// Single-view accuracy of the published observations (see the module documentation).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct SingleView {
+    /// Observations seen.
+    pub observations: u64,
+    /// Whose best candidate is the nearest true object's class.
+    pub correct: u64,
+    /// With no true object within [`MATCH_RADIUS_M`] (not scored).
+    pub unmatched: u64,
+}
+
+impl SingleView {
+    /// Scores one observation.
+    pub fn add(&mut self, obs: &Observation, truth: &[TruthObject]) {
+        self.observations += 1;
+        match nearest(truth, [obs.position[0], obs.position[1]]) {
+            Some((i, d)) if d <= MATCH_RADIUS_M => {
+                if obs
+                    .candidates
+                    .first()
+                    .is_some_and(|c| c.class == CLASSES[truth[i].class])
+                {
+                    self.correct += 1;
+                }
+            }
+            _ => self.unmatched += 1,
+        }
+    }
+
+    /// `correct / matched` (0 with none).
+    pub fn accuracy(&self) -> f64 {
+        let matched = self.observations - self.unmatched;
+        if matched == 0 {
+            0.0
+        } else {
+            self.correct as f64 / matched as f64
+        }
+    }
+}
+
+/// The simulation of the demo's parameters.
+pub fn simulation(seed: u64, robots: usize, objects: usize) -> Simulation {
+    let mut cfg = SimConfig {
+        robots,
+        ..SimConfig::default()
+    };
+    cfg.arena.objects = objects;
+    Simulation::new(seed, &cfg)
+}
+
+/// The server configuration of a demo on `sim`: the arena's bounds, the log folder, the
+/// HTTP address and the model's calibration.
+pub fn server_config(sim: &Simulation, http: &str, log_dir: &Path, model: &Path) -> ServerConfig {
+    let mut cfg = ServerConfig::default();
+    let a = &sim.arena.config;
+    cfg.arena.min = [0.0, 0.0, -0.5];
+    cfg.arena.max = [f64::from(a.width_m), f64::from(a.depth_m), 3.0];
+    cfg.http.bind = http.to_owned();
+    cfg.log.dir = log_dir.to_owned();
+    cfg.fusion.models = vec![model.to_owned()];
+    cfg
+}
+
+/// A Zenoh configuration: peer mode, multicast scouting off, these endpoints.
+pub fn zenoh_config(
+    listen: &[String],
+    connect: &[String],
+    mode: Option<&str>,
+) -> Result<zenoh::Config, DemoError> {
+    ZenohArgs {
+        listen: listen.to_vec(),
+        connect: connect.to_vec(),
+        mode: mode.map(str::to_owned),
+        ..ZenohArgs::default()
+    }
+    .config()
+    .map_err(|e| DemoError::Zenoh(e.to_string()))
+}
+
+/// A free TCP port on 127.0.0.1 (bound, then released).
+pub fn free_port() -> Result<u16, DemoError> {
+    cartomatic_zenoh::loopback::free_port().map_err(|e| DemoError::Io(format!("no free port: {e}")))
+}
+
+/// A running simulated agent.
+#[derive(Debug)]
+pub struct AgentHandle {
+    /// Its robot id.
+    pub robot_id: String,
+    stop: Arc<AtomicBool>,
+    thread: std::thread::JoinHandle<Result<AgentStats, String>>,
+}
+
+impl AgentHandle {
+    /// Asks it to stop after the current frame.
+    pub fn stop(&self) {
+        self.stop.store(true, Ordering::Relaxed);
+    }
+
+    /// Waits for it; its counters.
+    pub fn join(self) -> Result<AgentStats, String> {
+        self.thread
+            .join()
+            .unwrap_or_else(|_| Err(format!("agent {} panicked", self.robot_id)))
+    }
+
+    /// True once its run has ended.
+    pub fn is_finished(&self) -> bool {
+        self.thread.is_finished()
+    }
+}
+
+/// Starts the agent of robot `robot` of `sim` on its own thread and its own Zenoh session
+/// (`zenoh`), for `frames` frames at `rate_hz` (`unpaced`: as fast as it can), its first
+/// frame `phase` after its session is open (robots of a real fleet are not in step: the demo
+/// spreads their frames over the period instead of rendering all of them at once). After its
+/// last frame the session stays open `linger` more (a robot that has finished exploring is
+/// still on the network, its publication cache still answering late subscribers).
+pub fn spawn_agent(
+    sim: &Simulation,
+    robot: usize,
+    model: &Model,
+    zenoh: zenoh::Config,
+    rate_hz: f64,
+    frames: u64,
+    unpaced: bool,
+    phase: Duration,
+    linger: Duration,
+) -> Result<AgentHandle, DemoError> {
+    let robot_id = Simulation::robot_id(robot);
+    let mut cfg = AgentConfig::new(&robot_id);
+    cfg.rate_hz = rate_hz;
+    cfg.max_frames = Some(frames);
+    cfg.unpaced = unpaced;
+    let source = Source::Sim {
+        sim: Box::new(sim.clone()),
+        robot,
+        start_s: 0.0,
+    };
+    let model = model.clone();
+    let stop = Arc::new(AtomicBool::new(false));
+    let thread_stop = Arc::clone(&stop);
+    let id = robot_id.clone();
+    let thread = std::thread::Builder::new()
+        .name(format!("agent-{robot_id}"))
+        .spawn(move || {
+            let session = zenoh::Wait::wait(zenoh::open(zenoh)).map_err(|e| e.to_string())?;
+            std::thread::sleep(phase);
+            let stats = run_agent(&session, model, source, &cfg, thread_stop)
+                .map_err(|e| format!("agent {id}: {e}"));
+            std::thread::sleep(linger);
+            let _ = zenoh::Wait::wait(session.close());
+            stats
+        })
+        .map_err(|e| DemoError::Io(format!("agent thread: {e}")))?;
+    Ok(AgentHandle {
+        robot_id,
+        stop,
+        thread,
+    })
+}
+
+/// What a demo run did (printed at the end, `--json`).
+#[derive(Debug, Clone, Serialize)]
+pub struct DemoReport {
+    /// Robots.
+    pub robots: usize,
+    /// Arena seed.
+    pub seed: u64,
+    /// Frames per second per robot.
+    pub rate_hz: f64,
+    /// Wall time of the run (s).
+    pub wall_s: f64,
+    /// Frames processed, all robots.
+    pub frames_processed: u64,
+    /// Frames dropped because an agent fell behind, all robots.
+    pub frames_dropped: u64,
+    /// Observations published, all robots.
+    pub observations_published: u64,
+    /// Observations the server fused.
+    pub observations_fused: u64,
+    /// Messages the server rejected.
+    pub rejected: u64,
+    /// The fused map against the truth (objects seen at least 3 times).
+    pub score: Score,
+    /// The classifier alone, one view at a time.
+    pub single_view: SingleView,
+    /// Process CPU time over wall time (1.0 = one core busy), when known.
+    pub cpu_cores_used: Option<f64>,
+    /// Per robot: id, frames processed, frames dropped, observations published.
+    pub per_robot: Vec<(String, u64, u64, u64)>,
+    /// The log folder.
+    pub log_dir: PathBuf,
+    /// The model used.
+    pub model_id: String,
+}
+
+/// User plus system CPU time of this process (s), from `/proc/self/stat` (Linux; none
+/// elsewhere). Clock ticks are taken as 100 per second, the Linux `USER_HZ`.
+pub fn process_cpu_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
+    let rest = stat.get(stat.rfind(')')? + 2..)?;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let utime: f64 = f.get(11)?.parse().ok()?;
+    let stime: f64 = f.get(12)?.parse().ok()?;
+    Some((utime + stime) / 100.0)
+}
+
+/// A demo in progress: the server, the agents, the truth and the single-view score.
+#[allow(missing_debug_implementations)]
+pub struct Demo {
+    /// The server.
+    pub server: Running,
+    /// The agents.
+    pub agents: Vec<AgentHandle>,
+    /// The simulation.
+    pub sim: Simulation,
+    /// Its true objects.
+    pub truth: Vec<TruthObject>,
+    /// Single-view score, fed by a subscriber on the server's session.
+    pub single_view: Arc<Mutex<SingleView>>,
+    _observer: zenoh::pubsub::Subscriber<()>,
+    model: Model,
+    started: Instant,
+    cpu_at_start: Option<f64>,
+    opts: DemoOptions,
+}
+
+/// Starts the server and the agents of `opts`.
+pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
+    if opts.robots == 0 || opts.robots > 64 {
+        return Err(DemoError::Invalid(format!(
+            "--robots {}: 1 to 64",
+            opts.robots
+        )));
+    }
+    if !(opts.rate_hz.is_finite() && opts.rate_hz > 0.0 && opts.rate_hz <= 30.0) {
+        return Err(DemoError::Invalid(format!(
+            "--rate {}: more than 0 and at most 30 frames/s",
+            opts.rate_hz
+        )));
+    }
+    if !(opts.duration_s.is_finite() && opts.duration_s > 0.0) {
+        return Err(DemoError::Invalid(format!(
+            "--duration {}: must be > 0",
+            opts.duration_s
+        )));
+    }
+    if !(1..=200).contains(&opts.objects) {
+        return Err(DemoError::Invalid(format!(
+            "--objects {}: 1 to 200",
+            opts.objects
+        )));
+    }
+    let (model, model_file) = {
+        let (m, c) = (opts.model.clone(), opts.cache_dir.clone());
+        tokio::task::spawn_blocking(move || demo_model(m.as_deref(), &c))
+            .await
+            .map_err(|e| DemoError::Model(e.to_string()))??
+    };
+    let sim = simulation(opts.seed, opts.robots, opts.objects);
+    let truth = truth_of(&sim);
+    if let Some(path) = &opts.truth_out {
+        let json = serde_json::to_vec_pretty(&sim.arena.ground_truth())
+            .map_err(|e| DemoError::Io(e.to_string()))?;
+        std::fs::write(path, json)
+            .map_err(|e| DemoError::Io(format!("{}: {e}", path.display())))?;
+    }
+    let port = if opts.zenoh_port == 0 {
+        free_port()?
+    } else {
+        opts.zenoh_port
+    };
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let server = app::start(ServeOptions {
+        config: server_config(&sim, &opts.http, &opts.log_dir, &model_file),
+        zenoh: zenoh_config(std::slice::from_ref(&endpoint), &[], None)?,
+        replay: true,
+        log: true,
+        walls: Some(walls_of(&sim)),
+    })
+    .await?;
+    let single_view = Arc::new(Mutex::new(SingleView::default()));
+    let observer = {
+        let (sv, truth) = (Arc::clone(&single_view), truth.clone());
+        server
+            .session()
+            .declare_subscriber(keys::ALL_OBSERVATIONS)
+            .callback(move |sample| {
+                if let Ok(obs) = serde_json::from_slice::<Observation>(&sample.payload().to_bytes())
+                {
+                    sv.lock()
+                        .unwrap_or_else(std::sync::PoisonError::into_inner)
+                        .add(&obs, &truth);
+                }
+            })
+            .await
+            .map_err(|e| DemoError::Zenoh(e.to_string()))?
+    };
+    let frames = (opts.duration_s * opts.rate_hz).ceil() as u64;
+    let cpu_at_start = process_cpu_s();
+    let started = Instant::now();
+    let mut agents = Vec::with_capacity(opts.robots);
+    for r in 0..opts.robots {
+        let z = zenoh_config(&[], std::slice::from_ref(&endpoint), None)?;
+        agents.push(spawn_agent(
+            &sim,
+            r,
+            &model,
+            z,
+            opts.rate_hz,
+            frames,
+            opts.unpaced,
+            Duration::from_secs_f64(r as f64 / (opts.robots as f64 * opts.rate_hz)),
+            Duration::ZERO,
+        )?);
+    }
+    Ok(Demo {
+        server,
+        agents,
+        sim,
+        truth,
+        single_view,
+        _observer: observer,
+        model,
+        started,
+        cpu_at_start,
+        opts,
+    })
+}
+
+/// One line of progress: frames, observations, objects and the accuracy so far.
+pub fn progress_line(demo: &Demo) -> String {
+    let (objects, robots, counts) = {
+        let w = demo.server.shared.world();
+        (w.objects(&ObjectFilter::default()), w.robots(), w.counts())
+    };
+    let frames: u64 = robots
+        .iter()
+        .filter_map(|r| r.status.as_ref())
+        .map(|s| s.frames_processed)
+        .sum();
+    let dropped: u64 = robots
+        .iter()
+        .filter_map(|r| r.status.as_ref())
+        .map(|s| s.frames_dropped)
+        .sum();
+    let s = score(&objects, &demo.truth, 3);
+    let sv = demo
+        .single_view
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+        .accuracy();
+    format!(
+        "{:>5.1} s  frames {frames} (dropped {dropped})  observations {}  objects {} \
+         ({} resolved)  fused accuracy {:.1} % of {} seen ≥ 3 times  single view {:.1} %",
+        demo.started.elapsed().as_secs_f64(),
+        counts.fused,
+        objects.len(),
+        counts.resolved,
+        100.0 * s.accuracy(),
+        s.eligible,
+        100.0 * sv,
+    )
+}
+
+impl Demo {
+    /// Waits for the agents, then until the server has fused everything they published (at
+    /// most `settle`), prints progress on the way; stops the server and reports.
+    pub async fn finish(self, settle: Duration) -> Result<DemoReport, DemoError> {
+        let (report, server) = self.run_to_end(settle).await?;
+        server.shutdown().await;
+        Ok(report)
+    }
+
+    /// [`Demo::finish`] without stopping the server: the report and the running server.
+    pub async fn run_to_end(
+        mut self,
+        settle: Duration,
+    ) -> Result<(DemoReport, Running), DemoError> {
+        let agents = std::mem::take(&mut self.agents);
+        let mut last_print = Instant::now();
+        while agents.iter().any(|a| !a.is_finished()) {
+            tokio::time::sleep(Duration::from_millis(100)).await;
+            if let Some(every) = self.opts.progress_every
+                && last_print.elapsed() >= every
+            {
+                last_print = Instant::now();
+                println!("{}", progress_line(&self));
+            }
+        }
+        let mut per_robot = Vec::new();
+        let (mut frames, mut dropped, mut published) = (0, 0, 0);
+        for a in agents {
+            let id = a.robot_id.clone();
+            let st = a
+                .join()
+                .map_err(|e| DemoError::Invalid(format!("{id}: {e}")))?;
+            frames += st.frames_processed;
+            dropped += st.frames_dropped;
+            published += st.observations_published;
+            per_robot.push((
+                id,
+                st.frames_processed,
+                st.frames_dropped,
+                st.observations_published,
+            ));
+        }
+        let wall_s = self.started.elapsed().as_secs_f64();
+        let cpu = match (self.cpu_at_start, process_cpu_s()) {
+            (Some(a), Some(b)) => Some((b - a) / wall_s.max(1e-9)),
+            _ => None,
+        };
+        // Everything published reaches the server within `settle`: wait for the counters.
+        let deadline = Instant::now() + settle;
+        loop {
+            let fused = self.server.shared.world().counts().fused;
+            if fused >= published || Instant::now() >= deadline {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        let (objects, counts) = {
+            let w = self.server.shared.world();
+            (w.objects(&ObjectFilter::default()), w.counts())
+        };
+        let single_view = self
+            .single_view
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .clone();
+        let Demo {
+            server,
+            truth,
+            model,
+            opts,
+            ..
+        } = self;
+        let rejected = server.shared.metrics.rejected_total();
+        let report = DemoReport {
+            robots: opts.robots,
+            seed: opts.seed,
+            rate_hz: opts.rate_hz,
+            wall_s,
+            frames_processed: frames,
+            frames_dropped: dropped,
+            observations_published: published,
+            observations_fused: counts.fused,
+            rejected,
+            score: score(&objects, &truth, 3),
+            single_view,
+            cpu_cores_used: cpu,
+            per_robot,
+            log_dir: opts.log_dir,
+            model_id: model.model_id,
+        };
+        Ok((report, server))
+    }
+}
+
+/// The end-of-run table.
+pub fn summary_table(r: &DemoReport) -> String {
+    let s = &r.score;
+    let mut t = String::new();
+    let mut row = |k: &str, v: String| t.push_str(&format!("  {k:<44} {v}\n"));
+    row("robots × rate", format!("{} × {} Hz", r.robots, r.rate_hz));
+    row("wall time", format!("{:.1} s", r.wall_s));
+    row(
+        "frames processed (dropped)",
+        format!("{} ({})", r.frames_processed, r.frames_dropped),
+    );
+    row(
+        "observations published / fused",
+        format!("{} / {}", r.observations_published, r.observations_fused),
+    );
+    row("messages rejected", r.rejected.to_string());
+    row(
+        "objects in the map (confirmed)",
+        format!("{} ({})", s.objects, s.confirmed),
+    );
+    row(
+        "true objects found",
+        format!("{} of {}", s.truth_found, s.truth),
+    );
+    row(
+        "objects seen ≥ 3 times",
+        format!(
+            "{} (correct {}, wrong {}, unresolved {})",
+            s.eligible, s.correct, s.wrong, s.unresolved
+        ),
+    );
+    row(
+        "FUSED ACCURACY (seen ≥ 3 times)",
+        format!("{:.1} %", 100.0 * s.accuracy()),
+    );
+    row(
+        "single-view accuracy (best candidate)",
+        format!(
+            "{:.1} % of {} observations",
+            100.0 * r.single_view.accuracy(),
+            r.single_view.observations - r.single_view.unmatched
+        ),
+    );
+    row(
+        "position error, mean / max",
+        format!(
+            "{:.3} / {:.3} m",
+            s.mean_position_error_m, s.max_position_error_m
+        ),
+    );
+    row(
+        "duplicates / false objects",
+        format!("{} / {}", s.duplicates, s.false_objects),
+    );
+    if let Some(c) = r.cpu_cores_used {
+        row("CPU (cores busy on average)", format!("{c:.2}"));
+    }
+    row("log", r.log_dir.display().to_string());
+    t
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use cartomatic_proto::ClassProbability;
+
+    fn obj(
+        id: &str,
+        xy: [f64; 2],
+        class: Option<&str>,
+        status: ObjectStatus,
+        n: u64,
+    ) -> FusedObject {
+        FusedObject {
+            id: id.into(),
+            class: class.map(str::to_owned),
+            confidence: 0.99,
+            status,
+            candidates: vec![ClassProbability {
+                class: "red_ball".into(),
+                probability: 0.99,
+            }],
+            position: [xy[0], xy[1], 0.1],
+            position_covariance: [[0.0; 3]; 3],
+            size: [0.2; 3],
+            observations: n,
+            robots: vec!["r1".into()],
+            first_seen_ns: 0,
+            last_seen_ns: 0,
+        }
+    }
+
+    #[test]
+    fn score_counts_correct_wrong_duplicates_and_false_objects() {
+        let truth = vec![
+            TruthObject {
+                id: 1,
+                class: 8,
+                xy: [1.0, 1.0],
+            },
+            TruthObject {
+                id: 2,
+                class: 3,
+                xy: [3.0, 1.0],
+            },
+            TruthObject {
+                id: 3,
+                class: 9,
+                xy: [5.0, 1.0],
+            },
+        ];
+        use ObjectStatus::*;
+        let objects = vec![
+            obj("a", [1.1, 1.0], Some("red_ball"), Resolved, 5),
+            obj("b", [3.3, 1.0], Some("blue_box"), Resolved, 4),
+            obj("c", [3.0, 1.1], Some("white_box"), Resolved, 2),
+            obj("d", [8.0, 8.0], None, Ambiguous, 3),
+            obj("e", [5.0, 1.0], None, Tentative, 1),
+        ];
+        let s = score(&objects, &truth, 3);
+        assert_eq!((s.objects, s.confirmed, s.eligible), (5, 4, 3));
+        assert_eq!((s.correct, s.wrong, s.unresolved), (1, 1, 1));
+        assert_eq!((s.duplicates, s.false_objects, s.truth_found), (1, 1, 2));
+        assert_eq!(s.far, 2);
+        assert!((s.accuracy() - 1.0 / 3.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_embedded_database_trains_a_cached_model() {
+        let dir =
+            std::env::temp_dir().join(format!("cartomatic-demo-model-{}", std::process::id()));
+        let (m1, f1) = demo_model(None, &dir).unwrap();
+        assert!(f1.exists());
+        let (m2, f2) = demo_model(None, &dir).unwrap();
+        assert_eq!((m1.model_id, f1), (m2.model_id, f2));
+        let _ = std::fs::remove_dir_all(dir);
+    }
+}

@@ -1,0 +1,153 @@
+//! `cartomatic-demo`: the whole system in one process. The server and N simulated robot agents
+//! (each with its own Zenoh session on loopback) explore a seeded arena; it prints progress and
+//! the accuracy against the simulator's ground truth. Map page at http://ADDR/.
+
+/// mimalloc, as in the server binary (see `server/Cargo.toml`).
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
+use anyhow::{Context, Result, bail};
+use cartomatic_server::app;
+use clap::Parser;
+use std::path::PathBuf;
+
+/// Cartomatic demo: the fusion server and N simulated robots in one process, scored against
+/// the simulator's ground truth.
+#[derive(Debug, Parser)]
+#[command(name = "cartomatic-demo", version, about, long_about = None)]
+struct DemoArgs {
+    /// Simulated robots (r1 … rN), 1 to 64.
+    #[arg(long, default_value_t = 7)]
+    robots: usize,
+    /// Objects in the arena (spread over the ten classes in turn).
+    #[arg(long, default_value_t = 30)]
+    objects: usize,
+    /// Arena seed (the embedded training database comes from arenas 1 to 3).
+    #[arg(long, default_value_t = 7)]
+    seed: u64,
+    /// Frames per second of each robot's camera.
+    #[arg(long, default_value_t = 5.0)]
+    rate: f64,
+    /// Length of the run (s).
+    #[arg(long, default_value_t = 60.0)]
+    duration: f64,
+    /// HTTP listen address of the server (map page at /).
+    #[arg(long, value_name = "ADDR", default_value = "127.0.0.1:8080")]
+    http: String,
+    /// Write the simulator's ground truth (objects, walls) as JSON here at start.
+    #[arg(long, value_name = "FILE")]
+    truth_out: Option<PathBuf>,
+    /// A model from `robot-agent train` [default: split-and-merge RBF trained on the
+    /// embedded simulated database, cached in the cache folder].
+    #[arg(long, value_name = "FILE")]
+    model: Option<PathBuf>,
+    /// MCAP log folder [default: logs/demo-SEED-UNIXTIME, a fresh one].
+    #[arg(long, value_name = "DIR")]
+    log_dir: Option<PathBuf>,
+    /// Where the trained model is cached [default: $XDG_CACHE_HOME/cartomatic or
+    /// ~/.cache/cartomatic].
+    #[arg(long, value_name = "DIR")]
+    cache_dir: Option<PathBuf>,
+    /// Zenoh port of the server's listener on 127.0.0.1 [default: a free port].
+    #[arg(long)]
+    zenoh_port: Option<u16>,
+    /// Seconds between progress lines.
+    #[arg(long, default_value_t = 5.0)]
+    progress: f64,
+    /// Agents process frames as fast as they can instead of at --rate (not real time; a
+    /// quick look at the outcome, as the end-to-end tests run it).
+    #[arg(long)]
+    unpaced: bool,
+    /// After the run, keep the server (and the map page) up until Ctrl-C.
+    #[arg(long)]
+    stay: bool,
+    /// Print the final report as JSON instead of the table.
+    #[arg(long)]
+    json: bool,
+}
+
+async fn demo(a: DemoArgs) -> Result<()> {
+    use cartomatic_demo::demo::{self, DemoOptions};
+    let log_dir = a.log_dir.unwrap_or_else(|| {
+        let t = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs());
+        PathBuf::from(format!("logs/demo-{}-{t}", a.seed))
+    });
+    if !(a.progress.is_finite() && a.progress > 0.0) {
+        bail!("--progress must be a positive number of seconds");
+    }
+    let opts = DemoOptions {
+        robots: a.robots,
+        objects: a.objects,
+        seed: a.seed,
+        rate_hz: a.rate,
+        duration_s: a.duration,
+        http: a.http,
+        truth_out: a.truth_out,
+        model: a.model,
+        log_dir,
+        cache_dir: a.cache_dir.unwrap_or_else(demo::default_cache_dir),
+        zenoh_port: a.zenoh_port.unwrap_or(0),
+        unpaced: a.unpaced,
+        progress_every: Some(std::time::Duration::from_secs_f64(a.progress)),
+    };
+    eprintln!(
+        "demo: {} robots at {} Hz for {} s in arena {} ({} objects); preparing the model…",
+        opts.robots, opts.rate_hz, opts.duration_s, opts.seed, opts.objects
+    );
+    let d = demo::start(opts).await.context("starting the demo")?;
+    eprintln!(
+        "demo: running — live map at http://{}/  (log {})",
+        d.server.http_addr,
+        d.server
+            .shared
+            .log_path
+            .lock()
+            .ok()
+            .and_then(|p| p.clone())
+            .unwrap_or_default()
+            .display()
+    );
+    let (report, server) = d
+        .run_to_end(std::time::Duration::from_secs(10))
+        .await
+        .context("running the demo")?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!("\ndemo finished:\n{}", demo::summary_table(&report));
+    }
+    if a.stay {
+        eprintln!(
+            "demo: the map stays up at http://{}/ (Ctrl-C to stop)",
+            server.http_addr
+        );
+        app::shutdown_signal().await;
+    }
+    server.shutdown().await;
+    Ok(())
+}
+
+fn main() -> std::process::ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let args = DemoArgs::parse();
+    let result = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .context("tokio runtime")
+        .and_then(|rt| rt.block_on(demo(args)));
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

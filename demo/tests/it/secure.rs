@@ -1,0 +1,323 @@
+//! The secure competition set-up (issue #8), with the shipped `config/secure/*.json5` and
+//! certificates made by `config/secure/make-certs.sh`: a real robot agent publishes through
+//! mutual TLS, user/password and access control; a robot publishing under another robot's key
+//! is denied; only the server may answer on the server's queryable; clients without a certificate, with a wrong password or without TLS cannot
+//! connect. (Admin routes answering 401 without the token: `tests/http.rs`.)
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use cartomatic_demo::demo;
+use cartomatic_proto::{Observation, keys};
+use cartomatic_server::app::{self, ServeOptions};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// Certificates for 3 robots and the viewer in a fresh folder.
+fn certs() -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("cartomatic-certs-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let status = std::process::Command::new(repo().join("config/secure/make-certs.sh"))
+        .arg(&dir)
+        .arg("3")
+        .stdout(std::process::Stdio::null())
+        .status()
+        .expect("config/secure/make-certs.sh (needs openssl)");
+    assert!(status.success());
+    dir
+}
+
+fn set(c: &mut zenoh::Config, key: &str, value: serde_json::Value) {
+    c.insert_json5(key, &value.to_string())
+        .unwrap_or_else(|e| panic!("{key}: {e}"));
+}
+
+fn server_config(certs: &Path, port: u16) -> zenoh::Config {
+    let mut c = zenoh::Config::from_file(repo().join("config/secure/server.json5")).unwrap();
+    let p = |f: &str| certs.join(f).display().to_string();
+    set(
+        &mut c,
+        "listen/endpoints",
+        serde_json::json!([format!("tls/127.0.0.1:{port}")]),
+    );
+    set(
+        &mut c,
+        "transport/link/tls/root_ca_certificate",
+        p("ca.pem").into(),
+    );
+    set(
+        &mut c,
+        "transport/link/tls/listen_private_key",
+        p("server-key.pem").into(),
+    );
+    set(
+        &mut c,
+        "transport/link/tls/listen_certificate",
+        p("server.pem").into(),
+    );
+    set(
+        &mut c,
+        "transport/link/tls/connect_private_key",
+        p("server-key.pem").into(),
+    );
+    set(
+        &mut c,
+        "transport/link/tls/connect_certificate",
+        p("server.pem").into(),
+    );
+    set(
+        &mut c,
+        "transport/auth/usrpwd/dictionary_file",
+        p("credentials.txt").into(),
+    );
+    c
+}
+
+/// `who`'s client configuration (robot.json5 for robots, viewer.json5 for the viewer);
+/// `cert: false` leaves the client certificate out, `password` overrides the right one.
+fn client_config(
+    certs: &Path,
+    port: u16,
+    who: &str,
+    cert: bool,
+    password: Option<&str>,
+) -> zenoh::Config {
+    let file = if who == "viewer" {
+        "viewer.json5"
+    } else {
+        "robot.json5"
+    };
+    let mut c = zenoh::Config::from_file(repo().join("config/secure").join(file)).unwrap();
+    let p = |f: &str| certs.join(f).display().to_string();
+    set(
+        &mut c,
+        "connect/endpoints",
+        serde_json::json!([format!("tls/127.0.0.1:{port}")]),
+    );
+    set(
+        &mut c,
+        "transport/link/tls/root_ca_certificate",
+        p("ca.pem").into(),
+    );
+    if cert {
+        set(
+            &mut c,
+            "transport/link/tls/connect_private_key",
+            p(&format!("{who}-key.pem")).into(),
+        );
+        set(
+            &mut c,
+            "transport/link/tls/connect_certificate",
+            p(&format!("{who}.pem")).into(),
+        );
+    } else {
+        set(
+            &mut c,
+            "transport/link/tls/connect_private_key",
+            serde_json::Value::Null,
+        );
+        set(
+            &mut c,
+            "transport/link/tls/connect_certificate",
+            serde_json::Value::Null,
+        );
+    }
+    let right = std::fs::read_to_string(certs.join(format!("{who}.password"))).unwrap();
+    set(&mut c, "transport/auth/usrpwd/user", who.into());
+    set(
+        &mut c,
+        "transport/auth/usrpwd/password",
+        password.unwrap_or(right.trim()).into(),
+    );
+    c
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn secure_setup_admits_robots_as_themselves_only() {
+    let certs = certs();
+    let port = cartomatic_zenoh::loopback::free_port().unwrap();
+    let (model, model_file) = demo::demo_model(
+        None,
+        &std::env::temp_dir().join("cartomatic-e2e-model-cache"),
+    )
+    .unwrap();
+    let sim = demo::simulation(7, 3, 30);
+    let log = certs.join("logs");
+    let server = app::start(ServeOptions {
+        config: demo::server_config(&sim, "127.0.0.1:0", &log, &model_file),
+        zenoh: server_config(&certs, port),
+        replay: false,
+        log: true,
+        walls: Some(demo::walls_of(&sim)),
+    })
+    .await
+    .unwrap();
+
+    // The real agent of r1, with its certificate and password, through the access control
+    // (advanced publisher, cache, liveliness, status).
+    let agent = demo::spawn_agent(
+        &sim,
+        0,
+        &model,
+        client_config(&certs, port, "r1", true, None),
+        5.0,
+        30,
+        true,
+        Duration::ZERO,
+        Duration::from_secs(2),
+    )
+    .unwrap();
+    let stats = tokio::task::spawn_blocking(move || agent.join())
+        .await
+        .unwrap()
+        .unwrap();
+    assert!(stats.observations_published > 10, "{stats:?}");
+    let start = Instant::now();
+    loop {
+        let c = server.shared.world().counts();
+        if c.fused + c.on_wall >= stats.observations_published
+            || start.elapsed() > Duration::from_secs(20)
+        {
+            assert_eq!(
+                c.fused + c.on_wall,
+                stats.observations_published,
+                "r1 got through"
+            );
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    let fused_before = server.shared.world().counts().fused;
+    let rejected_before = server.shared.metrics.rejected_total();
+
+    // r1 publishing as r2 (r2's key, r2 in the payload) and r2's key with its own id: denied
+    // by the access control before anything reaches the server.
+    let r1 = zenoh::open(client_config(&certs, port, "r1", true, None))
+        .await
+        .unwrap();
+    let mut impostor: Observation =
+        serde_json::from_str(include_str!("../../../data/observation.json")).unwrap();
+    impostor.position = [3.0, 3.0, 0.2];
+    impostor.frame_seq = 999_999;
+    for robot_in_payload in ["r2", "r1"] {
+        impostor.robot_id = robot_in_payload.into();
+        r1.put(
+            keys::observations("r2").unwrap(),
+            serde_json::to_vec(&impostor).unwrap(),
+        )
+        .await
+        .unwrap();
+    }
+    // And a valid one as itself, after them: when it is in, the others had their chance.
+    impostor.robot_id = "r1".into();
+    r1.put(
+        keys::observations("r1").unwrap(),
+        serde_json::to_vec(&impostor).unwrap(),
+    )
+    .await
+    .unwrap();
+    let start = Instant::now();
+    while server.shared.world().counts().fused == fused_before
+        && start.elapsed() < Duration::from_secs(10)
+    {
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    assert_eq!(
+        server.shared.world().counts().fused,
+        fused_before + 1,
+        "only r1's own"
+    );
+    assert!(
+        server
+            .shared
+            .world()
+            .robots()
+            .iter()
+            .all(|r| r.robot_id != "r2"),
+        "nothing under r2's key reached the server"
+    );
+    assert_eq!(
+        server.shared.metrics.rejected_total(),
+        rejected_before,
+        "denied by the access control, not by validation"
+    );
+
+    // Only the server may declare the server's queryable: r1 answering on it is not routed.
+    let fake = r1
+        .declare_queryable(keys::SERVER_OBJECTS)
+        .callback(|q| {
+            let _ = zenoh::Wait::wait(q.reply(keys::SERVER_OBJECTS, r#"{"objects":["fake"]}"#));
+        })
+        .await
+        .unwrap();
+    tokio::time::sleep(Duration::from_millis(500)).await;
+
+    // The viewer reads the server's object list; a robot may not.
+    let viewer = zenoh::open(client_config(&certs, port, "viewer", true, None))
+        .await
+        .unwrap();
+    let replies: Vec<_> = viewer
+        .get(keys::SERVER_OBJECTS)
+        // Every reply, not one per key: a second answer must show.
+        .consolidation(zenoh::query::ConsolidationMode::None)
+        .timeout(Duration::from_secs(5))
+        .await
+        .unwrap()
+        .into_iter()
+        .filter_map(|r| r.into_result().ok())
+        .collect();
+    assert_eq!(
+        replies.len(),
+        1,
+        "the viewer gets the object list, and only the server's"
+    );
+    let list = replies[0].payload().to_bytes();
+    assert!(
+        !String::from_utf8_lossy(&list).contains("fake"),
+        "the answer is the server's"
+    );
+    fake.undeclare().await.unwrap();
+    let robot_replies: Vec<_> = r1
+        .get(keys::SERVER_OBJECTS)
+        .timeout(Duration::from_secs(2))
+        .await
+        .unwrap()
+        .into_iter()
+        .filter_map(|r| r.into_result().ok())
+        .collect();
+    assert!(
+        robot_replies.is_empty(),
+        "a robot reads nothing it does not need"
+    );
+
+    // No way in without a certificate, with a wrong password, or without TLS.
+    assert!(
+        zenoh::open(client_config(&certs, port, "r2", false, None))
+            .await
+            .is_err(),
+        "no client certificate"
+    );
+    assert!(
+        zenoh::open(client_config(&certs, port, "r2", true, Some("wrong")))
+            .await
+            .is_err(),
+        "wrong password"
+    );
+    let mut plain = zenoh::Config::default();
+    set(&mut plain, "mode", "client".into());
+    set(&mut plain, "scouting/multicast/enabled", false.into());
+    set(
+        &mut plain,
+        "connect/endpoints",
+        serde_json::json!([format!("tcp/127.0.0.1:{port}")]),
+    );
+    assert!(zenoh::open(plain).await.is_err(), "plain TCP");
+
+    let _ = r1.close().await;
+    let _ = viewer.close().await;
+    server.shutdown().await;
+    let _ = std::fs::remove_dir_all(&certs);
+}

@@ -1,0 +1,121 @@
+//! The fusion core per observation, one core: validation (JSON decode and checks) and
+//! `World::ingest` (dedup, likelihood, association, fusion) on a map of 1,000 objects.
+//!
+//!     cargo bench -p cartomatic-server --bench core
+
+use cartomatic_fusion::validate::{Limits, observation};
+use cartomatic_fusion::world::{CoreConfig, World};
+use cartomatic_proto::{CLASSES, Candidate, Observation};
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+
+fn payloads(n: usize) -> Vec<(String, Vec<u8>)> {
+    let template: Observation = serde_json::from_str(include_str!("../../data/observation.json"))
+        .unwrap_or_else(|e| {
+            panic!("example observation: {e}");
+        });
+    (0..n)
+        .map(|i| {
+            let mut o = template.clone();
+            let k = (i % 1000) as u64;
+            o.robot_id = format!("r{}", i % 100);
+            o.frame_seq = (i / 100) as u64;
+            o.object_index = 0;
+            o.position = [
+                (k % 40) as f64 * 1.5 + 1.0,
+                (k / 40) as f64 * 1.5 + 1.0,
+                0.2,
+            ];
+            o.candidates = (0..CLASSES.len())
+                .map(|c| Candidate {
+                    class: CLASSES[c].to_owned(),
+                    score: 1.0 - c as f64 * 0.05,
+                    member: c == (k as usize % CLASSES.len()) || c == 0,
+                })
+                .collect();
+            let key = format!("cartomatic/v1/robots/{}/observations", o.robot_id);
+            (key, serde_json::to_vec(&o).unwrap_or_default())
+        })
+        .collect()
+}
+
+fn bench(c: &mut Criterion) {
+    let limits = Limits {
+        arena_max: [70.0, 70.0, 3.0],
+        ..Limits::default()
+    };
+    let data = payloads(100_000);
+    let mut g = c.benchmark_group("server_core");
+    g.throughput(Throughput::Elements(1));
+    let mut i = 0;
+    g.bench_function("validate", |b| {
+        b.iter(|| {
+            let (k, p) = &data[i % data.len()];
+            i += 1;
+            observation(k, p, &limits).is_ok()
+        })
+    });
+    // The decode alone: serde_json against the fast path (`cartomatic_proto::wire`), on 256
+    // payloads that stay in cache, as a payload just received does.
+    // Full-precision numbers, as real agents and the load generator write them (the template's
+    // are short): every float nudged off its round value.
+    let precise: Vec<(String, Vec<u8>)> = data[..256]
+        .iter()
+        .filter_map(|(k, p)| {
+            let mut o: Observation = serde_json::from_slice(p).ok()?;
+            let nudge = |v: &mut f64| *v *= 1.0 + 1e-9 * std::f64::consts::PI;
+            o.position.iter_mut().for_each(nudge);
+            o.position_covariance.iter_mut().flatten().for_each(nudge);
+            o.size.iter_mut().for_each(nudge);
+            o.features.iter_mut().for_each(nudge);
+            o.candidates.iter_mut().for_each(|c| nudge(&mut c.score));
+            o.robot_pose.orientation.iter_mut().for_each(nudge);
+            Some((k.clone(), serde_json::to_vec(&o).ok()?))
+        })
+        .collect();
+    let hot = &precise[..];
+    let mut i = 0;
+    g.bench_function("decode_serde_json", |b| {
+        b.iter(|| {
+            let (_, p) = &hot[i % hot.len()];
+            i += 1;
+            serde_json::from_slice::<Observation>(p).is_ok()
+        })
+    });
+    let mut i = 0;
+    g.bench_function("decode_wire", |b| {
+        b.iter(|| {
+            let (_, p) = &hot[i % hot.len()];
+            i += 1;
+            cartomatic_proto::wire::observation(p).is_some()
+        })
+    });
+    let decoded: Vec<Observation> = data
+        .iter()
+        .filter_map(|(k, p)| observation(k, p, &limits).ok())
+        .collect();
+    let mut world = World::new(CoreConfig::default());
+    for o in decoded.iter().take(2000) {
+        world.ingest(o);
+    }
+    let mut j = 2000;
+    let mut seq_offset = 0;
+    g.bench_function("ingest_1000_objects", |b| {
+        b.iter(|| {
+            if j == decoded.len() {
+                j = 0;
+                seq_offset += 1000;
+            }
+            // As the core thread does: the decoded observation and its payload, which the
+            // track keeps among its recent observations (the clone stands for the decode).
+            let mut o = decoded[j].clone();
+            o.frame_seq += seq_offset;
+            let payload = bytes::Bytes::from(data[j].1.clone());
+            j += 1;
+            world.ingest_payload(&o, payload)
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

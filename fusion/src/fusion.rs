@@ -1,0 +1,371 @@
+//! Evidence fusion: a posterior over classes for each track from its observations' candidate
+//! sets (issue #6; the thesis's §5.3 "crossing the information between robots").
+//!
+//! The thesis resolves an ambiguous candidate set by intersecting it with other robots' sets
+//! for the same object. Made exact, that is Bayes' rule with the classifier's *likelihood of a
+//! candidate set given the true class*, which the model's calibration table measures on
+//! held-out data (`cartomatic_proto::model::Calibration`):
+//!
+//! - multi-label classifiers (the RBF networks, thesis Algorithm 1): the set `S` is scored by
+//!   `P(S | t) = Π_c r_tc^[c∈S] (1 − r_tc)^[c∉S]`, with `r_tc = member_rate[t][c]`, the share
+//!   of held-out objects of true class `t` whose set held `c`;
+//!   times the order of the set, `P(best = b | t, S) = q_tb / Σ_{c∈S} q_tc` with
+//!   `q_tc = best_rate[t][c]`: the held-out confusion restricted to the set's members. The
+//!   set alone cannot tell two classes apart that it usually holds together (a black and a
+//!   wheeled chair: both in 98 % of the sets of either in `server demo`), while which of them
+//!   scored best still does (89 % and 79 % right in the same run);
+//! - single-label classifiers (Classomatic, SVM): `P(best = c | t) = best_rate[t][c]`, the
+//!   held-out confusion matrix.
+//!
+//! Rates are Laplace-smoothed over the held-out counts, `(k + 1) / (n + 2)`, so no single
+//! observation can rule a class out for ever. Observations are taken as independent given the
+//! true class (the thesis's assumption when it crosses robots); the membership factorisation
+//! treats classes as independent given the true class. Both are approximations: successive
+//! frames of one robot share a viewpoint. [`FusionConfig::evidence_weight`] tempers every
+//! observation's log-likelihood (1 = plain Bayes) for deployments that find the posterior
+//! over-confident.
+//!
+//! **Fallback** when the observation's `model_id` is unknown to the server (no calibration
+//! loaded): each candidate is a member with probability `fallback_hit_rate` (0.9) when it is
+//! the true class and `fallback_false_rate` (0.2) otherwise: roughly the thesis's split-and-
+//! merge networks (Table 5.6: CR 97 %, FP 41 % of sets with one wrong class among nine).
+//!
+//! The posterior is `softmax(Σ log P(S_i | t))` under a uniform prior. A track is `resolved`
+//! when its best class reaches `resolve_confidence` (0.95) with at least `min_observations`
+//! (2) observations.
+
+use cartomatic_proto::model::Calibration;
+use cartomatic_proto::{CLASSES, ObjectStatus, Observation};
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+
+/// Number of classes (thesis Table 5.1).
+pub const K: usize = CLASSES.len();
+
+/// Log-likelihoods or log-probabilities over [`CLASSES`].
+pub type ClassVector = [f64; K];
+
+/// The `[fusion]` table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FusionConfig {
+    /// Posterior probability at which a track is resolved.
+    pub resolve_confidence: f64,
+    /// Fewest observations of a resolved track.
+    pub min_observations: u64,
+    /// Fallback: probability that the true class is in the set.
+    pub fallback_hit_rate: f64,
+    /// Fallback: probability that a wrong class is in the set.
+    pub fallback_false_rate: f64,
+    /// Weight of each observation's log-likelihood (1 = Bayes; < 1 tempers correlated views).
+    pub evidence_weight: f64,
+    /// Model files (`robot-agent train` output) whose calibration tables the server uses.
+    pub models: Vec<std::path::PathBuf>,
+}
+
+impl Default for FusionConfig {
+    fn default() -> Self {
+        Self {
+            resolve_confidence: 0.95,
+            min_observations: 2,
+            fallback_hit_rate: 0.9,
+            fallback_false_rate: 0.2,
+            evidence_weight: 1.0,
+            models: Vec::new(),
+        }
+    }
+}
+
+impl FusionConfig {
+    /// Checks the parameters.
+    pub fn validate(&self) -> Result<(), String> {
+        let p = |name: &str, v: f64| {
+            if v > 0.0 && v < 1.0 {
+                Ok(())
+            } else {
+                Err(format!("fusion.{name} = {v}: must be in (0, 1)"))
+            }
+        };
+        p("resolve_confidence", self.resolve_confidence)?;
+        p("fallback_hit_rate", self.fallback_hit_rate)?;
+        p("fallback_false_rate", self.fallback_false_rate)?;
+        if !(self.evidence_weight > 0.0 && self.evidence_weight <= 1.0) {
+            return Err(format!(
+                "fusion.evidence_weight = {}: must be in (0, 1]",
+                self.evidence_weight
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Log-likelihood tables of one model, in [`CLASSES`] order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelLikelihood {
+    /// True for candidate-set classifiers.
+    pub multi_label: bool,
+    /// `ln r_tc` and `ln (1 − r_tc)` for true class `t`, candidate `c`.
+    member: [[(f64, f64); K]; K],
+    /// `ln P(best = c | t)`.
+    best: [[f64; K]; K],
+    /// `P(best = c | t)`: the set-order term sums these over the set's members.
+    best_p: [[f64; K]; K],
+}
+
+impl ModelLikelihood {
+    /// From a calibration table whose rows and columns follow `classes` (the model's class
+    /// names). Classes of [`CLASSES`] the model does not know get the fallback rates.
+    pub fn from_calibration(
+        cal: &Calibration,
+        classes: &[String],
+        multi_label: bool,
+        cfg: &FusionConfig,
+    ) -> Result<Self, String> {
+        let n = classes.len();
+        if cal.member_rate.len() != n || cal.best_rate.len() != n || cal.items.len() != n {
+            return Err(format!(
+                "calibration has {} rows for {n} classes",
+                cal.member_rate.len()
+            ));
+        }
+        let ours: Vec<Option<usize>> = classes
+            .iter()
+            .map(|c| CLASSES.iter().position(|k| k == c))
+            .collect();
+        let mut out = Self::fallback(cfg);
+        out.multi_label = multi_label;
+        for (ti, t) in ours.iter().enumerate() {
+            let Some(t) = *t else { continue };
+            let items = cal.items[ti] as f64;
+            if cal.member_rate[ti].len() != n || cal.best_rate[ti].len() != n {
+                return Err(format!("calibration row {ti} has the wrong length"));
+            }
+            // Laplace smoothing over the held-out counts.
+            let smooth = |rate: f64, outcomes: f64| (rate * items + 1.0) / (items + outcomes);
+            for (ci, c) in ours.iter().enumerate() {
+                let Some(c) = *c else { continue };
+                let r = smooth(cal.member_rate[ti][ci], 2.0);
+                out.member[t][c] = (r.ln(), (1.0 - r).ln());
+                out.best[t][c] = smooth(cal.best_rate[ti][ci], n as f64).ln();
+            }
+        }
+        out.best_p = out.best.map(|row| row.map(f64::exp));
+        Ok(out)
+    }
+
+    /// The fallback tables (see the module doc).
+    pub fn fallback(cfg: &FusionConfig) -> Self {
+        let (hit, fa) = (cfg.fallback_hit_rate, cfg.fallback_false_rate);
+        let mut member = [[(fa.ln(), (1.0 - fa).ln()); K]; K];
+        let wrong = ((1.0 - hit) / (K - 1) as f64).ln();
+        let mut best = [[wrong; K]; K];
+        for t in 0..K {
+            member[t][t] = (hit.ln(), (1.0 - hit).ln());
+            best[t][t] = hit.ln();
+        }
+        Self {
+            multi_label: true,
+            member,
+            best_p: best.map(|row| row.map(f64::exp)),
+            best,
+        }
+    }
+
+    /// `ln P(observation's candidates | t)` for every true class `t`.
+    pub fn log_likelihood(&self, obs: &Observation) -> ClassVector {
+        let mut is_member = [false; K];
+        let mut best = None;
+        // The set member with the top score, unless several share it (then no order).
+        let mut top: Option<(usize, f64, bool)> = None;
+        for c in &obs.candidates {
+            let Some(k) = crate::validate::class_index(&c.class) else {
+                continue;
+            };
+            best.get_or_insert(k);
+            if c.member {
+                is_member[k] = true;
+                top = match top {
+                    Some((_, s, _)) if c.score > s => Some((k, c.score, false)),
+                    Some((b, s, tied)) => Some((b, s, tied || c.score == s)),
+                    None => Some((k, c.score, false)),
+                };
+            }
+        }
+        let mut out = [0.0; K];
+        if !self.multi_label
+            && let Some(b) = best
+        {
+            for t in 0..K {
+                out[t] = self.best[t][b];
+            }
+            return out;
+        }
+        for t in 0..K {
+            out[t] = (0..K)
+                .map(|c| {
+                    let (yes, no) = self.member[t][c];
+                    if is_member[c] { yes } else { no }
+                })
+                .sum();
+        }
+        // The order of the set: which member scored best. `P(best = b | t, S)` is taken as
+        // the held-out confusion restricted to the set's members (see the module doc).
+        if let Some((b, _, false)) = top {
+            for t in 0..K {
+                let in_set: f64 = (0..K)
+                    .filter(|&c| is_member[c])
+                    .map(|c| self.best_p[t][c])
+                    .sum();
+                out[t] += self.best[t][b] - in_set.ln();
+            }
+        }
+        out
+    }
+}
+
+/// The likelihood tables of every known model, and the fallback.
+#[derive(Debug, Clone)]
+pub struct Likelihoods {
+    models: HashMap<String, ModelLikelihood>,
+    fallback: ModelLikelihood,
+    weight: f64,
+}
+
+impl Likelihoods {
+    /// No model known yet: everything uses the fallback.
+    pub fn new(cfg: &FusionConfig) -> Self {
+        Self {
+            models: HashMap::new(),
+            fallback: ModelLikelihood::fallback(cfg),
+            weight: cfg.evidence_weight,
+        }
+    }
+
+    /// Loads the calibration of a model (`robot-agent train` output).
+    pub fn add_model(
+        &mut self,
+        model: &cartomatic_proto::model::ModelInfo,
+        cfg: &FusionConfig,
+    ) -> Result<(), String> {
+        let lik = ModelLikelihood::from_calibration(
+            &model.calibration,
+            &model.classes,
+            model.multi_label,
+            cfg,
+        )?;
+        self.models.insert(model.model_id.clone(), lik);
+        Ok(())
+    }
+
+    /// Weighted `ln P(candidates | t)` of one observation.
+    pub fn log_likelihood(&self, obs: &Observation) -> ClassVector {
+        let table = self.models.get(&obs.model_id).unwrap_or(&self.fallback);
+        let mut l = table.log_likelihood(obs);
+        for v in &mut l {
+            *v *= self.weight;
+        }
+        l
+    }
+}
+
+/// `ln Σ exp(v)`.
+pub fn log_sum_exp(v: &ClassVector) -> f64 {
+    let m = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    if !m.is_finite() {
+        return m;
+    }
+    m + v.iter().map(|x| (x - m).exp()).sum::<f64>().ln()
+}
+
+/// Posterior probabilities from summed log-likelihoods (uniform prior).
+pub fn posterior(log_lik: &ClassVector) -> ClassVector {
+    let z = log_sum_exp(log_lik);
+    let mut p = [0.0; K];
+    for (p, l) in p.iter_mut().zip(log_lik) {
+        *p = (l - z).exp();
+    }
+    p
+}
+
+/// `ln P(S | track) − ln P(S | a new object)`: how much better an observation's candidate set
+/// is explained by a track's posterior than by the uniform prior. Used by association to keep
+/// close objects of different classes apart.
+pub fn class_affinity(track_log_lik: &ClassVector, obs_log_lik: &ClassVector) -> f64 {
+    let mut joint = [0.0; K];
+    for t in 0..K {
+        joint[t] = track_log_lik[t] + obs_log_lik[t];
+    }
+    let prior = log_sum_exp(obs_log_lik) - (K as f64).ln();
+    (log_sum_exp(&joint) - log_sum_exp(track_log_lik)) - prior
+}
+
+/// Status, best class and its probability from a posterior.
+pub fn decide(
+    post: &ClassVector,
+    observations: u64,
+    confirmed: bool,
+    cfg: &FusionConfig,
+) -> (ObjectStatus, Option<usize>, f64) {
+    let (best, p) = post
+        .iter()
+        .copied()
+        .enumerate()
+        .fold(
+            (0, f64::NEG_INFINITY),
+            |a, (i, p)| if p > a.1 { (i, p) } else { a },
+        );
+    if !confirmed {
+        return (ObjectStatus::Tentative, None, p);
+    }
+    if p >= cfg.resolve_confidence && observations >= cfg.min_observations {
+        (ObjectStatus::Resolved, Some(best), p)
+    } else {
+        (ObjectStatus::Ambiguous, None, p)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn crossing_two_ambiguous_sets_resolves_their_intersection() {
+        let cfg = FusionConfig::default();
+        let lik = ModelLikelihood::fallback(&cfg);
+        let obs = |members: &[usize]| {
+            let mut o: Observation =
+                serde_json::from_str(include_str!("../../data/observation.json")).unwrap();
+            o.candidates = (0..K)
+                .map(|k| cartomatic_proto::Candidate {
+                    class: CLASSES[k].to_owned(),
+                    score: if members.contains(&k) { 0.9 } else { 0.1 },
+                    member: members.contains(&k),
+                })
+                .collect();
+            o.candidates.sort_by(|a, b| b.score.total_cmp(&a.score));
+            o
+        };
+        // {red_ball, orange_cylinder} ∩ {red_ball, fan} ∩ {red_ball, plant} = {red_ball}.
+        let mut sum = [0.0; K];
+        for m in [[8, 5], [8, 7], [8, 9]] {
+            let l = lik.log_likelihood(&obs(&m));
+            for t in 0..K {
+                sum[t] += l[t];
+            }
+        }
+        let p = posterior(&sum);
+        let (status, best, conf) = decide(&p, 3, true, &cfg);
+        assert_eq!(best, Some(8));
+        assert_eq!(status, ObjectStatus::Resolved);
+        assert!(conf > 0.95, "{conf}");
+        // One ambiguous set alone stays ambiguous.
+        let p1 = posterior(&lik.log_likelihood(&obs(&[8, 5])));
+        assert_eq!(decide(&p1, 1, true, &cfg).0, ObjectStatus::Ambiguous);
+        assert!((p1[8] - p1[5]).abs() < 1e-12);
+        // Affinity: a red-ball track explains a red-ball set better than the prior does, and
+        // a white-box set worse.
+        assert!(class_affinity(&sum, &lik.log_likelihood(&obs(&[8]))) > 0.0);
+        assert!(class_affinity(&sum, &lik.log_likelihood(&obs(&[3]))) < -1.0);
+    }
+}

@@ -1,0 +1,49 @@
+//! The whole perception frame (floor removal, segmentation, features; loading excluded) on the
+//! real 640×480 Kinect scenes of `../shared/data/real/scenes`. Target: ≤ 2 ms median per frame on
+//! one core. The Open3D peer of the same work is `bench/compare.sh`.
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+
+use cartomatic_perception::io::read_cloud;
+use cartomatic_perception::{FloorMode, Perception, PerceptionConfig, SegmentationMode};
+use criterion::{Criterion, criterion_group, criterion_main};
+use std::path::PathBuf;
+
+fn scenes() -> Vec<(String, cartomatic_perception::PointCloud)> {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/real/scenes");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "pcd"))
+        .collect();
+    files.sort();
+    files
+        .into_iter()
+        .map(|p| {
+            let name = p.file_stem().unwrap().to_string_lossy().into_owned();
+            (name, read_cloud(&p).unwrap())
+        })
+        .collect()
+}
+
+fn frame(c: &mut Criterion) {
+    let scenes = scenes();
+    for (mode, label) in [
+        (SegmentationMode::Connectivity, "connectivity"),
+        (SegmentationMode::EdgeAware, "edge-aware"),
+    ] {
+        let mut group = c.benchmark_group(format!("frame/{label}"));
+        group.sample_size(30);
+        let mut config = PerceptionConfig::default();
+        config.segmentation.mode = mode;
+        let mut perception = Perception::new(config);
+        for (name, cloud) in &scenes {
+            group.bench_function(name.as_str(), |b| {
+                b.iter(|| perception.process(std::hint::black_box(cloud), &FloorMode::Auto))
+            });
+        }
+        group.finish();
+    }
+}
+
+criterion_group!(benches, frame);
+criterion_main!(benches);

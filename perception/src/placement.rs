@@ -1,0 +1,239 @@
+//! Placing a detected object in the map (pure): its centroid through
+//! `map_from_robot * robot_from_camera` (`design.md` frames), its size and principal axes, and a
+//! position covariance from the localisation's uncertainty and the sensor's range noise; then the
+//! `Observation` of `design.md` with the classifier's candidate set.
+
+use crate::pipeline::DetectedObject;
+use cartomatic_proto::{Candidate, Observation, Pose};
+use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
+
+/// Uncertainties that go into an observation's position covariance.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlacementConfig {
+    /// Standard deviation of the localisation's position, per horizontal axis (m).
+    pub localisation_sigma_m: f64,
+    /// Standard deviation of the localisation's heading (deg): a lever arm to the object.
+    pub localisation_yaw_sigma_deg: f64,
+    /// Depth noise coefficient: σ_z = coefficient · z² (m; Kinect: 1.4·10⁻³).
+    pub depth_noise_coeff: f64,
+    /// Least standard deviation of the centroid along each camera axis (m): the visible surface's
+    /// centroid moves with the viewpoint by more than the depth noise.
+    pub min_sigma_m: f64,
+}
+
+impl Default for PlacementConfig {
+    fn default() -> Self {
+        Self {
+            localisation_sigma_m: 0.05,
+            localisation_yaw_sigma_deg: 1.0,
+            depth_noise_coeff: 1.4e-3,
+            min_sigma_m: 0.02,
+        }
+    }
+}
+
+/// A 2-D robot pose in `map` (`x`, `y` in m, `yaw` in rad) as `map_from_robot`.
+pub fn map_from_robot(x: f64, y: f64, yaw: f64) -> Isometry3<f64> {
+    Isometry3::new(Vector3::new(x, y, 0.0), Vector3::new(0.0, 0.0, yaw))
+}
+
+/// The placed object: `map` position, covariance (m²), size (m) and principal axes in `map`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Placed {
+    /// Centroid in `map`.
+    pub position: [f64; 3],
+    /// Covariance of `position`.
+    pub covariance: [[f64; 3]; 3],
+    /// PCA extents (m), descending.
+    pub size: [f64; 3],
+    /// Principal axes in `map`, by decreasing spread.
+    pub axes: [[f64; 3]; 3],
+}
+
+/// Places `object` (camera frame) seen from `map_from_robot` with the camera at
+/// `robot_from_camera`.
+///
+/// Covariance: the camera-frame centroid noise `diag(σ_l², σ_l², σ_z²)` (σ_z from the depth
+/// noise at the centroid's depth, σ_l a tenth of it, both at least `min_sigma_m`) rotated into
+/// `map`, plus the localisation: `σ_xy²` on both horizontal axes and the heading error's lever
+/// arm, `(r·σ_yaw)²` across the line of sight from the robot (r its horizontal distance).
+pub fn place(
+    object: &DetectedObject,
+    map_from_robot: &Isometry3<f64>,
+    robot_from_camera: &Isometry3<f64>,
+    config: &PlacementConfig,
+) -> Placed {
+    let map_from_camera = map_from_robot * robot_from_camera;
+    let c = Point3::from(object.centroid);
+    let p = map_from_camera * c;
+    let z = object.centroid[2].abs();
+    let sz = (config.depth_noise_coeff * z * z).max(config.min_sigma_m);
+    let sl = (sz * 0.1).max(config.min_sigma_m);
+    let r = map_from_camera.rotation.to_rotation_matrix();
+    let cam_cov = Matrix3::from_diagonal(&Vector3::new(sl * sl, sl * sl, sz * sz));
+    let mut cov = r.matrix() * cam_cov * r.matrix().transpose();
+    let s2 = config.localisation_sigma_m * config.localisation_sigma_m;
+    cov[(0, 0)] += s2;
+    cov[(1, 1)] += s2;
+    let robot = map_from_robot.translation.vector;
+    let d = Vector3::new(p.x - robot.x, p.y - robot.y, 0.0);
+    let range = d.norm();
+    if range > 1e-9 {
+        let across = Vector3::new(-d.y / range, d.x / range, 0.0);
+        let lever = range * config.localisation_yaw_sigma_deg.to_radians();
+        cov += across * across.transpose() * (lever * lever);
+    }
+    let axes = object.axes.map(|a| {
+        let v = r * Vector3::from(a);
+        [v.x, v.y, v.z]
+    });
+    Placed {
+        position: [p.x, p.y, p.z],
+        covariance: [0, 1, 2].map(|i| [0, 1, 2].map(|j| cov[(i, j)])),
+        size: object.features.size,
+        axes,
+    }
+}
+
+/// Everything about a frame that is the same for each of its observations.
+#[derive(Debug, Clone)]
+pub struct FrameContext<'a> {
+    /// The robot.
+    pub robot_id: &'a str,
+    /// The agent run (`Observation::session`; 0 offline).
+    pub session: u32,
+    /// Frame number.
+    pub frame_seq: u64,
+    /// Capture time (ns since the Unix epoch).
+    pub stamp_ns: u64,
+    /// The reported pose: x, y (m), yaw (rad).
+    pub pose: [f64; 3],
+    /// Class names of the model.
+    pub classes: &'a [String],
+    /// Classifier name.
+    pub classifier: &'a str,
+    /// Model id.
+    pub model_id: &'a str,
+}
+
+/// The quaternion `[x, y, z, w]` of a rotation `yaw` about z.
+pub fn yaw_quaternion(yaw: f64) -> [f64; 4] {
+    [0.0, 0.0, (yaw / 2.0).sin(), (yaw / 2.0).cos()]
+}
+
+/// The `Observation` of object `index` of a frame, placed and classified: `scores[c]` and
+/// `members[c]` are the classifier's score and candidate-set membership of `ctx.classes[c]`.
+/// Candidates are sorted by score, descending; non-finite scores (an empty class) are left out.
+pub fn observation(
+    ctx: &FrameContext<'_>,
+    index: u32,
+    object: &DetectedObject,
+    placed: &Placed,
+    scores: &[f64],
+    members: &[bool],
+) -> Observation {
+    let mut candidates: Vec<Candidate> = ctx
+        .classes
+        .iter()
+        .zip(scores.iter().zip(members))
+        .filter(|(_, (s, _))| s.is_finite())
+        .map(|(class, (&score, &member))| Candidate {
+            class: class.clone(),
+            score,
+            member,
+        })
+        .collect();
+    candidates.sort_by(|a, b| b.score.total_cmp(&a.score).then(a.class.cmp(&b.class)));
+    Observation {
+        robot_id: ctx.robot_id.to_string(),
+        session: ctx.session,
+        frame_seq: ctx.frame_seq,
+        object_index: index,
+        stamp_ns: ctx.stamp_ns,
+        robot_pose: Pose {
+            position: [ctx.pose[0], ctx.pose[1], 0.0],
+            orientation: yaw_quaternion(ctx.pose[2]),
+        },
+        position: placed.position,
+        position_covariance: placed.covariance,
+        size: placed.size,
+        point_count: object.point_count as u64,
+        features: object.feature_vector().to_vec(),
+        candidates,
+        classifier: ctx.classifier.to_string(),
+        model_id: ctx.model_id.to_string(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::Extrinsic;
+
+    #[test]
+    fn a_point_ahead_of_the_camera_lands_ahead_of_the_robot() {
+        let e = Extrinsic {
+            xyz: [0.0, 0.0, 0.35],
+            rpy: [0.0, 0.0, 0.0],
+        };
+        let rc = e.robot_from_camera();
+        // 2 m ahead along the optical axis (z), robot at (1, 1) facing +y.
+        let m = map_from_robot(1.0, 1.0, std::f64::consts::FRAC_PI_2);
+        let p = m * rc * Point3::new(0.0, 0.0, 2.0);
+        assert!((p.x - 1.0).abs() < 1e-9 && (p.y - 3.0).abs() < 1e-9 && (p.z - 0.35).abs() < 1e-9);
+        let q = yaw_quaternion(std::f64::consts::FRAC_PI_2);
+        assert!((q[2] - std::f64::consts::FRAC_1_SQRT_2).abs() < 1e-12);
+    }
+
+    fn object_at(z: f64) -> DetectedObject {
+        let cloud = crate::PointCloud::unorganized(
+            (0..50)
+                .flat_map(|i| (0..50).map(move |j| [i as f32 * 0.004, j as f32 * 0.004, z as f32]))
+                .collect(),
+            vec![[200, 30, 30]; 2500],
+        );
+        let indices: Vec<u32> = (0..2500).collect();
+        let f = crate::features::extract(&cloud, &indices).unwrap_or_else(|| panic!("features"));
+        let a = f.axes;
+        DetectedObject {
+            point_count: f.point_count,
+            centroid: [f.centroid.x, f.centroid.y, f.centroid.z],
+            axes: [0, 1, 2].map(|k| [a[(0, k)], a[(1, k)], a[(2, k)]]),
+            features: f.features,
+            indices,
+        }
+    }
+
+    #[test]
+    fn the_covariance_is_symmetric_positive_and_grows_with_range() {
+        let rc = Extrinsic {
+            xyz: [0.0, 0.0, 0.35],
+            rpy: [0.0, 0.26, 0.0],
+        }
+        .robot_from_camera();
+        let m = map_from_robot(2.0, 1.0, 0.3);
+        let c = PlacementConfig::default();
+        let near = place(&object_at(1.0), &m, &rc, &c);
+        let far = place(&object_at(4.0), &m, &rc, &c);
+        for p in [&near, &far] {
+            let cov = nalgebra::Matrix3::from_fn(|i, j| p.covariance[i][j]);
+            assert!((cov - cov.transpose()).norm() < 1e-12);
+            assert!(cov.symmetric_eigenvalues().iter().all(|&e| e > 0.0));
+        }
+        let trace = |p: &Placed| p.covariance[0][0] + p.covariance[1][1] + p.covariance[2][2];
+        assert!(
+            trace(&far) > 1.5 * trace(&near),
+            "{} vs {}",
+            trace(&far),
+            trace(&near)
+        );
+        // At least the localisation's own variance on each horizontal axis.
+        assert!(near.covariance[0][0] >= 0.05 * 0.05 && near.covariance[1][1] >= 0.05 * 0.05);
+        assert!(
+            near.size[0] >= 0.19 && near.size[0] <= 0.28,
+            "{:?}",
+            near.size
+        );
+    }
+}

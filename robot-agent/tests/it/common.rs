@@ -1,0 +1,77 @@
+//! Shared helpers of the integration tests: the real data sets beside the repository.
+#![allow(dead_code, clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::PathBuf;
+
+/// `../shared/data/real` seen from the repository root.
+pub fn real_data() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/real")
+}
+
+/// Loads a file of the real data set, panicking with its path on error.
+pub fn load(rel: &str) -> cartomatic_perception::PointCloud {
+    let path = real_data().join(rel);
+    cartomatic_perception::io::read_cloud(&path).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// A split-and-merge model trained on the checked-in simulated database.
+pub fn sim_model() -> cartomatic_classify::model::Model {
+    use cartomatic_classify::model::{ClassifierSpec, Model};
+    use cartomatic_classify::{Dataset, FeatureSets};
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../data/sim-db");
+    let train = Dataset::load_csv(&dir.join("train.csv")).unwrap();
+    let spec = ClassifierSpec::parse("rbf-split-merge", &[]).unwrap();
+    Model::train(
+        &train,
+        &spec,
+        &FeatureSets::default_for(train.dim),
+        0,
+        0,
+        |_, _| {},
+    )
+    .unwrap()
+}
+
+/// A free TCP endpoint on loopback, as a Zenoh locator.
+pub fn loopback_endpoint() -> String {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    format!("tcp/127.0.0.1:{port}")
+}
+
+/// Waits until `session` has a peer (messages put before that are lost).
+pub fn wait_connected(session: &zenoh::Session) {
+    use zenoh::Wait;
+    let t = std::time::Instant::now();
+    while session.info().peers_zid().wait().next().is_none() {
+        assert!(
+            t.elapsed() < std::time::Duration::from_secs(15),
+            "sessions did not connect"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
+/// A listening session and a session connected to it, both on loopback.
+pub fn connected_pair() -> (zenoh::Session, zenoh::Session) {
+    use cartomatic_zenoh::ZenohArgs;
+    let endpoint = loopback_endpoint();
+    let listener = ZenohArgs {
+        listen: vec![endpoint.clone()],
+        ..ZenohArgs::default()
+    }
+    .open()
+    .unwrap();
+    let connector = ZenohArgs {
+        connect: vec![endpoint],
+        ..ZenohArgs::default()
+    }
+    .open()
+    .unwrap();
+    wait_connected(&connector);
+    wait_connected(&listener);
+    (listener, connector)
+}

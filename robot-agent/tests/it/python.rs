@@ -1,0 +1,168 @@
+//! Issue #5, interoperability with clients nobody here wrote: the Python `eclipse-zenoh` package
+//! subscribes to an agent's observations and decodes every one, and the agent's recording opens
+//! in the Python `mcap` reader with every frame, pose and observation. Then the recording is
+//! replayed (`Source::Recording`) and gives the same observations again.
+//!
+//! The Python venv comes from `tests/python/setup-venv.sh` (`.ci/run` runs it); `CARTOMATIC_PY`
+//! overrides the interpreter.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use crate::common;
+
+use cartomatic_sim::{SimConfig, Simulation};
+use cartomatic_zenoh::ZenohArgs;
+use robot_agent::node::{AgentConfig, Source, run_agent};
+use robot_agent::record::Recording;
+use std::io::{BufRead, BufReader};
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::{Duration, Instant};
+use zenoh::Wait;
+
+fn python() -> PathBuf {
+    let p = std::env::var_os("CARTOMATIC_PY")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            PathBuf::from(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../.venv-ci/bin/python"
+            ))
+        });
+    assert!(
+        p.exists(),
+        "no Python venv at {}: run tests/python/setup-venv.sh",
+        p.display()
+    );
+    p
+}
+
+fn script(name: &str) -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/python")).join(name)
+}
+
+#[test]
+fn python_zenoh_client_and_mcap_reader_read_what_the_agent_sends_and_records() {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let mut child = Command::new(python())
+        .arg(script("zenoh_subscriber.py"))
+        .args([endpoint.as_str(), "60"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    assert_eq!(lines.next().unwrap().unwrap().trim(), "READY");
+
+    let session = ZenohArgs {
+        connect: vec![endpoint],
+        ..ZenohArgs::default()
+    }
+    .open()
+    .unwrap();
+    let t = Instant::now();
+    while session.info().peers_zid().wait().next().is_none() {
+        assert!(
+            t.elapsed() < Duration::from_secs(15),
+            "no connection to the Python client"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+
+    let dir = std::env::temp_dir().join(format!("cartomatic-py-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let recording = dir.join("run.mcap");
+    let mut config = AgentConfig::new("r4");
+    config.unpaced = true;
+    config.max_frames = Some(8);
+    config.rate_hz = 2.0;
+    config.record = Some(recording.clone());
+    let sim = Simulation::new(2, &SimConfig::default());
+    let source = Source::Sim {
+        sim: Box::new(sim),
+        robot: 3,
+        start_s: 12.0,
+    };
+    let stats = run_agent(
+        &session,
+        common::sim_model(),
+        source,
+        &config,
+        Arc::new(AtomicBool::new(false)),
+    )
+    .unwrap();
+    assert!(stats.observations_published >= 5, "{stats:?}");
+    std::thread::sleep(Duration::from_millis(800));
+    drop(session);
+    // The client stops at its deadline or when killed; ask it to stop now.
+    let _ = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status();
+    let summary = lines.next().map(|l| l.unwrap()).unwrap_or_default();
+    let _ = child.wait();
+    let doc: serde_json::Value =
+        serde_json::from_str(&summary).unwrap_or_else(|e| panic!("{e}: {summary:?}"));
+    eprintln!("python eclipse-zenoh: {doc}");
+    assert_eq!(doc["decoded"].as_u64(), Some(stats.observations_published));
+    assert_eq!(doc["bad"], 0);
+    assert_eq!(doc["robots"], serde_json::json!(["r4"]));
+
+    let out = Command::new(python())
+        .arg(script("read_mcap.py"))
+        .arg(&recording)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    eprintln!("python mcap: {doc}");
+    assert_eq!(doc["topics"]["/frames"], 8);
+    assert_eq!(doc["topics"]["/poses"], 8);
+    assert_eq!(
+        doc["topics"]["/observations"].as_u64(),
+        Some(stats.observations_published)
+    );
+    assert_eq!(
+        doc["observations_decoded"].as_u64(),
+        Some(stats.observations_published)
+    );
+    assert_eq!(doc["schemas"]["/observations"], "cartomatic.Observation");
+
+    // Replay: the recording through the agent again gives the same observations.
+    let original = Recording::read(&recording).unwrap();
+    assert_eq!((original.frames.len(), original.bad_messages), (8, 0));
+    let replay_file = dir.join("replay.mcap");
+    let mut replay = config.clone();
+    replay.record = Some(replay_file.clone());
+    let session = ZenohArgs::default().open().unwrap();
+    let again = run_agent(
+        &session,
+        common::sim_model(),
+        Source::recording(&recording).unwrap(),
+        &replay,
+        Arc::new(AtomicBool::new(false)),
+    )
+    .unwrap();
+    assert_eq!(again.observations_published, stats.observations_published);
+    let replayed = Recording::read(&replay_file).unwrap();
+    let key = |o: &cartomatic_proto::Observation| {
+        (
+            o.frame_seq,
+            o.object_index,
+            o.position.map(|v| (v * 1e6).round() as i64),
+        )
+    };
+    let a: Vec<_> = original.observations.iter().map(key).collect();
+    let b: Vec<_> = replayed.observations.iter().map(key).collect();
+    assert_eq!(a, b, "the replay gives the same observations");
+    std::fs::remove_dir_all(&dir).ok();
+}

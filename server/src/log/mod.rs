@@ -1,0 +1,274 @@
+//! The server's MCAP log (`design.md`, "MCAP log"): every observation, rejected message, object
+//! update, robot status and admin action, as JSON with `jsonschema` schemas, plus Foxglove
+//! well-known channels (`/scene`, `/tf`, `/log`) for viewing a run in Foxglove.
+//!
+//! Files are `cartomatic-<UTC yyyymmddThhmmss>-<counter>.mcap` in the log folder; name order is
+//! write order. [`LogWriter`] writes chunked (zstd) files, rotates them at
+//! [`LogConfig::rotate_bytes`] and flushes at least every [`LogConfig::flush_period`], so a
+//! crash (even `SIGKILL`) loses at most that much. [`read_file`] reads any of them back,
+//! including a file cut short by a crash, which is what the server replays on start.
+//!
+//! ```no_run
+//! use cartomatic_server::log::{self, Channel, LogConfig, LogWriter};
+//! let cfg = LogConfig::default();
+//! let mut w = LogWriter::create(&cfg)?;
+//! w.write(Channel::Log, 1, br#"{"timestamp":{"sec":0,"nsec":1},"level":2,"message":"hi","name":"server","file":"","line":0}"#)?;
+//! w.finish()?;
+//! for path in log::log_files(&cfg.dir)? {
+//!     let report = log::read_file(&path, |rec| println!("{:?} {}", rec.channel, rec.log_time_ns))?;
+//!     assert!(!report.truncated);
+//! }
+//! # Ok::<(), cartomatic_server::log::LogError>(())
+//! ```
+
+use cartomatic_proto::{FusedObject, ObjectStatus, Pose};
+use mcap::records::{MessageHeader, Record, op};
+use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use mcap::{Compression, McapError, WriteOptions};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+use serde_json::{Value, json};
+use std::collections::{BTreeMap, HashMap};
+use std::fs::{File, OpenOptions};
+use std::io::{self, BufWriter, Read, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+/// Schema encoding of every channel.
+pub const SCHEMA_ENCODING: &str = "jsonschema";
+/// Message encoding of every channel.
+pub const MESSAGE_ENCODING: &str = "json";
+/// File name prefix of the server's log files.
+pub const FILE_PREFIX: &str = "cartomatic-";
+/// File name extension of the log files.
+pub const FILE_EXTENSION: &str = "mcap";
+/// Largest accepted [`LogConfig::chunk_size`] (the writer keeps one chunk in memory).
+pub const MAX_CHUNK_SIZE: u64 = 64 * 1024 * 1024;
+
+/// After a write error the writer abandons its file and waits this long before opening a new
+/// one (so a full disk does not produce a file per message).
+const RETRY_AFTER: Duration = Duration::from_secs(1);
+/// Largest record the reader accepts (a corrupt length must not allocate gigabytes).
+const MAX_RECORD_BYTES: usize = 256 * 1024 * 1024;
+/// Reads from the file are at least this large...
+const READ_MIN: usize = 256 * 1024;
+/// ... and at most this large.
+const READ_MAX: usize = 8 * 1024 * 1024;
+/// Buffer between the MCAP writer and the file (schemas, indexes and the summary are many
+/// small writes; chunks go through in one write).
+const FILE_BUFFER: usize = 64 * 1024;
+
+/// Everything that can go wrong writing or reading the log.
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    /// A file or folder operation failed.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: io::Error,
+    },
+    /// The MCAP writer failed (it wraps the I/O errors of writing).
+    #[error("{}: MCAP: {source}", path.display())]
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// The MCAP error.
+        #[source]
+        source: McapError,
+    },
+    /// The file does not start with the MCAP magic: it is not an MCAP file at all.
+    #[error("{}: not an MCAP file", .0.display())]
+    NotMcap(PathBuf),
+    /// A channel's schema is missing from `cartomatic_proto::schemas()` or
+    /// `cartomatic_fusion::records::schemas()` (a build inconsistency).
+    #[error("no JSON schema named {0:?}")]
+    MissingSchema(&'static str),
+    /// A schema could not be serialised.
+    #[error("schema {name}: {source}")]
+    Schema {
+        /// The schema name.
+        name: &'static str,
+        /// The serde error.
+        #[source]
+        source: serde_json::Error,
+    },
+    /// The configuration is unusable.
+    #[error("log config: {0}")]
+    Config(String),
+    /// An earlier write failed; the writer opens a new file once the retry delay has passed.
+    #[error("log writer unavailable after an earlier error (retrying shortly)")]
+    Unavailable,
+}
+
+fn io_error(path: &Path) -> impl FnOnce(io::Error) -> LogError + '_ {
+    move |source| LogError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+fn mcap_error(path: &Path) -> impl FnOnce(McapError) -> LogError + '_ {
+    move |source| LogError::Mcap {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Where and how the log is written. TOML/JSON keys are the field names, with the flush period
+/// as `flush_period_ms`; every key is optional, unknown keys are an error.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LogConfig {
+    /// The log folder (created if missing). Default `logs`.
+    pub dir: PathBuf,
+    /// A file is finished and a new one started once it holds this many bytes. Default
+    /// 256 MiB.
+    pub rotate_bytes: u64,
+    /// Longest time written data waits in memory before it is handed to the OS (what a crash
+    /// can lose). Default 1 s.
+    #[serde(
+        rename = "flush_period_ms",
+        serialize_with = "serialize_millis",
+        deserialize_with = "deserialize_millis"
+    )]
+    pub flush_period: Duration,
+    /// Target uncompressed chunk size (bytes). Default 1 MiB, at most [`MAX_CHUNK_SIZE`].
+    pub chunk_size: u64,
+    /// Compress chunks with zstd. Default true.
+    pub zstd: bool,
+    /// zstd worker threads; 0 (the default) compresses on the writing thread.
+    pub zstd_threads: u32,
+    /// zstd level (1, the default, is the fastest; 0 is zstd's own default, 3). Measured in
+    /// the load benchmark: the log write was a quarter of the core thread at level 3.
+    pub zstd_level: u32,
+}
+
+impl Default for LogConfig {
+    fn default() -> Self {
+        Self {
+            dir: PathBuf::from("logs"),
+            rotate_bytes: 256 * 1024 * 1024,
+            flush_period: Duration::from_secs(1),
+            chunk_size: 1024 * 1024,
+            zstd: true,
+            zstd_threads: 0,
+            zstd_level: 1,
+        }
+    }
+}
+
+fn serialize_millis<S: Serializer>(d: &Duration, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_u64(u64::try_from(d.as_millis()).unwrap_or(u64::MAX))
+}
+
+fn deserialize_millis<'de, D: Deserializer<'de>>(d: D) -> Result<Duration, D::Error> {
+    u64::deserialize(d).map(Duration::from_millis)
+}
+
+/// The channels of the log.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Channel {
+    /// `/observations`: every accepted `Observation` as received.
+    Observations,
+    /// `/rejected`: every refused message (`RejectedRecord`).
+    Rejected,
+    /// `/objects`: each `FusedObject` change.
+    Objects,
+    /// `/robots/status`: robot status reports (`RobotStatus`).
+    RobotStatus,
+    /// `/admin`: hand corrections (`AdminRecord`).
+    Admin,
+    /// `/scene`: `foxglove.SceneUpdate` of the object map (see [`scene_update`]).
+    Scene,
+    /// `/tf`: `foxglove.FrameTransform` of each robot (see [`frame_transform`]).
+    Tf,
+    /// `/log`: `foxglove.Log` server messages (see [`log_message`]).
+    Log,
+}
+
+impl Channel {
+    /// Every channel, in declaration order.
+    pub const ALL: [Channel; 8] = [
+        Channel::Observations,
+        Channel::Rejected,
+        Channel::Objects,
+        Channel::RobotStatus,
+        Channel::Admin,
+        Channel::Scene,
+        Channel::Tf,
+        Channel::Log,
+    ];
+
+    /// The MCAP topic.
+    pub fn topic(self) -> &'static str {
+        match self {
+            Channel::Observations => "/observations",
+            Channel::Rejected => "/rejected",
+            Channel::Objects => "/objects",
+            Channel::RobotStatus => "/robots/status",
+            Channel::Admin => "/admin",
+            Channel::Scene => "/scene",
+            Channel::Tf => "/tf",
+            Channel::Log => "/log",
+        }
+    }
+
+    /// The channel of a topic, if it is one of ours.
+    pub fn from_topic(topic: &str) -> Option<Channel> {
+        Channel::ALL.into_iter().find(|c| c.topic() == topic)
+    }
+
+    /// The MCAP schema name (`cartomatic.Observation`, `foxglove.SceneUpdate`, ...).
+    pub fn schema_name(self) -> &'static str {
+        match self {
+            Channel::Observations => "cartomatic.Observation",
+            Channel::Rejected => "cartomatic.RejectedRecord",
+            Channel::Objects => "cartomatic.FusedObject",
+            Channel::RobotStatus => "cartomatic.RobotStatus",
+            Channel::Admin => "cartomatic.AdminRecord",
+            Channel::Scene => "foxglove.SceneUpdate",
+            Channel::Tf => "foxglove.FrameTransform",
+            Channel::Log => "foxglove.Log",
+        }
+    }
+
+    /// The channel's JSON Schema: from `cartomatic_proto::schemas()` and
+    /// `cartomatic_fusion::records::schemas()` for ours, the Foxglove well-known schemas for `/scene`,
+    /// `/tf` and `/log`.
+    pub fn schema(self) -> Result<Value, LogError> {
+        let find = |schemas: Vec<(&'static str, Value)>, name: &'static str| {
+            schemas
+                .into_iter()
+                .find(|(n, _)| *n == name)
+                .map(|(_, s)| s)
+                .ok_or(LogError::MissingSchema(name))
+        };
+        match self {
+            Channel::Observations => find(cartomatic_proto::schemas(), "observation"),
+            Channel::Objects => find(cartomatic_proto::schemas(), "fused_object"),
+            Channel::RobotStatus => find(cartomatic_proto::schemas(), "robot_status"),
+            Channel::Rejected => find(cartomatic_fusion::records::schemas(), "rejected"),
+            Channel::Admin => find(cartomatic_fusion::records::schemas(), "admin"),
+            Channel::Scene => Ok(schemas::scene_update()),
+            Channel::Tf => Ok(schemas::frame_transform()),
+            Channel::Log => Ok(schemas::log()),
+        }
+    }
+
+    fn index(self) -> usize {
+        self as usize
+    }
+}
+
+mod reader;
+mod scene;
+mod schemas;
+mod writer;
+
+pub use reader::*;
+pub use scene::*;
+pub use writer::*;

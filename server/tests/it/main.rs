@@ -1,0 +1,13 @@
+//! The integration tests of `server`, one binary (one link of the crate's dependencies); each
+//! module is one former test file.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod clock_skew;
+mod common;
+mod fusion_streams;
+mod fuzz_regressions;
+mod hostile;
+mod http;
+mod log;
+mod recovery;
+mod server_zenoh;

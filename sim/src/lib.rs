@@ -1,0 +1,170 @@
+//! The simulated arena (pure: no networking): an apartment-like floor plan with objects of the ten
+//! thesis classes, a Kinect-like RGB-D sensor ray-cast against it, seven robots exploring it, and
+//! the ground truth. Everything is deterministic from a seed: the same seed gives the same frames,
+//! byte for byte.
+//!
+//! ```
+//! use cartomatic_sim::{Simulation, SimConfig};
+//! let sim = Simulation::new(7, &SimConfig::default());
+//! let frame = sim.frame(0, 12.0);
+//! assert_eq!((frame.cloud.width, frame.cloud.height), (640, 480));
+//! assert!(frame.cloud.labels.is_some());
+//! ```
+
+pub mod arena;
+pub mod dataset;
+pub mod models;
+pub mod robots;
+pub mod sensor;
+pub mod shapes;
+
+pub use arena::{Arena, ArenaConfig};
+pub use models::CLASSES;
+pub use robots::{Pose2, RobotConfig, Trajectory};
+pub use sensor::{Renderer, SensorConfig};
+
+use cartomatic_perception::cloud::PointCloud;
+use cartomatic_perception::geometry::Extrinsic;
+use nalgebra::Isometry3;
+
+/// All simulation parameters.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimConfig {
+    /// Floor plan and objects.
+    pub arena: ArenaConfig,
+    /// Number of robots (`r1` … `rN`).
+    pub robots: usize,
+    /// Robot motion and localisation noise.
+    pub robot: RobotConfig,
+    /// The RGB-D sensor.
+    pub sensor: SensorConfig,
+    /// Camera mounting: height (m) and downward tilt (deg) on a mast at the robot's centre.
+    pub camera_height_m: f64,
+    /// See `camera_height_m`.
+    pub camera_tilt_deg: f64,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            arena: ArenaConfig::default(),
+            robots: 7,
+            robot: RobotConfig::default(),
+            sensor: SensorConfig::default(),
+            camera_height_m: 0.35,
+            camera_tilt_deg: 15.0,
+        }
+    }
+}
+
+impl SimConfig {
+    /// The perception parameters for this simulated robot: the defaults, with footprint
+    /// merging on (the parts of one object standing on the floor join; nothing is stacked in the
+    /// arena), groups up to 0.7 m across joined (the arena keeps objects `clearance_m` = 0.3 m
+    /// apart, and no object is wider than 0.7 m), and walls removed from segments wider than any
+    /// object. Edge-aware segmentation was measured too and recovers no more here (81 %, before
+    /// wall removal).
+    pub fn perception(&self) -> cartomatic_perception::pipeline::PerceptionConfig {
+        let mut c = cartomatic_perception::pipeline::PerceptionConfig::default();
+        c.segmentation.footprint.enabled = true;
+        c.segmentation.footprint.group_diameter_m = 0.7;
+        c.segmentation.structure.enabled = true;
+        c
+    }
+
+    /// The camera extrinsic of every robot.
+    pub fn extrinsic(&self) -> Extrinsic {
+        Extrinsic {
+            xyz: [0.0, 0.0, self.camera_height_m],
+            rpy: [0.0, self.camera_tilt_deg.to_radians(), 0.0],
+        }
+    }
+}
+
+/// One simulated frame.
+#[derive(Debug, Clone)]
+pub struct SimFrame {
+    /// Organized XYZRGB in the camera optical frame; labels are ground-truth object ids.
+    pub cloud: PointCloud,
+    /// Where the robot really was.
+    pub true_pose: Pose2,
+    /// What its localisation reported.
+    pub reported_pose: Pose2,
+    /// Simulation time (s).
+    pub time_s: f32,
+}
+
+/// A seeded arena with its robots.
+#[derive(Debug, Clone)]
+pub struct Simulation {
+    /// Seed.
+    pub seed: u64,
+    /// Parameters.
+    pub config: SimConfig,
+    /// The arena.
+    pub arena: Arena,
+    /// One trajectory per robot.
+    pub robots: Vec<Trajectory>,
+}
+
+impl Simulation {
+    /// Builds the arena and plans the robots of `seed`.
+    pub fn new(seed: u64, config: &SimConfig) -> Self {
+        let arena = Arena::generate(seed, &config.arena);
+        let robots = (0..config.robots)
+            .map(|r| Trajectory::plan(&arena, r, seed, &config.robot))
+            .collect();
+        Self {
+            seed,
+            config: config.clone(),
+            arena,
+            robots,
+        }
+    }
+
+    /// Robot id of index `r` (`r1` for 0).
+    pub fn robot_id(r: usize) -> String {
+        format!("r{}", r + 1)
+    }
+
+    /// Index of a robot id such as `r3`.
+    pub fn robot_index(&self, id: &str) -> Option<usize> {
+        id.strip_prefix('r')
+            .and_then(|n| n.parse::<usize>().ok())
+            .filter(|&n| n >= 1 && n <= self.robots.len())
+            .map(|n| n - 1)
+    }
+
+    /// `map_from_camera` (optical frame) for a robot pose.
+    pub fn map_from_camera(&self, pose: &Pose2) -> Isometry3<f32> {
+        let rc: Isometry3<f32> = nalgebra::convert(self.config.extrinsic().robot_from_camera());
+        pose.map_from_robot() * rc
+    }
+
+    /// The frame robot `r` sees at time `t` (rendered from its true pose).
+    pub fn frame(&self, r: usize, t: f32) -> SimFrame {
+        let mut renderer = Renderer::default();
+        self.frame_with(&mut renderer, r, t)
+    }
+
+    /// [`Self::frame`] reusing a renderer's buffers.
+    pub fn frame_with(&self, renderer: &mut Renderer, r: usize, t: f32) -> SimFrame {
+        let traj = &self.robots[r.min(self.robots.len().saturating_sub(1))];
+        let true_pose = traj.pose_at(t);
+        let reported_pose = traj.reported_pose_at(t);
+        let noise_seed = self.seed ^ ((r as u64 + 1) << 48) ^ (t * 1000.0).round() as i64 as u64;
+        let cloud = renderer.render(
+            &self.arena,
+            &self.map_from_camera(&true_pose),
+            &self.config.sensor,
+            noise_seed,
+        );
+        SimFrame {
+            cloud,
+            true_pose,
+            reported_pose,
+            time_s: t,
+        }
+    }
+}

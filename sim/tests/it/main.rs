@@ -1,0 +1,6 @@
+//! The integration tests of `sim`, one binary (one link of the crate's dependencies); each
+//! module is one former test file.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod dataset;
+mod recovery;
