@@ -1,0 +1,160 @@
+//! Request and response bodies of the API (their OpenAPI schemas come from these types).
+
+use super::*;
+
+/// The body of every error answer.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+pub struct ErrorBody {
+    /// What went wrong.
+    pub error: String,
+}
+
+/// `GET /api/v1/objects`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct ObjectList {
+    /// The objects passing the filters, by id.
+    pub objects: Vec<FusedObject>,
+}
+
+/// `GET /api/v1/objects/{id}`: the object and the observations fused into it last.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct ObjectDetail {
+    /// The object (its fields are inlined).
+    #[serde(flatten)]
+    pub object: FusedObject,
+    /// Its most recent observations, oldest first.
+    pub recent_observations: Vec<Observation>,
+}
+
+/// `GET /api/v1/robots`.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct RobotList {
+    /// Robots, by id.
+    pub robots: Vec<RobotInfo>,
+}
+
+/// One row of the competition report.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct ReportRow {
+    /// Object id.
+    pub id: String,
+    /// Resolved class.
+    pub class: String,
+    /// Position in `map` (m).
+    pub x: f64,
+    /// Position in `map` (m).
+    pub y: f64,
+    /// Position in `map` (m).
+    pub z: f64,
+    /// Probability of the class (1 when set by hand).
+    pub confidence: f64,
+}
+
+/// `GET /api/v1/report?format=json`: the resolved objects.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct Report {
+    /// Resolved objects, by id.
+    pub objects: Vec<ReportRow>,
+}
+
+/// Readiness of the server.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum HealthStatus {
+    /// Ready: the log has been replayed and live ingest runs.
+    Ok,
+    /// Still replaying the log.
+    Starting,
+}
+
+/// `GET /api/v1/health`.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct Health {
+    /// `ok` when ready, `starting` while the log is replayed.
+    pub status: HealthStatus,
+    /// Ready to serve live data.
+    pub ready: bool,
+    /// Seconds since the server started.
+    pub uptime_s: f64,
+    /// Objects in the map.
+    pub objects: u64,
+    /// Counters of the fusion core.
+    pub counts: WorldCounts,
+    /// The MCAP log being written, if any.
+    pub log_file: Option<String>,
+}
+
+/// Body of `PUT /api/v1/admin/objects/{id}/class`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SetClassBody {
+    /// One of the ten classes.
+    #[schema(example = "red_ball")]
+    pub class: String,
+}
+
+/// Body of `POST /api/v1/admin/merge`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct MergeBody {
+    /// The object that stays.
+    #[schema(example = "obj-000001")]
+    pub keep: String,
+    /// The object merged into it (it disappears).
+    #[schema(example = "obj-000002")]
+    pub absorb: String,
+}
+
+/// Data of a `removed` event: an object was merged into another or deleted.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+pub struct RemovedEvent {
+    /// Id of the object gone.
+    pub id: String,
+}
+
+/// Data of a `lagged` event: the client read too slowly and missed events.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+pub struct LaggedEvent {
+    /// Events skipped.
+    pub missed: u64,
+}
+
+/// Query of `GET /api/v1/objects`. Empty values are ignored.
+#[derive(Debug, Clone, Default, Deserialize, IntoParams)]
+#[serde(deny_unknown_fields)]
+#[into_params(parameter_in = Query)]
+pub struct ObjectsQuery {
+    /// Only objects of this class (resolved or set by hand).
+    #[param(value_type = Option<String>, example = "red_ball")]
+    pub class: Option<String>,
+    /// Only objects with this status.
+    #[param(value_type = Option<ObjectStatus>)]
+    pub status: Option<String>,
+    /// Only objects at least this confident (0 to 1).
+    #[param(value_type = Option<f64>, minimum = 0, maximum = 1)]
+    pub min_confidence: Option<String>,
+}
+
+/// Format of the competition report.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ReportFormat {
+    /// `{"objects": [...]}`.
+    #[default]
+    Json,
+    /// `id,class,x,y,z,confidence` with a header line.
+    Csv,
+}
+
+/// Query of `GET /api/v1/report`. An empty value means the default.
+#[derive(Debug, Clone, Default, Deserialize, IntoParams)]
+#[serde(deny_unknown_fields)]
+#[into_params(parameter_in = Query)]
+pub struct ReportQuery {
+    /// `json` (default) or `csv`.
+    #[param(value_type = Option<ReportFormat>)]
+    pub format: Option<String>,
+}
+
+// ---------------------------------------------------------------------------------------------
+// Errors and extractors

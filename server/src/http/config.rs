@@ -1,0 +1,82 @@
+//! The `[http]` table of `server.toml` and the admin token it names.
+
+use super::*;
+
+/// The `[http]` table of `server.toml`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HttpConfig {
+    /// Listen address (`host:port`).
+    pub bind: String,
+    /// Largest request body accepted (bytes); larger ones get 413.
+    pub body_limit_bytes: usize,
+    /// Time limit of a request (ms); slower ones get 408. Not applied to the event stream.
+    pub request_timeout_ms: u64,
+    /// File holding the admin bearer token (whitespace trimmed).
+    pub admin_token_file: Option<PathBuf>,
+    /// Environment variable holding the admin bearer token; it wins over the file.
+    pub admin_token_env: String,
+    /// `nice` level of the threads that answer HTTP (the tokio runtime of `server serve`; the
+    /// ingest runs on Zenoh's threads and the core's own), from -20 to 19; 0 (the default)
+    /// leaves them as started. Below 0 the API stays responsive while ingest saturates the
+    /// CPUs; it needs root or `CAP_SYS_NICE` (else a warning, and the level stays 0).
+    pub thread_nice: i32,
+}
+
+impl Default for HttpConfig {
+    fn default() -> Self {
+        Self {
+            bind: "127.0.0.1:8080".to_owned(),
+            body_limit_bytes: 64 * 1024,
+            request_timeout_ms: 10_000,
+            admin_token_file: None,
+            admin_token_env: DEFAULT_ADMIN_TOKEN_ENV.to_owned(),
+            thread_nice: 0,
+        }
+    }
+}
+
+impl HttpConfig {
+    /// The admin token: from the environment variable `admin_token_env` if it is set, else from
+    /// `admin_token_file` if configured, else none (the admin routes then answer 503).
+    /// Surrounding whitespace is trimmed; an empty token, an unreadable file or a non-UTF-8
+    /// value is an error.
+    pub fn load_token(&self) -> Result<Option<String>, String> {
+        self.load_token_with(|name| std::env::var_os(name))
+    }
+
+    pub(super) fn load_token_with(
+        &self,
+        env: impl Fn(&str) -> Option<std::ffi::OsString>,
+    ) -> Result<Option<String>, String> {
+        let check = |token: &str, from: &str| {
+            let token = token.trim();
+            if token.is_empty() {
+                Err(format!("admin token from {from} is empty"))
+            } else {
+                Ok(Some(token.to_owned()))
+            }
+        };
+        if !self.admin_token_env.is_empty()
+            && let Some(value) = env(&self.admin_token_env)
+        {
+            let from = format!("environment variable {}", self.admin_token_env);
+            let value = value
+                .into_string()
+                .map_err(|_| format!("admin token from {from} is not UTF-8"))?;
+            return check(&value, &from);
+        }
+        match &self.admin_token_file {
+            None => Ok(None),
+            Some(path) => {
+                let from = format!("file {}", path.display());
+                let value = std::fs::read_to_string(path)
+                    .map_err(|e| format!("cannot read admin token {from}: {e}"))?;
+                check(&value, &from)
+            }
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Bodies

@@ -1,0 +1,83 @@
+//! `/api/v1/report`: the competition report (JSON or CSV).
+
+use super::*;
+
+pub(super) fn csv_field(out: &mut String, s: &str) {
+    if s.contains([',', '"', '\n', '\r']) {
+        out.push('"');
+        out.push_str(&s.replace('"', "\"\""));
+        out.push('"');
+    } else {
+        out.push_str(s);
+    }
+}
+
+pub(super) fn report_csv(rows: &[ReportRow]) -> String {
+    let mut out = String::from("id,class,x,y,z,confidence\n");
+    for r in rows {
+        csv_field(&mut out, &r.id);
+        out.push(',');
+        csv_field(&mut out, &r.class);
+        // Writing to a String cannot fail.
+        let _ = writeln!(out, ",{},{},{},{}", r.x, r.y, r.z, r.confidence);
+    }
+    out
+}
+
+/// The competition export: every resolved object with its class and position.
+#[utoipa::path(
+    get,
+    path = "/api/v1/report",
+    tag = "objects",
+    params(ReportQuery),
+    responses(
+        (status = 200, description = "Resolved objects, by id", content(
+            (Report = "application/json"),
+            (String = "text/csv", example = "id,class,x,y,z,confidence\nobj-000001,red_ball,2.31,4.02,0.21,0.98\n"),
+        )),
+        (status = 400, description = "Unknown format", body = ErrorBody),
+    )
+)]
+pub(super) async fn report(
+    State(shared): State<Arc<Shared>>,
+    ApiQuery(q): ApiQuery<ReportQuery>,
+) -> Result<Response, ApiError> {
+    let format = match nonempty(q.format).as_deref() {
+        None | Some("json") => ReportFormat::Json,
+        Some("csv") => ReportFormat::Csv,
+        Some(other) => {
+            return Err(ApiError::bad_request(format!(
+                "unknown format {other:?}: expected json or csv"
+            )));
+        }
+    };
+    off_runtime(move || {
+        let filter = ObjectFilter {
+            status: Some(ObjectStatus::Resolved),
+            ..ObjectFilter::default()
+        };
+        let objects = shared.world().objects(&filter);
+        let rows: Vec<ReportRow> = objects
+            .into_iter()
+            .filter_map(|o| {
+                Some(ReportRow {
+                    class: o.class?,
+                    id: o.id,
+                    x: o.position[0],
+                    y: o.position[1],
+                    z: o.position[2],
+                    confidence: o.confidence,
+                })
+            })
+            .collect();
+        match format {
+            ReportFormat::Json => json_bytes(&Report { objects: rows }),
+            ReportFormat::Csv => Ok((
+                [(CONTENT_TYPE, HeaderValue::from_static(CSV_CONTENT_TYPE))],
+                report_csv(&rows),
+            )
+                .into_response()),
+        }
+    })
+    .await
+}

@@ -1,0 +1,80 @@
+//! The router (every route registered once, with its OpenAPI path) and the server loop.
+
+use super::*;
+
+/// Every route, with its OpenAPI operation. The timeout applies to all but the event stream.
+pub(super) fn routes(request_timeout: Duration) -> OpenApiRouter<Arc<Shared>> {
+    let timed = OpenApiRouter::with_openapi(ApiDoc::openapi())
+        .routes(routes!(list_objects))
+        .routes(routes!(get_object))
+        .routes(routes!(list_robots))
+        .routes(routes!(report))
+        .routes(routes!(health))
+        .routes(routes!(floorplan))
+        .routes(routes!(openapi_json))
+        .routes(routes!(metrics))
+        .routes(routes!(set_class))
+        .routes(routes!(merge))
+        .routes(routes!(delete_object))
+        .layer(axum::middleware::from_fn_with_state(
+            request_timeout,
+            time_limit,
+        ));
+    let streaming = OpenApiRouter::new().routes(routes!(events));
+    timed.merge(streaming)
+}
+
+/// The OpenAPI 3.1 document of the API, generated from the route definitions of [`router`].
+pub fn openapi() -> utoipa::openapi::OpenApi {
+    routes(Duration::ZERO).split_for_parts().1
+}
+
+/// The whole HTTP application: every route and the middleware (request body limit, request
+/// timeout except on the event stream, latency metric, tracing, JSON 404/405 answers).
+pub fn router(shared: Arc<Shared>, cfg: &HttpConfig) -> Router {
+    let (api, doc) = routes(Duration::from_millis(cfg.request_timeout_ms)).split_for_parts();
+    let doc = match doc.to_json() {
+        Ok(json) => json,
+        Err(err) => {
+            tracing::error!(%err, "cannot serialise the OpenAPI document");
+            "{}".to_owned()
+        }
+    };
+    api.merge(page_routes())
+        .method_not_allowed_fallback(method_not_allowed)
+        .fallback(no_route)
+        .layer(DefaultBodyLimit::max(cfg.body_limit_bytes))
+        .layer(axum::middleware::from_fn_with_state(
+            cfg.body_limit_bytes,
+            limit_body,
+        ))
+        .layer(axum::middleware::from_fn_with_state(
+            shared.clone(),
+            record_latency,
+        ))
+        .layer(tower_http::trace::TraceLayer::new_for_http())
+        .layer(Extension(OpenApiJson(Arc::new(doc))))
+        .with_state(shared)
+}
+
+/// Serves `app` on `listener` until `shutdown` completes, then finishes the requests in
+/// flight (event streams end at once). Handlers see the peer address
+/// ([`ConnectInfo<SocketAddr>`]).
+pub async fn serve(
+    listener: tokio::net::TcpListener,
+    app: Router,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> std::io::Result<()> {
+    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    let app = app.layer(Extension(ShutdownSignal(stop_rx)));
+    let signal = async move {
+        shutdown.await;
+        let _ = stop_tx.send(true);
+    };
+    axum::serve(
+        listener,
+        app.into_make_service_with_connect_info::<SocketAddr>(),
+    )
+    .with_graceful_shutdown(signal)
+    .await
+}
