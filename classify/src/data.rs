@@ -142,7 +142,7 @@ impl Dataset {
             return Err(data_error(path, "no samples".into()));
         }
         // The thesis's classes keep their Table 5.1 order (as in the simulator and `design.md`).
-        let known = cartomatic_proto::CLASSES;
+        let known = cartomatic_proto::THESIS_CLASSES;
         if classes.iter().all(|c| known.contains(&c.as_str())) {
             let order: Vec<String> = known
                 .iter()

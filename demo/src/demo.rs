@@ -22,7 +22,7 @@ use cartomatic_classify::model::{ClassifierSpec, Model};
 use cartomatic_classify::{Dataset, FeatureSets};
 use cartomatic_fusion::floorplan::Wall;
 use cartomatic_fusion::world::ObjectFilter;
-use cartomatic_proto::{CLASSES, FusedObject, ObjectStatus, Observation, keys};
+use cartomatic_proto::{FusedObject, ObjectStatus, Observation, THESIS_CLASSES, keys};
 use cartomatic_server::app::{self, Running, ServeOptions, StartError};
 use cartomatic_server::config::ServerConfig;
 use cartomatic_sim::{SimConfig, Simulation};
@@ -171,7 +171,7 @@ pub fn demo_model(path: Option<&Path>, cache_dir: &Path) -> Result<(Model, PathB
 pub struct TruthObject {
     /// The simulator's object id.
     pub id: u32,
-    /// Class index in [`CLASSES`].
+    /// Class index in [`THESIS_CLASSES`].
     pub class: usize,
     /// Footprint centre (m, `map`).
     pub xy: [f64; 2],
@@ -285,7 +285,9 @@ pub fn score(objects: &[FusedObject], truth: &[TruthObject], min_views: u64) -> 
                 s.far += 1;
             }
             match (&o.class, o.status) {
-                (Some(c), ObjectStatus::Resolved) if c == CLASSES[truth[i].class] => s.correct += 1,
+                (Some(c), ObjectStatus::Resolved) if c == THESIS_CLASSES[truth[i].class] => {
+                    s.correct += 1
+                }
                 (_, ObjectStatus::Resolved) => s.wrong += 1,
                 _ => s.unresolved += 1,
             }
@@ -318,7 +320,7 @@ impl SingleView {
                 if obs
                     .candidates
                     .first()
-                    .is_some_and(|c| c.class == CLASSES[truth[i].class])
+                    .is_some_and(|c| c.class == THESIS_CLASSES[truth[i].class])
                 {
                     self.correct += 1;
                 }

@@ -5,7 +5,7 @@
 
 use cartomatic_fusion::validate::{Limits, observation};
 use cartomatic_fusion::world::{CoreConfig, World};
-use cartomatic_proto::{CLASSES, Candidate, Observation};
+use cartomatic_proto::{Candidate, Observation, THESIS_CLASSES};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 
 fn payloads(n: usize) -> Vec<(String, Vec<u8>)> {
@@ -25,11 +25,11 @@ fn payloads(n: usize) -> Vec<(String, Vec<u8>)> {
                 (k / 40) as f64 * 1.5 + 1.0,
                 0.2,
             ];
-            o.candidates = (0..CLASSES.len())
+            o.candidates = (0..THESIS_CLASSES.len())
                 .map(|c| Candidate {
-                    class: CLASSES[c].to_owned(),
+                    class: THESIS_CLASSES[c].to_owned(),
                     score: 1.0 - c as f64 * 0.05,
-                    member: c == (k as usize % CLASSES.len()) || c == 0,
+                    member: c == (k as usize % THESIS_CLASSES.len()) || c == 0,
                 })
                 .collect();
             let key = format!("cartomatic/v1/robots/{}/observations", o.robot_id);

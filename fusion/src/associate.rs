@@ -22,7 +22,7 @@
 //! the updated one (within the gate of each other, compatible classes, never seen in one frame)
 //! merge into the older one.
 
-use crate::fusion::{ClassVector, K, posterior};
+use crate::fusion::{ClassVector, posterior};
 use cartomatic_proto::Observation;
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use rustc_hash::FxHashMap;
@@ -414,7 +414,7 @@ impl Tracker {
         }
         let (id, created) = match best {
             Some((_, id)) => (id, false),
-            None => (self.create(cell), true),
+            None => (self.create(cell, obs_ll.len()), true),
         };
         let info_r = r.try_inverse().unwrap_or_else(Matrix3::identity);
         let x = Vector3::from(obs.position);
@@ -434,8 +434,8 @@ impl Tracker {
                 t.size_sum[k] += obs.size[k];
             }
             t.observations += 1;
-            for k in 0..K {
-                t.evidence[k] += obs_ll[k];
+            for (e, l) in t.evidence.iter_mut().zip(obs_ll.iter()) {
+                *e += l;
             }
             if !t.has_frame(frame) {
                 t.distinct_frames += 1;
@@ -474,7 +474,7 @@ impl Tracker {
         }
     }
 
-    fn create(&mut self, cell: (i32, i32)) -> u64 {
+    fn create(&mut self, cell: (i32, i32), classes: usize) -> u64 {
         let id = self.next_id;
         self.next_id += 1;
         self.tracks.insert(
@@ -487,7 +487,7 @@ impl Tracker {
                 cov: Matrix3::identity(),
                 size_sum: [0.0; 3],
                 observations: 0,
-                evidence: [0.0; K],
+                evidence: ClassVector::zeros(classes),
                 frames: VecDeque::new(),
                 distinct_frames: 0,
                 robots: Vec::new(),
@@ -562,8 +562,8 @@ impl Tracker {
                 // ln (K Σ p q): 0 for uninformative posteriors, ln K for identical certain
                 // ones, very negative for disjoint ones.
                 let post_o = posterior(&o.evidence);
-                let overlap: f64 = (0..K).map(|k| post_t[k] * post_o[k]).sum();
-                if (K as f64 * overlap).ln() < -self.cfg.class_veto {
+                let overlap: f64 = post_t.iter().zip(post_o.iter()).map(|(p, q)| p * q).sum();
+                if (post_t.len() as f64 * overlap).ln() < -self.cfg.class_veto {
                     continue;
                 }
             } else if t.class_override.is_some()
@@ -602,8 +602,8 @@ impl Tracker {
             for k in 0..3 {
                 t.size_sum[k] += g.size_sum[k];
             }
-            for k in 0..K {
-                t.evidence[k] += g.evidence[k];
+            for (e, l) in t.evidence.iter_mut().zip(g.evidence.iter()) {
+                *e += l;
             }
             if t.observations == 0 {
                 t.first_seen_ns = g.first_seen_ns;

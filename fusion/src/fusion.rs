@@ -34,16 +34,14 @@
 //! when its best class reaches `resolve_confidence` (0.95) with at least `min_observations`
 //! (2) observations.
 
-use cartomatic_proto::model::Calibration;
-use cartomatic_proto::{CLASSES, ObjectStatus, Observation};
+use crate::classes::ClassList;
+pub use crate::classes::ClassVector;
+use cartomatic_proto::classes::MAX_CLASSES;
+use cartomatic_proto::model::{Calibration, ModelInfo};
+use cartomatic_proto::{ObjectStatus, Observation};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
-
-/// Number of classes (thesis Table 5.1).
-pub const K: usize = CLASSES.len();
-
-/// Log-likelihoods or log-probabilities over [`CLASSES`].
-pub type ClassVector = [f64; K];
+use std::sync::Arc;
 
 /// The `[fusion]` table.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -99,86 +97,89 @@ impl FusionConfig {
     }
 }
 
-/// Log-likelihood tables of one model, in [`CLASSES`] order.
+/// Log-likelihood tables of one model over the server's class list (`n` classes, row-major
+/// `n × n`: true class `t`, candidate `c` at `t * n + c`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ModelLikelihood {
     /// True for candidate-set classifiers.
     pub multi_label: bool,
+    n: usize,
     /// `ln r_tc` and `ln (1 − r_tc)` for true class `t`, candidate `c`.
-    member: [[(f64, f64); K]; K],
+    member: Vec<(f64, f64)>,
     /// `ln P(best = c | t)`.
-    best: [[f64; K]; K],
+    best: Vec<f64>,
     /// `P(best = c | t)`: the set-order term sums these over the set's members.
-    best_p: [[f64; K]; K],
+    best_p: Vec<f64>,
 }
 
 impl ModelLikelihood {
     /// From a calibration table whose rows and columns follow `classes` (the model's class
-    /// names). Classes of [`CLASSES`] the model does not know get the fallback rates.
+    /// names), over the server's `list`. Classes of the list the model does not know get the
+    /// fallback rates; classes of the model the list does not have are left out (the server
+    /// refuses observations naming them).
     pub fn from_calibration(
         cal: &Calibration,
         classes: &[String],
         multi_label: bool,
         cfg: &FusionConfig,
+        list: &ClassList,
     ) -> Result<Self, String> {
         let n = classes.len();
-        if cal.member_rate.len() != n || cal.best_rate.len() != n || cal.items.len() != n {
-            return Err(format!(
-                "calibration has {} rows for {n} classes",
-                cal.member_rate.len()
-            ));
-        }
-        let ours: Vec<Option<usize>> = classes
-            .iter()
-            .map(|c| CLASSES.iter().position(|k| k == c))
-            .collect();
-        let mut out = Self::fallback(cfg);
+        cal.check(n)?;
+        let ours: Vec<Option<usize>> = classes.iter().map(|c| list.index(c)).collect();
+        let mut out = Self::fallback(cfg, list.len());
         out.multi_label = multi_label;
+        let k = out.n;
         for (ti, t) in ours.iter().enumerate() {
             let Some(t) = *t else { continue };
             let items = cal.items[ti] as f64;
-            if cal.member_rate[ti].len() != n || cal.best_rate[ti].len() != n {
-                return Err(format!("calibration row {ti} has the wrong length"));
-            }
             // Laplace smoothing over the held-out counts.
             let smooth = |rate: f64, outcomes: f64| (rate * items + 1.0) / (items + outcomes);
             for (ci, c) in ours.iter().enumerate() {
                 let Some(c) = *c else { continue };
                 let r = smooth(cal.member_rate[ti][ci], 2.0);
-                out.member[t][c] = (r.ln(), (1.0 - r).ln());
-                out.best[t][c] = smooth(cal.best_rate[ti][ci], n as f64).ln();
+                out.member[t * k + c] = (r.ln(), (1.0 - r).ln());
+                out.best[t * k + c] = smooth(cal.best_rate[ti][ci], n as f64).ln();
             }
         }
-        out.best_p = out.best.map(|row| row.map(f64::exp));
+        out.best_p = out.best.iter().map(|v| v.exp()).collect();
         Ok(out)
     }
 
-    /// The fallback tables (see the module doc).
-    pub fn fallback(cfg: &FusionConfig) -> Self {
+    /// The fallback tables over `n` classes (see the module doc).
+    pub fn fallback(cfg: &FusionConfig, n: usize) -> Self {
+        let n = n.clamp(1, MAX_CLASSES);
         let (hit, fa) = (cfg.fallback_hit_rate, cfg.fallback_false_rate);
-        let mut member = [[(fa.ln(), (1.0 - fa).ln()); K]; K];
-        let wrong = ((1.0 - hit) / (K - 1) as f64).ln();
-        let mut best = [[wrong; K]; K];
-        for t in 0..K {
-            member[t][t] = (hit.ln(), (1.0 - hit).ln());
-            best[t][t] = hit.ln();
+        let mut member = vec![(fa.ln(), (1.0 - fa).ln()); n * n];
+        let wrong = if n > 1 {
+            ((1.0 - hit) / (n - 1) as f64).ln()
+        } else {
+            f64::NEG_INFINITY
+        };
+        let mut best = vec![wrong; n * n];
+        for t in 0..n {
+            member[t * n + t] = (hit.ln(), (1.0 - hit).ln());
+            best[t * n + t] = hit.ln();
         }
         Self {
             multi_label: true,
+            n,
             member,
-            best_p: best.map(|row| row.map(f64::exp)),
+            best_p: best.iter().map(|v| v.exp()).collect(),
             best,
         }
     }
 
-    /// `ln P(observation's candidates | t)` for every true class `t`.
-    pub fn log_likelihood(&self, obs: &Observation) -> ClassVector {
-        let mut is_member = [false; K];
+    /// `ln P(observation's candidates | t)` for every true class `t` of `list` (the list the
+    /// tables were made for).
+    pub fn log_likelihood(&self, obs: &Observation, list: &ClassList) -> ClassVector {
+        let n = self.n;
+        let mut is_member = [false; MAX_CLASSES];
         let mut best = None;
         // The set member with the top score, unless several share it (then no order).
         let mut top: Option<(usize, f64, bool)> = None;
         for c in &obs.candidates {
-            let Some(k) = crate::validate::class_index(&c.class) else {
+            let Some(k) = list.index(&c.class).filter(|&k| k < n) else {
                 continue;
             };
             best.get_or_insert(k);
@@ -191,67 +192,74 @@ impl ModelLikelihood {
                 };
             }
         }
-        let mut out = [0.0; K];
+        let mut out = ClassVector::zeros(n);
         if !self.multi_label
             && let Some(b) = best
         {
-            for t in 0..K {
-                out[t] = self.best[t][b];
+            for t in 0..n {
+                out[t] = self.best[t * n + b];
             }
             return out;
         }
-        for t in 0..K {
-            out[t] = (0..K)
-                .map(|c| {
-                    let (yes, no) = self.member[t][c];
-                    if is_member[c] { yes } else { no }
-                })
+        for t in 0..n {
+            let row = &self.member[t * n..(t + 1) * n];
+            out[t] = row
+                .iter()
+                .zip(&is_member[..n])
+                .map(|(&(yes, no), &m)| if m { yes } else { no })
                 .sum();
         }
         // The order of the set: which member scored best. `P(best = b | t, S)` is taken as
         // the held-out confusion restricted to the set's members (see the module doc).
         if let Some((b, _, false)) = top {
-            for t in 0..K {
-                let in_set: f64 = (0..K)
-                    .filter(|&c| is_member[c])
-                    .map(|c| self.best_p[t][c])
+            for t in 0..n {
+                let row = &self.best_p[t * n..(t + 1) * n];
+                let in_set: f64 = row
+                    .iter()
+                    .zip(&is_member[..n])
+                    .filter(|(_, m)| **m)
+                    .map(|(p, _)| p)
                     .sum();
-                out[t] += self.best[t][b] - in_set.ln();
+                out[t] += self.best[t * n + b] - in_set.ln();
             }
         }
         out
     }
 }
 
-/// The likelihood tables of every known model, and the fallback.
+/// The likelihood tables of every known model, and the fallback, over one class list.
 #[derive(Debug, Clone)]
 pub struct Likelihoods {
     models: HashMap<String, ModelLikelihood>,
     fallback: ModelLikelihood,
     weight: f64,
+    classes: Arc<ClassList>,
 }
 
 impl Likelihoods {
     /// No model known yet: everything uses the fallback.
-    pub fn new(cfg: &FusionConfig) -> Self {
+    pub fn new(cfg: &FusionConfig, classes: Arc<ClassList>) -> Self {
         Self {
             models: HashMap::new(),
-            fallback: ModelLikelihood::fallback(cfg),
+            fallback: ModelLikelihood::fallback(cfg, classes.len()),
             weight: cfg.evidence_weight,
+            classes,
         }
     }
 
+    /// The class list.
+    pub fn classes(&self) -> &Arc<ClassList> {
+        &self.classes
+    }
+
     /// Loads the calibration of a model (`robot-agent train` output).
-    pub fn add_model(
-        &mut self,
-        model: &cartomatic_proto::model::ModelInfo,
-        cfg: &FusionConfig,
-    ) -> Result<(), String> {
+    pub fn add_model(&mut self, model: &ModelInfo, cfg: &FusionConfig) -> Result<(), String> {
         let lik = ModelLikelihood::from_calibration(
             &model.calibration,
             &model.classes,
             model.multi_label,
             cfg,
+            &self.classes,
         )?;
         self.models.insert(model.model_id.clone(), lik);
         Ok(())
@@ -260,8 +268,8 @@ impl Likelihoods {
     /// Weighted `ln P(candidates | t)` of one observation.
     pub fn log_likelihood(&self, obs: &Observation) -> ClassVector {
         let table = self.models.get(&obs.model_id).unwrap_or(&self.fallback);
-        let mut l = table.log_likelihood(obs);
-        for v in &mut l {
+        let mut l = table.log_likelihood(obs, &self.classes);
+        for v in l.iter_mut() {
             *v *= self.weight;
         }
         l
@@ -269,7 +277,7 @@ impl Likelihoods {
 }
 
 /// `ln Σ exp(v)`.
-pub fn log_sum_exp(v: &ClassVector) -> f64 {
+pub fn log_sum_exp(v: &[f64]) -> f64 {
     let m = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     if !m.is_finite() {
         return m;
@@ -280,8 +288,8 @@ pub fn log_sum_exp(v: &ClassVector) -> f64 {
 /// Posterior probabilities from summed log-likelihoods (uniform prior).
 pub fn posterior(log_lik: &ClassVector) -> ClassVector {
     let z = log_sum_exp(log_lik);
-    let mut p = [0.0; K];
-    for (p, l) in p.iter_mut().zip(log_lik) {
+    let mut p = ClassVector::zeros(log_lik.len());
+    for (p, l) in p.iter_mut().zip(log_lik.iter()) {
         *p = (l - z).exp();
     }
     p
@@ -291,17 +299,17 @@ pub fn posterior(log_lik: &ClassVector) -> ClassVector {
 /// is explained by a track's posterior than by the uniform prior. Used by association to keep
 /// close objects of different classes apart.
 pub fn class_affinity(track_log_lik: &ClassVector, obs_log_lik: &ClassVector) -> f64 {
-    let mut joint = [0.0; K];
-    for t in 0..K {
-        joint[t] = track_log_lik[t] + obs_log_lik[t];
+    let mut joint = *track_log_lik;
+    for (j, o) in joint.iter_mut().zip(obs_log_lik.iter()) {
+        *j += o;
     }
-    let prior = log_sum_exp(obs_log_lik) - (K as f64).ln();
+    let prior = log_sum_exp(obs_log_lik) - (obs_log_lik.len() as f64).ln();
     (log_sum_exp(&joint) - log_sum_exp(track_log_lik)) - prior
 }
 
 /// Status, best class and its probability from a posterior.
 pub fn decide(
-    post: &ClassVector,
+    post: &[f64],
     observations: u64,
     confirmed: bool,
     cfg: &FusionConfig,
@@ -332,13 +340,15 @@ mod tests {
     #[test]
     fn crossing_two_ambiguous_sets_resolves_their_intersection() {
         let cfg = FusionConfig::default();
-        let lik = ModelLikelihood::fallback(&cfg);
+        let list = ClassList::thesis();
+        let k = list.len();
+        let lik = ModelLikelihood::fallback(&cfg, k);
         let obs = |members: &[usize]| {
             let mut o: Observation =
                 serde_json::from_str(include_str!("../../data/observation.json")).unwrap();
-            o.candidates = (0..K)
+            o.candidates = (0..k)
                 .map(|k| cartomatic_proto::Candidate {
-                    class: CLASSES[k].to_owned(),
+                    class: list.name(k).to_owned(),
                     score: if members.contains(&k) { 0.9 } else { 0.1 },
                     member: members.contains(&k),
                 })
@@ -347,10 +357,10 @@ mod tests {
             o
         };
         // {red_ball, orange_cylinder} ∩ {red_ball, fan} ∩ {red_ball, plant} = {red_ball}.
-        let mut sum = [0.0; K];
+        let mut sum = ClassVector::zeros(k);
         for m in [[8, 5], [8, 7], [8, 9]] {
-            let l = lik.log_likelihood(&obs(&m));
-            for t in 0..K {
+            let l = lik.log_likelihood(&obs(&m), &list);
+            for t in 0..k {
                 sum[t] += l[t];
             }
         }
@@ -360,12 +370,12 @@ mod tests {
         assert_eq!(status, ObjectStatus::Resolved);
         assert!(conf > 0.95, "{conf}");
         // One ambiguous set alone stays ambiguous.
-        let p1 = posterior(&lik.log_likelihood(&obs(&[8, 5])));
+        let p1 = posterior(&lik.log_likelihood(&obs(&[8, 5]), &list));
         assert_eq!(decide(&p1, 1, true, &cfg).0, ObjectStatus::Ambiguous);
         assert!((p1[8] - p1[5]).abs() < 1e-12);
         // Affinity: a red-ball track explains a red-ball set better than the prior does, and
         // a white-box set worse.
-        assert!(class_affinity(&sum, &lik.log_likelihood(&obs(&[8]))) > 0.0);
-        assert!(class_affinity(&sum, &lik.log_likelihood(&obs(&[3]))) < -1.0);
+        assert!(class_affinity(&sum, &lik.log_likelihood(&obs(&[8]), &list)) > 0.0);
+        assert!(class_affinity(&sum, &lik.log_likelihood(&obs(&[3]), &list)) < -1.0);
     }
 }

@@ -16,6 +16,7 @@
 //! The server's runtime (`cartomatic-server`) feeds it from Zenoh and serves it over HTTP.
 
 pub mod associate;
+pub mod classes;
 pub mod dedup;
 pub mod floorplan;
 pub mod fusion;

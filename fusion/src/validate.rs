@@ -2,8 +2,11 @@
 //! (issue #6, ingest). Pure: bytes and a key in, a checked [`Observation`] or a [`Rejection`]
 //! with a metric-label reason out. Nothing here panics on any input.
 
-use cartomatic_proto::{CLASSES, Observation, RobotStatus, keys};
+use crate::classes::ClassList;
+use cartomatic_proto::classes::MAX_CLASSES;
+use cartomatic_proto::{Observation, RobotStatus, keys};
 use serde::Deserialize;
+use std::sync::Arc;
 
 /// Bounds an observation must respect. Part of the server's TOML configuration (`[arena]`
 /// gives the bounds, `[ingest]` the rest).
@@ -31,6 +34,8 @@ pub struct Limits {
     pub max_features: usize,
     /// Longest classifier name / model id (bytes).
     pub max_name_len: usize,
+    /// The classes a candidate may name (the server's class list).
+    pub classes: Arc<ClassList>,
 }
 
 impl Default for Limits {
@@ -47,6 +52,7 @@ impl Default for Limits {
             max_candidates: 64,
             max_features: 64,
             max_name_len: 128,
+            classes: crate::classes::thesis(),
         }
     }
 }
@@ -201,41 +207,6 @@ fn finite(name: &str, values: &[f64]) -> Result<(), Rejection> {
     }
 }
 
-/// For each name length, the classes of that length (index + 1, 0 for none), built from
-/// [`CLASSES`] at compile time: two names share a length at most (a third fails the build).
-const CLASSES_BY_LEN: [[u8; 2]; 32] = {
-    let mut t = [[0u8; 2]; 32];
-    let mut i = 0;
-    while i < CLASSES.len() {
-        let n = CLASSES[i].len();
-        assert!(
-            n < 32 && t[n][1] == 0,
-            "class names: at most two of each length"
-        );
-        if t[n][0] == 0 {
-            t[n][0] = i as u8 + 1;
-        } else {
-            t[n][1] = i as u8 + 1;
-        }
-        i += 1;
-    }
-    t
-};
-
-/// Index of `class` in [`CLASSES`].
-///
-/// By length first, then one or two comparisons: it runs twice per candidate of every
-/// observation (validation, then the likelihood), and the linear search was 1.6 % of the load
-/// benchmark.
-pub fn class_index(class: &str) -> Option<usize> {
-    let slots = CLASSES_BY_LEN.get(class.len())?;
-    slots
-        .iter()
-        .filter(|&&s| s != 0)
-        .map(|&s| usize::from(s) - 1)
-        .find(|&k| CLASSES[k] == class)
-}
-
 /// Decodes and checks an observation received on `key`.
 pub fn observation(key: &str, payload: &[u8], limits: &Limits) -> Result<Observation, Rejection> {
     let key_robot = robot_of_key(key)?;
@@ -352,9 +323,9 @@ pub fn check_observation(
     }
     check_covariance(&obs.position_covariance, limits.max_variance_m2)?;
     // Candidates: known classes, each once, sorted by score descending, at least one member.
-    let mut seen = [false; CLASSES.len()];
+    let mut seen = [false; MAX_CLASSES];
     for (i, c) in obs.candidates.iter().enumerate() {
-        let Some(k) = class_index(&c.class) else {
+        let Some(k) = limits.classes.index(&c.class) else {
             let shown: String = c.class.chars().take(40).collect();
             return Err(reject(Reason::UnknownClass, format!("class {shown:?}")));
         };
@@ -425,28 +396,4 @@ pub fn status(key: &str, payload: &[u8], limits: &Limits) -> Result<RobotStatus,
         return Err(reject(Reason::CountOutOfRange, "status fields too long"));
     }
     Ok(st)
-}
-
-#[cfg(test)]
-mod class_index_tests {
-    use super::*;
-
-    #[test]
-    fn class_index_finds_every_class_and_nothing_else() {
-        for (i, c) in CLASSES.iter().enumerate() {
-            assert_eq!(class_index(c), Some(i), "{c}");
-        }
-        for other in [
-            "",
-            "chair",
-            "red_bal",
-            "red_balls",
-            "blue_bo",
-            "Fan",
-            "plant ",
-            "x".repeat(40).as_str(),
-        ] {
-            assert_eq!(class_index(other), None, "{other:?}");
-        }
-    }
 }

@@ -3,12 +3,12 @@
 //! same objects with the same ids, which is how a restart rebuilds the state from the log.
 
 use crate::associate::{AssociationConfig, Track, Tracker};
+use crate::classes::ClassList;
 use crate::dedup::{Dedup, Seen};
 use crate::fusion::{FusionConfig, Likelihoods, decide, posterior};
 use crate::records::AdminAction;
-use crate::validate::class_index;
 use cartomatic_proto::{
-    CLASSES, ClassProbability, FusedObject, ObjectStatus, Observation, Pose, RobotStatus,
+    ClassProbability, FusedObject, ObjectStatus, Observation, Pose, RobotStatus,
 };
 use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet};
@@ -103,6 +103,8 @@ pub struct CoreConfig {
     pub fusion: FusionConfig,
     /// Duplicate window (frames per robot); 0 means [`DEFAULT_DEDUP_WINDOW`].
     pub dedup_window: u64,
+    /// The class list ([`ClassList::resolve`]; the thesis's by default).
+    pub classes: std::sync::Arc<ClassList>,
 }
 
 /// Object id as served: `obj-` and the track number.
@@ -178,7 +180,7 @@ impl World {
             cfg.dedup_window
         };
         Self {
-            likelihoods: Likelihoods::new(&cfg.fusion),
+            likelihoods: Likelihoods::new(&cfg.fusion, std::sync::Arc::clone(&cfg.classes)),
             tracker: Tracker::new(cfg.association.clone()),
             dedup: Dedup::new(window),
             robots: BTreeMap::new(),
@@ -194,6 +196,11 @@ impl World {
     /// The configuration.
     pub fn config(&self) -> &CoreConfig {
         &self.cfg
+    }
+
+    /// The class list.
+    pub fn classes(&self) -> &std::sync::Arc<ClassList> {
+        &self.cfg.classes
     }
 
     /// Adds a model's calibration table (see [`crate::fusion`]).
@@ -317,8 +324,11 @@ impl World {
         let out = match action {
             AdminAction::SetClass { object_id, class } => {
                 let t = find(self, object_id)?;
-                let k =
-                    class_index(class).ok_or_else(|| AdminError::UnknownClass(class.clone()))?;
+                let k = self
+                    .cfg
+                    .classes
+                    .index(class)
+                    .ok_or_else(|| AdminError::UnknownClass(class.clone()))?;
                 if let Some(track) = self.tracker.get_mut(t) {
                     track.class_override = Some(k);
                 }
@@ -406,17 +416,19 @@ impl World {
         let post = posterior(&t.evidence);
         let (mut status, best, mut confidence) =
             decide(&post, t.observations, t.confirmed(), &self.cfg.fusion);
-        let mut class = best.map(|k| CLASSES[k].to_owned());
+        let classes = self.likelihoods.classes();
+        let mut class = best.map(|k| classes.name(k).to_owned());
         if let Some(k) = t.class_override {
             status = ObjectStatus::Resolved;
-            class = Some(CLASSES[k].to_owned());
+            class = Some(classes.name(k).to_owned());
             confidence = 1.0;
         }
-        let mut candidates: Vec<ClassProbability> = CLASSES
+        let mut candidates: Vec<ClassProbability> = classes
+            .names()
             .iter()
-            .zip(post)
-            .map(|(c, p)| ClassProbability {
-                class: (*c).to_owned(),
+            .zip(post.iter())
+            .map(|(c, &p)| ClassProbability {
+                class: c.clone(),
                 probability: p,
             })
             .collect();

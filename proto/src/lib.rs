@@ -17,6 +17,7 @@
 //! assert_eq!(cartomatic_proto::keys::observations(&o.robot_id).unwrap(), "cartomatic/v1/robots/r1/observations");
 //! ```
 
+pub mod classes;
 pub mod keys;
 pub mod model;
 pub mod wire;
@@ -28,19 +29,7 @@ use std::collections::BTreeMap;
 /// Wire-format version of every type here (the `v1` of the key space).
 pub const VERSION: u32 = 1;
 
-/// The ten classes of the thesis (Table 5.1), as spelled on the wire.
-pub const CLASSES: [&str; 10] = [
-    "black_chair",
-    "wheeled_chair",
-    "yellow_chair",
-    "white_box",
-    "blue_box",
-    "orange_cylinder",
-    "green_cylinder",
-    "fan",
-    "red_ball",
-    "plant",
-];
+pub use classes::THESIS_CLASSES;
 
 /// A pose in `map`: position (m) and orientation as a quaternion `[x, y, z, w]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -56,7 +45,7 @@ pub struct Pose {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct Candidate {
-    /// Class name (one of [`CLASSES`] for the thesis's models).
+    /// Class name: one of the model's classes ([`THESIS_CLASSES`] for the thesis's models).
     pub class: String,
     /// The classifier's score for this class (higher is more likely).
     pub score: f64,

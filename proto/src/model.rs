@@ -6,23 +6,16 @@
 //! normaliser and feature layout are skipped, so the server reads model files without linking
 //! the classifiers (`cartomatic-classify` writes and fully checks them). It checks what it
 //! reads: the format version, a non-empty list of distinct class names that fit the wire
-//! ([`check_classes`]), and a calibration table whose rows and columns match the classes. It
+//! ([`crate::classes::check_classes`]), and a calibration table whose rows and columns match the classes. It
 //! does not recompute the content hash (that needs the whole model, typed): the classifier
 //! crate's `Model::load` does.
 
+use crate::classes::check_classes;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// Model file format version this build reads and writes.
 pub const MODEL_FORMAT_VERSION: u32 = 1;
-
-/// Most classes a model (or the server's class list) may have. Each fused object keeps a
-/// posterior over every class, and the fusion's likelihood tables are `classes²`: 64 keeps a
-/// table of one model under 100 KiB and leaves room for any competition's object list.
-pub const MAX_CLASSES: usize = 64;
-
-/// Longest class name (bytes), as on the wire.
-pub const MAX_CLASS_NAME: usize = 64;
 
 /// What the classifier said on held-out data, per true class (the server's fusion reads it).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -60,37 +53,6 @@ impl Calibration {
         }
         Ok(())
     }
-}
-
-/// Checks a class list: 1 to [`MAX_CLASSES`] distinct names, each 1 to [`MAX_CLASS_NAME`]
-/// bytes of `[a-z0-9_-]` (so that it is a metric label, a file name and a JSON string without
-/// escapes).
-pub fn check_classes<S: AsRef<str>>(classes: &[S]) -> Result<(), String> {
-    if classes.is_empty() {
-        return Err("no classes".into());
-    }
-    if classes.len() > MAX_CLASSES {
-        return Err(format!(
-            "{} classes; at most {MAX_CLASSES} are supported",
-            classes.len()
-        ));
-    }
-    for (i, c) in classes.iter().enumerate() {
-        let c = c.as_ref();
-        let ok = !c.is_empty()
-            && c.len() <= MAX_CLASS_NAME
-            && c.bytes()
-                .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_' || b == b'-');
-        if !ok {
-            return Err(format!(
-                "class name {c:?} is not 1-{MAX_CLASS_NAME} characters of [a-z0-9_-]"
-            ));
-        }
-        if classes[..i].iter().any(|d| d.as_ref() == c) {
-            return Err(format!("class {c:?} is listed twice"));
-        }
-    }
-    Ok(())
 }
 
 /// Errors of reading a model file's [`ModelInfo`].
@@ -231,8 +193,10 @@ mod tests {
             };
             assert!(e.contains(want), "{e} should say {want}");
         }
-        let many: Vec<String> = (0..=MAX_CLASSES).map(|i| format!("c{i}")).collect();
+        let many: Vec<String> = (0..=crate::classes::MAX_CLASSES)
+            .map(|i| format!("c{i}"))
+            .collect();
         assert!(check_classes(&many).is_err());
-        assert!(check_classes(&many[..MAX_CLASSES]).is_ok());
+        assert!(check_classes(&many[..crate::classes::MAX_CLASSES]).is_ok());
     }
 }

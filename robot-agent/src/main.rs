@@ -552,7 +552,7 @@ fn sim_truth(a: SimTruthArgs) -> Result<()> {
 
 fn dataset(a: DatasetArgs) -> Result<()> {
     use cartomatic_perception::features::FEATURE_NAMES;
-    use cartomatic_sim::CLASSES;
+    use cartomatic_sim::CLASSES as THESIS_CLASSES;
     use cartomatic_sim::dataset::{DatasetConfig, build, one_nn_accuracy};
     if a.views == 0 || a.arenas == 0 {
         bail!("--views and --arenas must be at least 1");
@@ -601,7 +601,7 @@ fn dataset(a: DatasetArgs) -> Result<()> {
     }
     header.extend(["seed", "object", "view", "distance_m", "purity", "split"].map(String::from));
     let row = |s: &cartomatic_sim::dataset::Sample| -> String {
-        let mut cells: Vec<String> = vec![CLASSES[s.class].to_string()];
+        let mut cells: Vec<String> = vec![THESIS_CLASSES[s.class].to_string()];
         cells.extend(s.features.iter().chain(&s.split).map(|v| format!("{v:.6}")));
         cells.extend([
             s.seed.to_string(),
@@ -627,7 +627,7 @@ fn dataset(a: DatasetArgs) -> Result<()> {
     }
     if !a.no_pcd {
         for s in &samples {
-            let dir = a.out.join(CLASSES[s.class]);
+            let dir = a.out.join(THESIS_CLASSES[s.class]);
             std::fs::create_dir_all(&dir)
                 .with_context(|| format!("cannot create {}", dir.display()))?;
             let path = dir.join(format!("s{}_o{}_v{}.pcd", s.seed, s.object, s.view));

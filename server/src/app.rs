@@ -9,7 +9,7 @@ use crate::replay::{ReplayReport, replay_dir};
 use crate::service::{Input, Shared};
 use cartomatic_fusion::world::World;
 use std::net::SocketAddr;
-use std::path::PathBuf;
+
 use std::sync::Arc;
 use zenoh::Wait;
 
@@ -99,21 +99,25 @@ impl Running {
     }
 }
 
-/// Loads the models named in the configuration into `world`.
-pub fn load_models(world: &mut World, paths: &[PathBuf]) -> Result<(), StartError> {
-    for p in paths {
-        let model = cartomatic_proto::model::ModelInfo::load(p)
-            .map_err(|e| StartError::Config(e.to_string()))?;
+/// The world of a server with this configuration: its model files read, its class list
+/// resolved from them ([`ServerConfig::class_list`]), their calibration tables loaded. The same
+/// for the live server and `server replay`, so that a replay builds the same objects.
+pub fn world_of(cfg: &ServerConfig) -> Result<World, StartError> {
+    let models = cfg.load_models().map_err(StartError::Config)?;
+    let classes = cfg.class_list(&models).map_err(StartError::Config)?;
+    let mut world = World::new(cfg.core(&classes));
+    for (model, path) in models.iter().zip(&cfg.fusion.models) {
         world
-            .add_model(&model)
-            .map_err(|e| StartError::Config(format!("{}: {e}", p.display())))?;
+            .add_model(model)
+            .map_err(|e| StartError::Config(format!("{}: {e}", path.display())))?;
         tracing::info!(
             "calibration of {} loaded from {}",
             model.model_id,
-            p.display()
+            path.display()
         );
     }
-    Ok(())
+    tracing::info!("classes: {}", classes.names().join(", "));
+    Ok(world)
 }
 
 /// Starts the server: binds HTTP (answering `starting` at once), replays the log folder,
@@ -128,8 +132,8 @@ pub async fn start(opts: ServeOptions) -> Result<Running, StartError> {
             cfg.http.admin_token_env
         );
     }
-    let mut world = World::new(cfg.core());
-    load_models(&mut world, &cfg.fusion.models)?;
+    let mut world = world_of(&cfg)?;
+    let classes = std::sync::Arc::clone(world.classes());
     let mut plan = cartomatic_fusion::floorplan::FloorPlan::bounds(&cfg.arena);
     plan.walls = match (opts.walls, &cfg.arena.floorplan_file) {
         (Some(walls), _) => walls,
@@ -187,12 +191,12 @@ pub async fn start(opts: ServeOptions) -> Result<Running, StartError> {
     if let Some(l) = &log {
         tracing::info!("logging to {}", l.path().display());
     }
-    let core = core::spawn(Arc::clone(&shared), rx, log, cfg.core_options())?;
+    let core = core::spawn(Arc::clone(&shared), rx, log, cfg.core_options(&classes))?;
     let session = zenoh::open(opts.zenoh)
         .await
         .map_err(|e| StartError::Zenoh(e.to_string()))?;
     let resync = std::time::Duration::from_secs(cfg.ingest.resync_window_s);
-    let zenoh = ingest::start(Arc::clone(&shared), session, cfg.limits(), resync)
+    let zenoh = ingest::start(Arc::clone(&shared), session, cfg.limits(&classes), resync)
         .await
         .map_err(|e| StartError::Zenoh(e.to_string()))?;
     shared.set_ready(true);

@@ -5,11 +5,14 @@ use crate::core::CoreOptions;
 use crate::http::HttpConfig;
 use crate::log::LogConfig;
 use cartomatic_fusion::associate::AssociationConfig;
+use cartomatic_fusion::classes::ClassList;
 use cartomatic_fusion::fusion::FusionConfig;
 use cartomatic_fusion::validate::{ArenaBounds, Limits};
 use cartomatic_fusion::world::{CoreConfig, DEFAULT_DEDUP_WINDOW};
+use cartomatic_proto::model::ModelInfo;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+use std::sync::Arc;
 use std::time::Duration;
 
 /// The `[ingest]` table.
@@ -71,6 +74,19 @@ pub struct ServerConfig {
     pub log: LogConfig,
     /// The HTTP server.
     pub http: HttpConfig,
+    /// The class list (empty: the loaded models' classes, else the thesis's ten).
+    pub classes: ClassesConfig,
+}
+
+/// The `[classes]` table: the names the server accepts, in this order. Empty (the default):
+/// every class of the model files of `[fusion].models` (and `--model`) in order of first
+/// appearance, or the thesis's ten when no model is given. At most
+/// [`cartomatic_proto::classes::MAX_CLASSES`] names of `[a-z0-9_-]`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ClassesConfig {
+    /// The class names.
+    pub names: Vec<String>,
 }
 
 impl ServerConfig {
@@ -112,14 +128,31 @@ impl ServerConfig {
         if !(self.arena.margin_m.is_finite() && self.arena.margin_m >= 0.0) {
             return Err("arena.margin_m must be ≥ 0".into());
         }
+        if !self.classes.names.is_empty() {
+            ClassList::new(&self.classes.names).map_err(|e| format!("[classes] names: {e}"))?;
+        }
         if self.ingest.queue == 0 || self.ingest.dedup_window_frames == 0 {
             return Err("ingest.queue and ingest.dedup_window_frames must be > 0".into());
         }
         Ok(())
     }
 
-    /// Validation bounds.
-    pub fn limits(&self) -> Limits {
+    /// The model files' consumer fields ([`ModelInfo`]), in `[fusion].models` order.
+    pub fn load_models(&self) -> Result<Vec<ModelInfo>, String> {
+        self.fusion
+            .models
+            .iter()
+            .map(|p| ModelInfo::load(p).map_err(|e| e.to_string()))
+            .collect()
+    }
+
+    /// The class list of a server with these `models` ([`ClassList::resolve`]).
+    pub fn class_list(&self, models: &[ModelInfo]) -> Result<Arc<ClassList>, String> {
+        ClassList::resolve(&self.classes.names, models).map(Arc::new)
+    }
+
+    /// Validation bounds over `classes`.
+    pub fn limits(&self, classes: &Arc<ClassList>) -> Limits {
         Limits {
             arena_min: self.arena.min,
             arena_max: self.arena.max,
@@ -128,23 +161,25 @@ impl ServerConfig {
             max_size_m: self.ingest.max_size_m,
             max_variance_m2: self.ingest.max_variance_m2,
             point_count: (1, self.ingest.max_point_count),
+            classes: Arc::clone(classes),
             ..Limits::default()
         }
     }
 
-    /// The fusion core's parameters.
-    pub fn core(&self) -> CoreConfig {
+    /// The fusion core's parameters over `classes`.
+    pub fn core(&self, classes: &Arc<ClassList>) -> CoreConfig {
         CoreConfig {
             association: self.association.clone(),
             fusion: self.fusion.clone(),
             dedup_window: self.ingest.dedup_window_frames,
+            classes: Arc::clone(classes),
         }
     }
 
-    /// The core thread's options.
-    pub fn core_options(&self) -> CoreOptions {
+    /// The core thread's options over `classes`.
+    pub fn core_options(&self, classes: &Arc<ClassList>) -> CoreOptions {
         CoreOptions {
-            limits: self.limits(),
+            limits: self.limits(classes),
             tick: Duration::from_millis(self.ingest.tick_ms.max(1)),
             snapshot_period: Duration::from_millis(self.ingest.snapshot_ms.max(1)),
             queue_warn: self.ingest.queue,

@@ -487,7 +487,12 @@ impl Core {
             }
         }
         if !updated.is_empty() || !removed.is_empty() {
-            let scene = scene_update_json(updated.iter().copied(), &removed, t);
+            let scene = scene_update_json(
+                updated.iter().copied(),
+                &removed,
+                t,
+                &self.opts.limits.classes,
+            );
             entries.push(Entry::Raw(Channel::Scene, t, scene.into()));
             self.write_all(entries);
         }

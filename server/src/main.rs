@@ -6,7 +6,7 @@
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 use anyhow::{Context, Result, bail};
-use cartomatic_fusion::world::{ObjectFilter, World};
+use cartomatic_fusion::world::ObjectFilter;
 use cartomatic_server::app::{self, ServeOptions};
 use cartomatic_server::config::ServerConfig;
 use cartomatic_server::log::log_files;
@@ -194,8 +194,7 @@ fn replay(a: ReplayArgs) -> Result<()> {
             bail!("{}: no such file or folder", f.display());
         }
     }
-    let mut world = World::new(cfg.core());
-    app::load_models(&mut world, &cfg.fusion.models)?;
+    let mut world = app::world_of(&cfg)?;
     let bar = indicatif::ProgressBar::new(files.len() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} files {msg}")

@@ -81,6 +81,8 @@ impl ObjectEvent {
 #[derive(Debug)]
 pub struct Shared {
     world: Mutex<World>,
+    /// The class list (the world's; fixed at start).
+    pub classes: Arc<cartomatic_fusion::classes::ClassList>,
     /// Metrics.
     pub metrics: Metrics,
     /// Object changes, coalesced by the core thread (at most one per object per tick).
@@ -136,6 +138,7 @@ impl Shared {
         let (tx, rx) = flume::unbounded();
         let (events, _) = tokio::sync::broadcast::channel(4096);
         let shared = Arc::new(Self {
+            classes: Arc::clone(world.classes()),
             world: Mutex::new(world),
             metrics: Metrics::new(),
             events,

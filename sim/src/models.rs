@@ -11,7 +11,7 @@ use nalgebra::{Matrix3, Point3, Rotation3, Vector3};
 use rand::Rng;
 
 /// The ten classes, in the order of `design.md` (the wire types' list).
-pub use cartomatic_proto::CLASSES;
+pub use cartomatic_proto::THESIS_CLASSES as CLASSES;
 
 /// One placed object instance: class, pose on the floor and its primitives in `map`.
 #[derive(Debug, Clone, PartialEq)]

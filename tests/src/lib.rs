@@ -289,10 +289,18 @@ pub fn robot_agent_bin() -> PathBuf {
             )
         });
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let newest = ["robot-agent/src", "proto/src", "robot-agent/Cargo.toml"]
-        .iter()
-        .filter_map(|p| newest_mtime(&root.join(p)))
-        .max();
+    let newest = [
+        "robot-agent/src",
+        "robot-agent/Cargo.toml",
+        "perception/src",
+        "classify/src",
+        "sim/src",
+        "zenoh/src",
+        "proto/src",
+    ]
+    .iter()
+    .filter_map(|p| newest_mtime(&root.join(p)))
+    .max();
     assert!(
         newest.is_none_or(|n| n <= built),
         "{} is older than the agent's sources; rebuild it with \

@@ -2,6 +2,22 @@
 
 use super::*;
 
+/// `GET /api/v1/classes`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+pub struct ClassListBody {
+    /// The classes, in the order of the server's list.
+    pub classes: Vec<ClassEntry>,
+}
+
+/// One class and its display colour.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+pub struct ClassEntry {
+    /// The class name, as on the wire.
+    pub name: String,
+    /// Its display colour, `#rrggbb`.
+    pub colour: String,
+}
+
 /// The body of every error answer.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 pub struct ErrorBody {

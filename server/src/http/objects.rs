@@ -6,14 +6,14 @@ pub(super) fn parse_status(s: &str) -> Option<ObjectStatus> {
     ObjectStatus::ALL.into_iter().find(|x| x.as_str() == s)
 }
 
-pub(super) fn parse_filter(q: ObjectsQuery) -> Result<ObjectFilter, ApiError> {
+pub(super) fn parse_filter(q: ObjectsQuery, classes: &ClassList) -> Result<ObjectFilter, ApiError> {
     let class = nonempty(q.class);
     if let Some(c) = &class
-        && class_index(c).is_none()
+        && classes.index(c).is_none()
     {
         return Err(ApiError::bad_request(format!(
             "unknown class {c:?}: expected one of {}",
-            CLASSES.join(", ")
+            classes.names().join(", ")
         )));
     }
     let status = match nonempty(q.status) {
@@ -57,7 +57,7 @@ pub(super) async fn list_objects(
     State(shared): State<Arc<Shared>>,
     ApiQuery(q): ApiQuery<ObjectsQuery>,
 ) -> Result<Response, ApiError> {
-    let filter = parse_filter(q)?;
+    let filter = parse_filter(q, &shared.classes)?;
     // The core thread's snapshot (at most 3 ticks old) when it runs: no world lock at all.
     if let Some(snap) = shared.snapshot(crate::service::SNAPSHOT_MAX_AGE) {
         if filter == cartomatic_fusion::world::ObjectFilter::default() {

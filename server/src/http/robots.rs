@@ -1,4 +1,4 @@
-//! `/api/v1/robots`: the robots and their last status.
+//! `/api/v1/robots`: the robots and their last status; `/api/v1/classes`: the class list.
 
 use super::*;
 
@@ -12,4 +12,30 @@ use super::*;
 pub(super) async fn list_robots(State(shared): State<Arc<Shared>>) -> Json<RobotList> {
     let robots = shared.world().robots();
     Json(RobotList { robots })
+}
+
+/// The classes the server accepts, in order, each with its display colour (the one palette of
+/// the map page, the MCAP scene and the reports).
+#[utoipa::path(
+    get,
+    path = "/api/v1/classes",
+    tag = "robots",
+    responses((status = 200, description = "The class list", body = ClassListBody))
+)]
+pub(super) async fn list_classes(State(shared): State<Arc<Shared>>) -> Json<ClassListBody> {
+    let classes = shared
+        .classes
+        .names()
+        .iter()
+        .enumerate()
+        .map(|(k, name)| {
+            let [r, g, b] = shared.classes.colour(k);
+            let byte = |v: f64| (v * 255.0).round().clamp(0.0, 255.0) as u8;
+            ClassEntry {
+                name: name.clone(),
+                colour: format!("#{:02x}{:02x}{:02x}", byte(r), byte(g), byte(b)),
+            }
+        })
+        .collect();
+    Json(ClassListBody { classes })
 }

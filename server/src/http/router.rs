@@ -8,6 +8,7 @@ pub(super) fn routes(request_timeout: Duration) -> OpenApiRouter<Arc<Shared>> {
         .routes(routes!(list_objects))
         .routes(routes!(get_object))
         .routes(routes!(list_robots))
+        .routes(routes!(list_classes))
         .routes(routes!(report))
         .routes(routes!(health))
         .routes(routes!(floorplan))

@@ -2,6 +2,7 @@
 //! poses as `FrameTransform`s, log lines as `Log`.
 
 use super::*;
+use cartomatic_fusion::classes::ClassList;
 
 /// Foxglove `time` / `duration` of a ns count.
 pub(super) fn foxglove_time(ns: u64) -> Value {
@@ -24,31 +25,19 @@ pub(super) fn quaternion_xyzw(q: [f64; 4]) -> Value {
 /// Smallest drawn cube side (m), so that a point-like object stays visible.
 pub const MIN_CUBE_SIDE: f64 = 0.05;
 
-/// Colour of an unresolved object (or of a class outside [`cartomatic_proto::CLASSES`]).
+/// Colour of an unresolved object (or of a class outside the class list).
 pub const UNRESOLVED_COLOUR: [f64; 4] = [0.5, 0.5, 0.5, 0.5];
 
-/// One colour per class of [`cartomatic_proto::CLASSES`], in that order (rgb, 0..1).
-pub(super) const CLASS_RGB: [[f64; 3]; 10] = [
-    [0.690, 0.478, 0.631], // black_chair: purple (black would not show on a dark background)
-    [0.612, 0.459, 0.373], // wheeled_chair: brown
-    [0.929, 0.788, 0.282], // yellow_chair: yellow
-    [0.960, 0.960, 0.940], // white_box: white
-    [0.306, 0.475, 0.655], // blue_box: blue
-    [0.949, 0.557, 0.169], // orange_cylinder: orange
-    [0.349, 0.631, 0.310], // green_cylinder: green
-    [0.463, 0.718, 0.698], // fan: teal
-    [0.882, 0.341, 0.349], // red_ball: red
-    [1.000, 0.616, 0.655], // plant: pink
-];
-
-/// Display colour (rgba, 0..1) of a class: a fixed, distinct colour for each of
-/// [`cartomatic_proto::CLASSES`] with alpha 0.9; [`UNRESOLVED_COLOUR`] (grey, alpha 0.5) for
-/// `None` or another class.
-pub fn class_colour(class: Option<&str>) -> [f64; 4] {
+/// Display colour (rgba, 0..1) of a class of `classes`: its colour in the one palette
+/// ([`cartomatic_proto::classes::colour`]) with alpha 0.9; [`UNRESOLVED_COLOUR`] (grey, alpha
+/// 0.5) for `None` or a class outside the list.
+pub fn class_colour(class: Option<&str>, classes: &ClassList) -> [f64; 4] {
     class
-        .and_then(|c| cartomatic_proto::CLASSES.iter().position(|k| *k == c))
-        .and_then(|i| CLASS_RGB.get(i))
-        .map_or(UNRESOLVED_COLOUR, |[r, g, b]| [*r, *g, *b, 0.9])
+        .and_then(|c| classes.index(c))
+        .map_or(UNRESOLVED_COLOUR, |k| {
+            let [r, g, b] = classes.colour(k);
+            [r, g, b, 0.9]
+        })
 }
 
 /// The label drawn over an object: `"red_ball 0.97"`, or `"? 0.41"` while unresolved.
@@ -66,8 +55,13 @@ pub fn object_label(object: &FusedObject) -> String {
 /// class colour (alpha 0.9 when resolved, 0.5 otherwise), a camera-facing label
 /// ([`object_label`]) above it and its status, confidence, observations and robots as
 /// metadata; and a deletion for each of `deleted_ids`.
-pub fn scene_update(objects: &[FusedObject], deleted_ids: &[String], stamp_ns: u64) -> Value {
-    serde_json::to_value(scene(objects.iter(), deleted_ids, stamp_ns)).unwrap_or_default()
+pub fn scene_update(
+    objects: &[FusedObject],
+    deleted_ids: &[String],
+    stamp_ns: u64,
+    classes: &ClassList,
+) -> Value {
+    serde_json::to_value(scene(objects.iter(), deleted_ids, stamp_ns, classes)).unwrap_or_default()
 }
 
 /// [`scene_update`] serialised: what the core thread logs once a second for every object
@@ -77,8 +71,9 @@ pub fn scene_update_json<'a>(
     objects: impl IntoIterator<Item = &'a FusedObject>,
     deleted_ids: &'a [String],
     stamp_ns: u64,
+    classes: &ClassList,
 ) -> Vec<u8> {
-    serde_json::to_vec(&scene(objects, deleted_ids, stamp_ns)).unwrap_or_default()
+    serde_json::to_vec(&scene(objects, deleted_ids, stamp_ns, classes)).unwrap_or_default()
 }
 
 /// The records of a `foxglove.SceneUpdate`, as [`Channel::Scene`]'s schema spells them.
@@ -192,6 +187,7 @@ pub(super) fn scene<'a>(
     objects: impl IntoIterator<Item = &'a FusedObject>,
     deleted_ids: &'a [String],
     stamp_ns: u64,
+    classes: &ClassList,
 ) -> scene_json::SceneUpdate<'a> {
     use scene_json::*;
     let xyz = |v: [f64; 3]| Xyz {
@@ -215,7 +211,7 @@ pub(super) fn scene<'a>(
         .into_iter()
         .map(|o| {
             let size = o.size.map(|s| finite(s).max(MIN_CUBE_SIDE));
-            let mut colour = class_colour(o.class.as_deref());
+            let mut colour = class_colour(o.class.as_deref(), classes);
             colour[3] = if o.status == ObjectStatus::Resolved {
                 0.9
             } else {

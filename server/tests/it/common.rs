@@ -4,7 +4,7 @@
 
 use cartomatic_classify::model::{ClassifierSpec, Model};
 use cartomatic_classify::{Dataset, FeatureSets};
-use cartomatic_proto::{CLASSES, Candidate, Observation, Pose};
+use cartomatic_proto::{Candidate, Observation, Pose, THESIS_CLASSES};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::path::PathBuf;
@@ -43,7 +43,7 @@ pub struct Truth {
 
 /// Footprint radius and height of a class (roughly the simulator's models).
 pub fn shape_of(class: usize) -> (f64, f64) {
-    match CLASSES[class] {
+    match THESIS_CLASSES[class] {
         "black_chair" | "wheeled_chair" | "yellow_chair" => (0.25, 0.9),
         "white_box" | "blue_box" => (0.2, 0.3),
         "orange_cylinder" | "green_cylinder" => (0.12, 0.4),
@@ -93,7 +93,7 @@ pub fn arena_with(
     let mut tries = 0;
     while out.len() < target && tries < 100_000 {
         tries += 1;
-        let class = rng.gen_range(0..CLASSES.len());
+        let class = rng.gen_range(0..THESIS_CLASSES.len());
         let (r, ht) = shape_of(class);
         let c = [rng.gen_range(0.5..w - 0.5), rng.gen_range(0.5..h - 0.5)];
         let free = out.iter().all(|o| {
@@ -145,7 +145,7 @@ pub fn stream(
     seed: u64,
 ) -> Vec<Observation> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let by_class: Vec<Vec<usize>> = CLASSES
+    let by_class: Vec<Vec<usize>> = THESIS_CLASSES
         .iter()
         .map(|c| {
             let k = test.classes.iter().position(|n| n == c).unwrap();
@@ -325,4 +325,21 @@ pub fn describe(o: &cartomatic_proto::FusedObject, times: bool) -> String {
         s.push_str(&format!(" seen={}..{}", o.first_seen_ns, o.last_seen_ns));
     }
     s
+}
+
+/// Stops a server process with SIGTERM (its clean stop: the log flushed and closed); panics if
+/// it is still running after 20 s.
+pub fn stop_gracefully(child: &mut std::process::Child) {
+    let _ = std::process::Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status();
+    let start = std::time::Instant::now();
+    while start.elapsed() < std::time::Duration::from_secs(20) {
+        if let Ok(Some(_)) = child.try_wait() {
+            return;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let _ = child.kill();
+    panic!("server did not stop on SIGTERM");
 }

@@ -7,7 +7,7 @@
 use crate::common;
 
 use cartomatic_fusion::world::{CoreConfig, ObjectFilter, World};
-use cartomatic_proto::{CLASSES, FusedObject, ObjectStatus};
+use cartomatic_proto::{FusedObject, ObjectStatus, THESIS_CLASSES};
 use common::Truth;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -74,7 +74,7 @@ fn check(truth: &[Truth], out: &Outcome) -> (usize, usize) {
             matched[i].len(),
             1,
             "object {i} ({}, seen {} times) has {} tracks: {:?}",
-            CLASSES[t.class],
+            THESIS_CLASSES[t.class],
             out.seen[i],
             matched[i].len(),
             matched[i]
@@ -86,7 +86,7 @@ fn check(truth: &[Truth], out: &Outcome) -> (usize, usize) {
         if o.status == ObjectStatus::Resolved {
             assert_eq!(
                 o.class.as_deref(),
-                Some(CLASSES[t.class]),
+                Some(THESIS_CLASSES[t.class]),
                 "object {i} resolved to the wrong class ({} obs, {:?})",
                 o.observations,
                 &o.candidates[..3]
@@ -124,7 +124,10 @@ fn seven_robots_resolve_every_object_once_with_its_class() {
             .filter(|o| nearest(&truth, o.position).0 == i && o.status == ObjectStatus::Resolved)
             .collect();
         assert_eq!(near.len(), 1, "object {i}");
-        assert_eq!(near[0].class.as_deref(), Some(CLASSES[truth[i].class]));
+        assert_eq!(
+            near[0].class.as_deref(),
+            Some(THESIS_CLASSES[truth[i].class])
+        );
     }
 }
 

@@ -47,7 +47,7 @@ fn observation(
     o.stamp_ns = 1_765_560_000_000_000_000 + seq * 100_000_000;
     o.position = position;
     o.robot_pose.position = [position[0] - 1.0, position[1] - 1.0, 0.0];
-    o.candidates = cartomatic_proto::CLASSES
+    o.candidates = cartomatic_proto::THESIS_CLASSES
         .iter()
         .map(|c| {
             let member = members.contains(c);

@@ -6,6 +6,7 @@
 //! opens a server log (`tests/python/read_server_log.py`).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+use cartomatic_fusion::classes::ClassList;
 use cartomatic_fusion::records::{AdminAction, AdminRecord, RejectedRecord};
 use cartomatic_proto::{
     Candidate, ClassProbability, FusedObject, ObjectStatus, Observation, Pose, RobotStatus,
@@ -178,6 +179,7 @@ fn sample(channel: Channel, i: u64) -> Vec<u8> {
             ],
             &[format!("obj-{}", i + 100)],
             stamp,
+            &ClassList::thesis(),
         ),
         Channel::Tf => log::frame_transform("r1", &pose, stamp),
         Channel::Log => log::log_message(2, "server", &format!("message {i}"), stamp),
@@ -652,7 +654,7 @@ fn sigkill_loses_at_most_the_unflushed_tail() {
     let tmp = TempDir::new("sigkill");
     let mut child = Command::new(std::env::current_exe().unwrap())
         .args([
-            "sigkill_child",
+            "log::sigkill_child",
             "--exact",
             "--nocapture",
             "--test-threads=1",
@@ -761,6 +763,7 @@ fn foxglove_builders() {
         &[resolved.clone(), ambiguous.clone()],
         &["obj-9".to_owned()],
         1_700_000_000_250_000_000,
+        &ClassList::thesis(),
     );
     let scene_schema = Channel::Scene.schema().unwrap();
     assert!(jsonschema::is_valid(&scene_schema, &scene), "{scene}");
@@ -778,7 +781,7 @@ fn foxglove_builders() {
     assert_eq!(cube["size"]["y"], 0.3);
     assert_eq!(cube["pose"]["position"]["x"], resolved.position[0]);
     assert_eq!(cube["pose"]["orientation"]["w"], 1.0);
-    let colour = log::class_colour(Some("red_ball"));
+    let colour = log::class_colour(Some("red_ball"), &ClassList::thesis());
     assert_eq!(cube["color"]["r"], colour[0]);
     assert_eq!(cube["color"]["a"], 0.9);
     assert_eq!(e["texts"][0]["text"], "red_ball 0.97");
@@ -795,13 +798,13 @@ fn foxglove_builders() {
     // An empty update is valid too.
     assert!(jsonschema::is_valid(
         &scene_schema,
-        &log::scene_update(&[], &[], 0)
+        &log::scene_update(&[], &[], 0, &ClassList::thesis())
     ));
 
     // Ten distinct class colours, grey for none or an unknown class.
-    let colours: Vec<[f64; 4]> = cartomatic_proto::CLASSES
+    let colours: Vec<[f64; 4]> = cartomatic_proto::THESIS_CLASSES
         .iter()
-        .map(|c| log::class_colour(Some(c)))
+        .map(|c| log::class_colour(Some(c), &ClassList::thesis()))
         .collect();
     for (i, a) in colours.iter().enumerate() {
         assert!(a.iter().all(|v| (0.0..=1.0).contains(v)));
@@ -815,8 +818,14 @@ fn foxglove_builders() {
             .sum();
         assert!(d > 0.15, "{a:?} vs grey");
     }
-    assert_eq!(log::class_colour(None), log::UNRESOLVED_COLOUR);
-    assert_eq!(log::class_colour(Some("sofa")), log::UNRESOLVED_COLOUR);
+    assert_eq!(
+        log::class_colour(None, &ClassList::thesis()),
+        log::UNRESOLVED_COLOUR
+    );
+    assert_eq!(
+        log::class_colour(Some("sofa"), &ClassList::thesis()),
+        log::UNRESOLVED_COLOUR
+    );
 
     let pose = Pose {
         position: [1.0, 2.0, 0.0],

@@ -2,6 +2,7 @@
 //! module is one former test file.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod classes;
 mod clock_skew;
 mod common;
 mod fusion_streams;

@@ -13,7 +13,7 @@ use cartomatic_server::log::{Channel, log_files, read_file};
 use common::Truth;
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command};
+use std::process::Child;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
@@ -40,18 +40,7 @@ fn start_server(zenoh_port: u16, http_port: u16, dir: &Path, model: &Path) -> Se
 }
 
 fn stop_gracefully(mut s: Server) {
-    let _ = Command::new("kill")
-        .args(["-TERM", &s.child.id().to_string()])
-        .status();
-    let start = Instant::now();
-    while start.elapsed() < Duration::from_secs(20) {
-        if let Ok(Some(_)) = s.child.try_wait() {
-            return;
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    let _ = s.child.kill();
-    panic!("server did not stop on SIGTERM");
+    common::stop_gracefully(&mut s.child);
 }
 
 /// Publishes `stream` from one advanced publisher per robot (one session per robot), each

@@ -17,7 +17,7 @@
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 use anyhow::{Context, Result, bail};
-use cartomatic_proto::{CLASSES, Candidate, Pose, keys};
+use cartomatic_proto::{Candidate, Pose, THESIS_CLASSES, keys};
 use cartomatic_zenoh::{ZenohArgs, now_ns};
 use clap::{Args, Parser, Subcommand};
 use rand::{Rng, SeedableRng};
@@ -322,7 +322,7 @@ mod tests {
             );
             assert_eq!(o.stamp_ns, 123);
             assert_eq!(o.features.len(), 12);
-            assert_eq!(o.candidates.len(), CLASSES.len());
+            assert_eq!(o.candidates.len(), THESIS_CLASSES.len());
             assert!(o.candidates.windows(2).all(|p| p[0].score >= p[1].score));
             assert!(o.candidates.iter().any(|c| c.member));
             assert!(o.size[0] >= o.size[1] && o.size[1] >= o.size[2]);
@@ -353,7 +353,7 @@ mod tests {
             let o: Observation = serde_json::from_slice(&buf).unwrap();
             total += 1;
             for c in o.candidates.iter().filter(|c| c.member) {
-                if c.class == CLASSES[object.class] {
+                if c.class == THESIS_CLASSES[object.class] {
                     hit += 1;
                 } else {
                     others += 1;

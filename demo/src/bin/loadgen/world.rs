@@ -12,7 +12,7 @@ pub(super) const NOISE_XY: f64 = 0.03;
 pub(super) const COVARIANCE: [[f64; 3]; 3] =
     [[0.004, 0.0, 0.0], [0.0, 0.004, 0.0], [0.0, 0.0, 0.001]];
 
-/// Colour (hue in turns, saturation, value) of each class of [`CLASSES`].
+/// Colour (hue in turns, saturation, value) of each class of [`THESIS_CLASSES`].
 pub(super) const CLASS_HSV: [[f64; 3]; 10] = [
     [0.0, 0.1, 0.1],   // black_chair
     [0.6, 0.3, 0.3],   // wheeled_chair
@@ -97,7 +97,7 @@ impl World {
                         ORIGIN + SPACING * j as f64,
                         0.5 * size[1],
                     ],
-                    class: rng.gen_range(0..CLASSES.len()),
+                    class: rng.gen_range(0..THESIS_CLASSES.len()),
                     size,
                 }
             })
@@ -196,13 +196,13 @@ pub(super) fn body(o: &Object, rng: &mut impl Rng) -> Result<Vec<u8>> {
     }
     // The multi-label set: the true class with probability 0.9, each other with 0.15, never
     // empty; members score above every non-member.
-    let mut member: Vec<bool> = (0..CLASSES.len())
+    let mut member: Vec<bool> = (0..THESIS_CLASSES.len())
         .map(|c| rng.gen_bool(if c == o.class { 0.9 } else { 0.15 }))
         .collect();
     if !member.iter().any(|&m| m) {
         member[o.class] = true;
     }
-    let mut candidates: Vec<Candidate> = CLASSES
+    let mut candidates: Vec<Candidate> = THESIS_CLASSES
         .iter()
         .zip(member)
         .map(|(class, member)| Candidate {

@@ -7,11 +7,9 @@
 'use strict';
 (() => {
   // ------------------------------------------------------------------ constants & helpers
-  const CLASS_RGB = {
-    black_chair: [40, 40, 40], wheeled_chair: [120, 120, 200], yellow_chair: [230, 200, 40],
-    white_box: [235, 235, 235], blue_box: [40, 90, 220], orange_cylinder: [245, 140, 30],
-    green_cylinder: [40, 170, 80], fan: [150, 90, 200], red_ball: [220, 40, 40], plant: [30, 120, 40],
-  };
+  /** Class name -> [r, g, b] (0..255), from GET /api/v1/classes: the server's class list and
+   *  the one palette it shares with the MCAP scene (loadClasses). */
+  const CLASS_RGB = {};
   const GREY = [150, 150, 150];
   const STATUS_RANK = { tentative: 0, ambiguous: 1, resolved: 2 };
   const ROBOT_COLORS = ['#5ad1e6', '#ff8bd0', '#b6e35a', '#ffb454', '#9d8cff', '#5ae6a8', '#ff7a6b'];
@@ -739,10 +737,26 @@
   }
 
   // ------------------------------------------------------------------ start
-  for (const c of [...Object.keys(CLASS_RGB), null]) {
-    const s = el('span');
-    s.append(swatch(c), el('span', c ? null : 'muted', c || 'unresolved'));
-    $('legend-classes').append(s);
+  /** The class list and colours; the legend lists them in the server's order. */
+  async function loadClasses() {
+    let names = [];
+    try {
+      const body = await getJSON('/api/v1/classes');
+      for (const c of body.classes || []) {
+        const m = /^#([0-9a-f]{2})([0-9a-f]{2})([0-9a-f]{2})$/i.exec(c.colour || '');
+        if (!m || typeof c.name !== 'string') continue;
+        CLASS_RGB[c.name] = [1, 2, 3].map((i) => parseInt(m[i], 16));
+        names.push(c.name);
+      }
+    } catch (e) { names = []; }
+    const legend = $('legend-classes');
+    legend.textContent = '';
+    for (const c of [...names, null]) {
+      const s = el('span');
+      s.append(swatch(c), el('span', c ? null : 'muted', c || 'unresolved'));
+      legend.append(s);
+    }
+    changed();
   }
   if (wrap.clientWidth < 1000) $('legend').open = false;   // keep small maps uncluttered
   new ResizeObserver(resize).observe(wrap);
@@ -754,5 +768,5 @@
   resize();
   setConn('connecting');
   renderTable(); renderCounts(); renderDetails();
-  loadFloor(); loadObjects(); pollRobots(); pollHealth(); openStream();
+  loadClasses(); loadFloor(); loadObjects(); pollRobots(); pollHealth(); openStream();
 })();
