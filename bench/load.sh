@@ -71,8 +71,8 @@ for tool in cargo curl jq; do
     command -v "$tool" >/dev/null || die "$tool is needed"
 done
 
-echo "load.sh: building (cargo build --release -p cartomatic-server --bins)" >&2
-cargo build --release -p cartomatic-server --bins >&2
+echo "load.sh: building (cargo build --release -p cartomatic-server -p cartomatic-demo --bins)" >&2
+cargo build --release -p cartomatic-server -p cartomatic-demo --bins >&2
 
 [[ -x $LOADGEN ]] || die "$LOADGEN was not built"
 if [[ $RAW_ONLY != 1 && ! -x $SERVER ]]; then

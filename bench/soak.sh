@@ -26,7 +26,7 @@ LOADGEN=target/release/cartomatic-loadgen
 
 die() { echo "soak.sh: $*" >&2; exit 1; }
 for tool in cargo curl jq; do command -v "$tool" >/dev/null || die "$tool is needed"; done
-cargo build --release -p cartomatic-server --bins >&2
+cargo build --release -p cartomatic-server -p cartomatic-demo --bins >&2
 
 TMP=$(mktemp -d "${TMPDIR:-/tmp}/cartomatic-soak.XXXXXX")
 PIDS=()

@@ -7,7 +7,7 @@
 # libFuzzer through cargo-fuzz, with `--sanitizer none` (AddressSanitizer needs nightly) and
 # debug assertions and overflow checks on (`-a`). Each target runs SECONDS_EACH seconds (default
 # 600), JOBS targets at a time (default 2, the machine's cores), starting from the committed
-# seeds (fuzz/seeds/<target>, made by `cargo run -p cartomatic-server --example fuzz_seeds`)
+# seeds (fuzz/seeds/<target>, made by `cargo run -p cartomatic-demo --example fuzz_seeds`)
 # and the corpus it grew before (fuzz/corpus/<target>, not committed).
 # Limits: 2 GiB RSS (-rss_limit_mb), 512 MiB per allocation (-malloc_limit_mb), 10 s per input
 # (-timeout); going over any of them is a finding, as is a panic. Findings land in

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Opens a Cartomatic server log (server/src/log.rs) with the Python `mcap` reader and prints
+"""Opens a Cartomatic server log (server/src/log/) with the Python `mcap` reader and prints
 one JSON line:
 
   {"channels": [{"id", "topic", "schema", "schema_encoding", "message_encoding"}],

@@ -1060,11 +1060,12 @@ async fn real_server() {
 // The OpenAPI document against the routes
 
 /// Every route the router serves (method, path template), listed by hand.
-const ROUTES: [(&str, &str); 12] = [
+const ROUTES: [(&str, &str); 13] = [
     ("get", "/api/v1/objects"),
     ("get", "/api/v1/floorplan"),
     ("get", "/api/v1/objects/{id}"),
     ("get", "/api/v1/robots"),
+    ("get", "/api/v1/classes"),
     ("get", "/api/v1/report"),
     ("get", "/api/v1/health"),
     ("get", "/api/v1/openapi.json"),

@@ -5,3 +5,4 @@
 mod browser;
 mod e2e;
 mod faults;
+mod layout;
