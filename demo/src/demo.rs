@@ -1,4 +1,4 @@
-//! `server demo`: the whole system in one process (issue #7).
+//! `cartomatic-demo`: the whole system in one process (issue #7).
 //!
 //! A seeded simulated arena ([`cartomatic_sim`]), one robot agent per simulated robot, each
 //! on its own thread with **its own Zenoh session** connected to the server's listener on
@@ -64,7 +64,7 @@ pub enum DemoError {
     Invalid(String),
 }
 
-/// The demo's parameters (`server demo --help`).
+/// The demo's parameters (`cartomatic-demo --help`).
 #[derive(Debug, Clone)]
 pub struct DemoOptions {
     /// Simulated robots (`r1` …).

@@ -54,13 +54,13 @@ pub struct AssociationConfig {
     /// surface are pieces of the building, not objects, and are refused (m). Segmentation
     /// leaves short wall pieces at the image borders; in the simulated arena their centroids
     /// lie within 0.08 m of the wall surface, and those of objects standing against a wall at
-    /// least 0.2 m from it (`server demo`, seed 7: 509 of 513 pieces within 0.08 m, none of
+    /// least 0.2 m from it (`cartomatic-demo`, seed 7: 509 of 513 pieces within 0.08 m, none of
     /// 1,875 object views within 0.15 m).
     pub wall_margin_m: f64,
     /// Two tracks closer than this share of the wider one's footprint width merge whatever
     /// their classes and frames: objects stand apart on the floor, so their centroids cannot
     /// be that close (a chair seen as two pieces, or split in two tracks by an early class
-    /// mistake, is one chair). 0 turns it off. 0.8: in `server demo` (3 robots, seeds 7 to
+    /// mistake, is one chair). 0 turns it off. 0.8: in `cartomatic-demo` (3 robots, seeds 7 to
     /// 10) 0.5 left 8 duplicate chairs and boxes and 0.8 one; two objects of the arena
     /// (footprint circles 0.3 m apart) are never that close, and neither are the red ball and
     /// the orange cylinder 0.3 m apart of the fusion tests (0.8 × 0.27 m).
@@ -86,28 +86,42 @@ impl Default for AssociationConfig {
 
 impl AssociationConfig {
     /// Checks the parameters.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::ConfigError> {
+        let err = |name: &str, v: f64, expected: &str| {
+            Err(crate::ConfigError::new(
+                format!("association.{name}"),
+                v,
+                expected,
+            ))
+        };
         for (name, v) in [
             ("gate_chi2", self.gate_chi2),
             ("max_gate_radius_m", self.max_gate_radius_m),
             ("min_sigma_m", self.min_sigma_m),
             ("cell_m", self.cell_m),
+            ("class_veto", self.class_veto),
         ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("association.{name} = {v}: must be > 0"));
+                return err(name, v, "must be > 0");
             }
         }
         if !(self.overlap_merge.is_finite() && (0.0..=1.0).contains(&self.overlap_merge)) {
-            return Err("association.overlap_merge must be in [0, 1]".into());
+            return err("overlap_merge", self.overlap_merge, "must be in [0, 1]");
         }
-        if !(self.wall_margin_m.is_finite() && self.wall_margin_m >= 0.0) {
-            return Err("association.wall_margin_m must be ≥ 0".into());
+        for (name, v) in [
+            ("wall_margin_m", self.wall_margin_m),
+            ("view_factor", self.view_factor),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return err(name, v, "must be ≥ 0");
+            }
         }
-        if !(self.view_factor.is_finite() && self.view_factor >= 0.0) {
-            return Err("association.view_factor must be ≥ 0".into());
-        }
-        if !(self.class_veto.is_finite() && self.class_veto > 0.0) {
-            return Err("association.class_veto must be > 0".into());
+        if self.recent_observations > 1000 {
+            return Err(crate::ConfigError::new(
+                "association.recent_observations",
+                self.recent_observations,
+                "must be at most 1000",
+            ));
         }
         Ok(())
     }

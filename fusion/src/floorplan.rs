@@ -3,7 +3,7 @@
 //!
 //! The walls come from `[arena].floorplan_file`, a JSON document with a `walls` array of
 //! `{"from": [x, y], "to": [x, y], "thickness": t}` in `map` (m); other fields are ignored, so
-//! the simulator's ground truth (`server demo --truth-out`) is a valid floor plan. The demo
+//! the simulator's ground truth (`cartomatic-demo --truth-out`) is a valid floor plan. The demo
 //! sets its arena's walls directly. Without walls the page draws the bounds only.
 
 use crate::validate::ArenaBounds;

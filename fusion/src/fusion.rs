@@ -12,7 +12,7 @@
 //!   times the order of the set, `P(best = b | t, S) = q_tb / Σ_{c∈S} q_tc` with
 //!   `q_tc = best_rate[t][c]`: the held-out confusion restricted to the set's members. The
 //!   set alone cannot tell two classes apart that it usually holds together (a black and a
-//!   wheeled chair: both in 98 % of the sets of either in `server demo`), while which of them
+//!   wheeled chair: both in 98 % of the sets of either in `cartomatic-demo`), while which of them
 //!   scored best still does (89 % and 79 % right in the same run);
 //! - single-label classifiers (Classomatic, SVM): `P(best = c | t) = best_rate[t][c]`, the
 //!   held-out confusion matrix.
@@ -76,21 +76,26 @@ impl Default for FusionConfig {
 
 impl FusionConfig {
     /// Checks the parameters.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::ConfigError> {
         let p = |name: &str, v: f64| {
             if v > 0.0 && v < 1.0 {
                 Ok(())
             } else {
-                Err(format!("fusion.{name} = {v}: must be in (0, 1)"))
+                Err(crate::ConfigError::new(
+                    format!("fusion.{name}"),
+                    v,
+                    "must be in (0, 1)",
+                ))
             }
         };
         p("resolve_confidence", self.resolve_confidence)?;
         p("fallback_hit_rate", self.fallback_hit_rate)?;
         p("fallback_false_rate", self.fallback_false_rate)?;
         if !(self.evidence_weight > 0.0 && self.evidence_weight <= 1.0) {
-            return Err(format!(
-                "fusion.evidence_weight = {}: must be in (0, 1]",
-                self.evidence_weight
+            return Err(crate::ConfigError::new(
+                "fusion.evidence_weight",
+                self.evidence_weight,
+                "must be in (0, 1]",
             ));
         }
         Ok(())

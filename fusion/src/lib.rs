@@ -23,3 +23,30 @@ pub mod fusion;
 pub mod records;
 pub mod validate;
 pub mod world;
+
+/// A configuration value out of range, named by its `server.toml` key.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{key} = {value}: {expected}")]
+pub struct ConfigError {
+    /// The key, `table.name` (`fusion.resolve_confidence`).
+    pub key: String,
+    /// The value given.
+    pub value: String,
+    /// What it must be.
+    pub expected: String,
+}
+
+impl ConfigError {
+    /// `key = value`: `expected`.
+    pub fn new(
+        key: impl Into<String>,
+        value: impl std::fmt::Display,
+        expected: impl Into<String>,
+    ) -> Self {
+        Self {
+            key: key.into(),
+            value: value.to_string(),
+            expected: expected.into(),
+        }
+    }
+}

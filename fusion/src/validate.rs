@@ -68,7 +68,7 @@ pub struct ArenaBounds {
     /// Tolerance outside the bounds (m).
     pub margin_m: f64,
     /// A JSON file whose `walls` the map page draws (see [`crate::floorplan`]); the
-    /// simulator's ground truth (`server demo --truth-out`) is one.
+    /// simulator's ground truth (`cartomatic-demo --truth-out`) is one.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub floorplan_file: Option<std::path::PathBuf>,
 }

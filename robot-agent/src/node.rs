@@ -43,6 +43,14 @@ pub enum NodeError {
     /// The recording could not be written.
     #[error("recording: {0}")]
     Record(String),
+    /// A frame source could not be opened (its folder, its poses file, its recording).
+    #[error("{}: {message}", path.display())]
+    Source {
+        /// The folder or file.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
     /// The model does not take the pipeline's features.
     #[error(
         "model {model_id} takes {got} features ({names:?}); the pipeline gives the 12 of design.md"
@@ -113,15 +121,19 @@ pub enum Next {
 
 impl Source {
     /// The `pcd:DIR` source.
-    pub fn pcd_folder(dir: &std::path::Path) -> Result<Self, String> {
+    pub fn pcd_folder(dir: &std::path::Path) -> Result<Self, NodeError> {
+        let source = |path: &std::path::Path, e: std::io::Error| NodeError::Source {
+            path: path.to_owned(),
+            message: e.to_string(),
+        };
         let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-            .map_err(|e| format!("{}: {e}", dir.display()))?
+            .map_err(|e| source(dir, e))?
             .filter_map(|e| e.ok().map(|e| e.path()))
             .filter(|p| p.extension().is_some_and(|x| x == "pcd"))
             .collect();
         files.sort();
         let csv = dir.join("poses.csv");
-        let text = std::fs::read_to_string(&csv).map_err(|e| format!("{}: {e}", csv.display()))?;
+        let text = std::fs::read_to_string(&csv).map_err(|e| source(&csv, e))?;
         let poses = text
             .lines()
             .filter(|l| !l.trim().is_empty() && !l.starts_with("stamp_ns"))
@@ -142,8 +154,11 @@ impl Source {
     }
 
     /// The `mcap:FILE` source.
-    pub fn recording(path: &std::path::Path) -> Result<Self, String> {
-        let r = crate::record::Recording::read(path).map_err(|e| e.to_string())?;
+    pub fn recording(path: &std::path::Path) -> Result<Self, NodeError> {
+        let r = crate::record::Recording::read(path).map_err(|e| NodeError::Source {
+            path: path.to_owned(),
+            message: e.to_string(),
+        })?;
         Ok(Source::Recording { frames: r.frames })
     }
 

@@ -124,7 +124,8 @@ pub fn world_of(cfg: &ServerConfig) -> Result<World, StartError> {
 /// opens a new log file, starts the core thread, then Zenoh, then reports ready.
 pub async fn start(opts: ServeOptions) -> Result<Running, StartError> {
     let cfg = opts.config;
-    cfg.validate().map_err(StartError::Config)?;
+    cfg.validate()
+        .map_err(|e| StartError::Config(e.to_string()))?;
     let token = cfg.http.load_token().map_err(StartError::Config)?;
     if token.is_none() {
         tracing::warn!(

@@ -11,7 +11,7 @@ use cartomatic_fusion::validate::{ArenaBounds, Limits};
 use cartomatic_fusion::world::{CoreConfig, DEFAULT_DEDUP_WINDOW};
 use cartomatic_proto::model::ModelInfo;
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -89,50 +89,154 @@ pub struct ClassesConfig {
     pub names: Vec<String>,
 }
 
+/// Errors of `server.toml`: each names the file, and the key when a value is refused.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("{}: cannot read: {source}", path.display())]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// Not TOML of the configuration's shape (an unknown key, a wrong type); TOML's message
+    /// names the key and the line.
+    #[error("{}{message}", path.as_ref().map(|p| format!("{}: ", p.display())).unwrap_or_default())]
+    Parse {
+        /// The file, if read from one.
+        path: Option<PathBuf>,
+        /// TOML's message.
+        message: String,
+    },
+    /// A value out of range.
+    #[error("{}{source}", path.as_ref().map(|p| format!("{}: ", p.display())).unwrap_or_default())]
+    Value {
+        /// The file, if read from one.
+        path: Option<PathBuf>,
+        /// The key and what it must be.
+        source: cartomatic_fusion::ConfigError,
+    },
+}
+
+impl From<cartomatic_fusion::ConfigError> for ConfigError {
+    fn from(source: cartomatic_fusion::ConfigError) -> Self {
+        Self::Value { path: None, source }
+    }
+}
+
+fn bad(key: &str, value: impl std::fmt::Display, expected: &str) -> ConfigError {
+    cartomatic_fusion::ConfigError::new(key, value, expected).into()
+}
+
 impl ServerConfig {
     /// Reads and checks a TOML file.
-    pub fn load(path: &Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-        Self::parse(&text).map_err(|e| format!("{}: {e}", path.display()))
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+        Self::parse(&text).map_err(|e| match e {
+            ConfigError::Parse { message, .. } => ConfigError::Parse {
+                path: Some(path.to_owned()),
+                message,
+            },
+            ConfigError::Value { source, .. } => ConfigError::Value {
+                path: Some(path.to_owned()),
+                source,
+            },
+            other => other,
+        })
     }
 
     /// Parses and checks TOML text.
-    pub fn parse(text: &str) -> Result<Self, String> {
-        let cfg: Self = toml::from_str(text).map_err(|e| e.to_string())?;
+    pub fn parse(text: &str) -> Result<Self, ConfigError> {
+        let cfg: Self = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: None,
+            message: e.to_string(),
+        })?;
         cfg.validate()?;
         Ok(cfg)
     }
 
-    /// Checks the parameters.
-    pub fn validate(&self) -> Result<(), String> {
+    /// Checks every value once, as loaded: nothing out of range is clamped later.
+    pub fn validate(&self) -> Result<(), ConfigError> {
         if !(-20..=19).contains(&self.http.thread_nice) {
-            return Err(format!(
-                "[http] thread_nice {}: expected -20 to 19",
-                self.http.thread_nice
+            return Err(bad(
+                "http.thread_nice",
+                self.http.thread_nice,
+                "must be in -20..=19",
             ));
+        }
+        if self.http.body_limit_bytes == 0 {
+            return Err(bad("http.body_limit_bytes", 0, "must be > 0"));
+        }
+        if self.http.request_timeout_ms == 0 {
+            return Err(bad("http.request_timeout_ms", 0, "must be > 0"));
         }
         self.association.validate()?;
         self.fusion.validate()?;
-        for a in 0..3 {
-            if !(self.arena.min[a].is_finite()
-                && self.arena.max[a].is_finite()
-                && self.arena.min[a] < self.arena.max[a])
-            {
-                return Err(format!(
-                    "arena: min {:?} must be below max {:?}",
-                    self.arena.min, self.arena.max
+        for (a, axis) in ["x", "y", "z"].iter().enumerate() {
+            let (lo, hi) = (self.arena.min[a], self.arena.max[a]);
+            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+                return Err(bad(
+                    "arena.min",
+                    format!("{:?} (max {:?})", self.arena.min, self.arena.max),
+                    &format!("must be finite and below arena.max on {axis}"),
                 ));
             }
         }
         if !(self.arena.margin_m.is_finite() && self.arena.margin_m >= 0.0) {
-            return Err("arena.margin_m must be ≥ 0".into());
+            return Err(bad("arena.margin_m", self.arena.margin_m, "must be ≥ 0"));
         }
         if !self.classes.names.is_empty() {
-            ClassList::new(&self.classes.names).map_err(|e| format!("[classes] names: {e}"))?;
+            ClassList::new(&self.classes.names)
+                .map_err(|e| bad("classes.names", format!("{:?}", self.classes.names), &e))?;
         }
-        if self.ingest.queue == 0 || self.ingest.dedup_window_frames == 0 {
-            return Err("ingest.queue and ingest.dedup_window_frames must be > 0".into());
+        for (key, v) in [
+            ("ingest.queue", self.ingest.queue as u64),
+            (
+                "ingest.dedup_window_frames",
+                self.ingest.dedup_window_frames,
+            ),
+            ("ingest.tick_ms", self.ingest.tick_ms),
+            ("ingest.snapshot_ms", self.ingest.snapshot_ms),
+            (
+                "ingest.max_payload_bytes",
+                self.ingest.max_payload_bytes as u64,
+            ),
+            ("ingest.max_point_count", self.ingest.max_point_count),
+            ("log.rotate_bytes", self.log.rotate_bytes),
+            (
+                "log.flush_period_ms",
+                self.log.flush_period.as_millis() as u64,
+            ),
+        ] {
+            if v == 0 {
+                return Err(bad(key, 0, "must be > 0"));
+            }
+        }
+        for (key, v) in [
+            ("ingest.max_size_m", self.ingest.max_size_m),
+            ("ingest.max_variance_m2", self.ingest.max_variance_m2),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(bad(key, v, "must be > 0"));
+            }
+        }
+        if self.log.chunk_size == 0 || self.log.chunk_size > crate::log::MAX_CHUNK_SIZE {
+            return Err(bad(
+                "log.chunk_size",
+                self.log.chunk_size,
+                &format!("must be in 1..={}", crate::log::MAX_CHUNK_SIZE),
+            ));
+        }
+        if !(1..=22).contains(&self.log.zstd_level) {
+            return Err(bad(
+                "log.zstd_level",
+                self.log.zstd_level,
+                "must be in 1..=22",
+            ));
         }
         Ok(())
     }
@@ -180,8 +284,8 @@ impl ServerConfig {
     pub fn core_options(&self, classes: &Arc<ClassList>) -> CoreOptions {
         CoreOptions {
             limits: self.limits(classes),
-            tick: Duration::from_millis(self.ingest.tick_ms.max(1)),
-            snapshot_period: Duration::from_millis(self.ingest.snapshot_ms.max(1)),
+            tick: Duration::from_millis(self.ingest.tick_ms),
+            snapshot_period: Duration::from_millis(self.ingest.snapshot_ms),
             queue_warn: self.ingest.queue,
             ..CoreOptions::default()
         }

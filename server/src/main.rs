@@ -101,7 +101,7 @@ struct ReplayArgs {
 
 fn load_config(path: Option<&PathBuf>) -> Result<ServerConfig> {
     match path {
-        Some(p) => ServerConfig::load(p).map_err(anyhow::Error::msg),
+        Some(p) => ServerConfig::load(p).map_err(anyhow::Error::from),
         None => Ok(ServerConfig::default()),
     }
 }
@@ -183,7 +183,7 @@ fn replay(a: ReplayArgs) -> Result<()> {
         cfg.association.merge = false;
     }
     cfg.fusion.models.extend(a.model);
-    cfg.validate().map_err(anyhow::Error::msg)?;
+    cfg.validate()?;
     let mut files = Vec::new();
     for f in &a.files {
         if f.is_dir() {

@@ -1,6 +1,6 @@
 //! End-to-end tests of Cartomatic (issue #7): the server and simulated robot agents on real
 //! Zenoh sessions and a real HTTP server, on loopback. This library holds what the tests in
-//! `tests/` share: the run of a scenario and its checks. The pieces are the ones `server demo`
+//! `tests/` share: the run of a scenario and its checks. The pieces are the ones `cartomatic-demo`
 //! runs ([`cartomatic_demo::demo`]), so what passes here is what a user sees.
 
 use cartomatic_classify::model::Model;

@@ -6,7 +6,7 @@
 //!
 //! The only crate besides the agent's node and the server's runtime that links Zenoh; the pure
 //! crates (perception, classify, sim, fusion, proto) never do, and CI checks it
-//! (`.ci/check-deps`).
+//! (`tests/tests/it/layout.rs`).
 
 use std::path::PathBuf;
 use zenoh::Wait;

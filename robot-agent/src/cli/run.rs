@@ -30,10 +30,10 @@ pub struct RunArgs {
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Robots in the `sim` source's arena (their trajectories depend on it); match
-    /// `server demo --robots`. Default: the simulator's (7).
+    /// `cartomatic-demo --robots`. Default: the simulator's (7).
     #[arg(long, value_name = "N")]
     sim_robots: Option<usize>,
-    /// Objects in the `sim` source's arena; match `server demo --objects`. Default: the
+    /// Objects in the `sim` source's arena; match `cartomatic-demo --objects`. Default: the
     /// simulator's.
     #[arg(long, value_name = "N")]
     sim_objects: Option<usize>,

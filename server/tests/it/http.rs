@@ -1439,8 +1439,10 @@ fn config_defaults_and_toml() {
     let c = ServerConfig::parse("[http]\nthread_nice = -10\n").unwrap();
     assert_eq!(c.http.thread_nice, -10);
     for bad in [-21, 20] {
-        let e = ServerConfig::parse(&format!("[http]\nthread_nice = {bad}\n")).unwrap_err();
-        assert!(e.contains("thread_nice"), "{e}");
+        let e = ServerConfig::parse(&format!("[http]\nthread_nice = {bad}\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("http.thread_nice"), "{e}");
     }
     let bench = std::fs::read_to_string("../bench/load-server.toml").unwrap();
     assert_eq!(ServerConfig::parse(&bench).unwrap().http.thread_nice, -10);
