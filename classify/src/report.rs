@@ -243,17 +243,12 @@ impl Report {
     pub fn csv(&self) -> String {
         let mut s = String::from("class,items,correct,multi_labeled\n");
         for l in &self.per_class {
-            let _ = writeln!(
-                s,
-                "{},{},{},{}",
-                l.class, l.items, l.correct, l.multi_labeled
-            );
+            let (items, correct, multi) = (l.items, l.correct, l.multi_labeled);
+            let numbers = [items, correct, multi].map(|v| v.to_string());
+            cartomatic_proto::csv::line(&mut s, &[&l.class, &numbers[0], &numbers[1], &numbers[2]]);
         }
-        let _ = writeln!(
-            s,
-            "TOTAL,{},{},{}",
-            self.items, self.correct, self.multi_labeled
-        );
+        let totals = [self.items, self.correct, self.multi_labeled].map(|v| v.to_string());
+        cartomatic_proto::csv::line(&mut s, &["TOTAL", &totals[0], &totals[1], &totals[2]]);
         s
     }
 

@@ -18,6 +18,7 @@
 //! ```
 
 pub mod classes;
+pub mod csv;
 pub mod keys;
 pub mod model;
 pub mod wire;

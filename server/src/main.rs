@@ -224,21 +224,24 @@ fn replay(a: ReplayArgs) -> Result<()> {
             );
         }
         Format::Csv => {
-            println!("id,class,status,confidence,x,y,z,observations,robots");
+            let mut out = String::from("id,class,status,confidence,x,y,z,observations,robots\n");
             for o in &objects {
-                println!(
-                    "{},{},{},{:.4},{:.3},{:.3},{:.3},{},{}",
-                    o.id,
-                    o.class.as_deref().unwrap_or(""),
-                    o.status.as_str(),
-                    o.confidence,
-                    o.position[0],
-                    o.position[1],
-                    o.position[2],
-                    o.observations,
-                    o.robots.join(" ")
+                cartomatic_proto::csv::line(
+                    &mut out,
+                    &[
+                        o.id.clone(),
+                        o.class.clone().unwrap_or_default(),
+                        o.status.as_str().to_owned(),
+                        format!("{:.4}", o.confidence),
+                        format!("{:.3}", o.position[0]),
+                        format!("{:.3}", o.position[1]),
+                        format!("{:.3}", o.position[2]),
+                        o.observations.to_string(),
+                        o.robots.join(" "),
+                    ],
                 );
             }
+            print!("{out}");
         }
         Format::Table => {
             println!(

@@ -36,7 +36,7 @@ pub fn model() -> (Model, PathBuf) {
 
 /// A free TCP port on 127.0.0.1.
 pub fn free_port() -> u16 {
-    demo::free_port().unwrap_or_else(|e| panic!("{e}"))
+    cartomatic_zenoh::loopback::free_port().unwrap_or_else(|e| panic!("no free port: {e}"))
 }
 
 /// `tcp/127.0.0.1:{port}`.

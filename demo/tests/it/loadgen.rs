@@ -13,11 +13,7 @@ use std::time::{Duration, Instant};
 const LOADGEN: &str = env!("CARGO_BIN_EXE_cartomatic-loadgen");
 
 fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
+    cartomatic_zenoh::loopback::free_port().unwrap()
 }
 
 /// The JSON summary line a command printed.

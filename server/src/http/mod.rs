@@ -31,7 +31,6 @@ use cartomatic_proto::{FusedObject, ObjectStatus, Observation};
 use futures::{Stream, StreamExt};
 use serde::{Deserialize, Serialize};
 use std::convert::Infallible;
-use std::fmt::Write as _;
 use std::future::Future;
 use std::net::SocketAddr;
 use std::path::PathBuf;

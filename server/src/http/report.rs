@@ -2,24 +2,12 @@
 
 use super::*;
 
-pub(super) fn csv_field(out: &mut String, s: &str) {
-    if s.contains([',', '"', '\n', '\r']) {
-        out.push('"');
-        out.push_str(&s.replace('"', "\"\""));
-        out.push('"');
-    } else {
-        out.push_str(s);
-    }
-}
-
 pub(super) fn report_csv(rows: &[ReportRow]) -> String {
     let mut out = String::from("id,class,x,y,z,confidence\n");
     for r in rows {
-        csv_field(&mut out, &r.id);
-        out.push(',');
-        csv_field(&mut out, &r.class);
-        // Writing to a String cannot fail.
-        let _ = writeln!(out, ",{},{},{},{}", r.x, r.y, r.z, r.confidence);
+        let numbers = [r.x, r.y, r.z, r.confidence].map(|v| v.to_string());
+        let [x, y, z, confidence] = numbers;
+        cartomatic_proto::csv::line(&mut out, &[&r.id, &r.class, &x, &y, &z, &confidence]);
     }
     out
 }

@@ -206,11 +206,7 @@ pub fn stream(
 
 /// A free loopback TCP port.
 pub fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
+    cartomatic_zenoh::loopback::free_port().unwrap()
 }
 
 /// A Zenoh peer configuration connecting to `endpoint`, multicast scouting off.
