@@ -69,9 +69,7 @@ struct DemoArgs {
 async fn demo(a: DemoArgs) -> Result<()> {
     use cartomatic_demo::demo::{self, DemoOptions};
     let log_dir = a.log_dir.unwrap_or_else(|| {
-        let t = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_secs());
+        let t = cartomatic_zenoh::now_ns() / 1_000_000_000;
         PathBuf::from(format!("logs/demo-{}-{t}", a.seed))
     });
     if !(a.progress.is_finite() && a.progress > 0.0) {

@@ -327,10 +327,7 @@ pub fn new_session_id() -> u32 {
     use std::hash::{BuildHasher, Hasher};
     static CALLS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     let mut h = std::collections::hash_map::RandomState::new().build_hasher();
-    let now = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos());
-    h.write_u128(now);
+    h.write_u64(cartomatic_zenoh::now_ns());
     h.write_u32(std::process::id());
     h.write_u64(CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed));
     let v = h.finish();

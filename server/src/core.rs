@@ -14,7 +14,8 @@
 //! changed objects on `/objects`, a `foxglove.SceneUpdate` on `/scene`, and flushes the log.
 
 use crate::log::{Channel, LogWriter, frame_transform, log_message, scene_update_json};
-use crate::precheck::{Checked, check, rejected};
+use crate::precheck::{check, rejected};
+use crate::queue::Checked;
 use crate::service::{Input, ObjectEvent, Refetch, Shared, now_ns};
 use cartomatic_fusion::records::AdminRecord;
 use cartomatic_fusion::validate::{Limits, Reason, Rejection};

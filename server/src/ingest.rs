@@ -19,11 +19,12 @@ use crate::service::{Input, ObjectEvent, Refetch, Shared, now_ns};
 use cartomatic_fusion::validate::Limits;
 use cartomatic_fusion::world::ObjectFilter;
 use cartomatic_proto::keys;
+use cartomatic_zenoh::presets;
 use std::sync::Arc;
 use std::time::Instant;
 use zenoh::Wait;
 use zenoh::sample::SampleKind;
-use zenoh_ext::{AdvancedSubscriberBuilderExt, HistoryConfig, RecoveryConfig};
+use zenoh_ext::AdvancedSubscriberBuilderExt;
 
 /// Errors of the Zenoh side.
 #[derive(Debug, thiserror::Error)]
@@ -217,8 +218,8 @@ async fn observations_subscriber(
     let keys = KeyDeclarer::new(session);
     let subscriber = session
         .declare_subscriber(keys::ALL_OBSERVATIONS)
-        .history(HistoryConfig::default().detect_late_publishers())
-        .recovery(RecoveryConfig::default().heartbeat())
+        .history(presets::history())
+        .recovery(presets::recovery())
         .subscriber_detection()
         .callback(move |sample| {
             // Decoded and validated here, on Zenoh's receive threads, in parallel with the

@@ -1,7 +1,7 @@
 //! Cartomatic fusion server: the runtime around the pure fusion core ([`cartomatic_fusion`]).
 //!
 //! - [`ingest`]: Zenoh subscribers (advanced, with history and recovery) and the gap filler;
-//!   payloads are checked on Zenoh's threads ([`precheck`]) and queued.
+//!   payloads are checked on Zenoh's threads ([`precheck`]) and queued ([`queue`]).
 //! - [`core`]: the apply thread, the only writer of the world, and the log thread behind it;
 //!   [`service`] is the state they share with the HTTP handlers (the input queue, the world,
 //!   the snapshots, the event broadcast).
@@ -21,5 +21,6 @@ pub mod ingest;
 pub mod log;
 pub mod metrics;
 pub mod precheck;
+pub mod queue;
 pub mod replay;
 pub mod service;

@@ -3,16 +3,9 @@
 //! in parallel with the core thread, which then only applies and logs. A rejection becomes its
 //! `/rejected` log record here.
 
-use crate::service::Input;
+use crate::queue::{Checked, Input, Prechecked};
 use cartomatic_fusion::records::{REJECTED_PAYLOAD_KEEP, RejectedRecord};
-use cartomatic_fusion::validate::{self, Limits, Reason, Rejection};
-use cartomatic_fusion::world::AdminError;
-use cartomatic_proto::{FusedObject, Observation, RobotStatus};
-use std::time::Instant;
-
-/// An input already validated off the core thread ([`precheck`]).
-#[derive(Debug)]
-pub struct Prechecked(pub(crate) Checked);
+use cartomatic_fusion::validate::{self, Limits, Rejection};
 
 /// Validates an observation or status input (the Zenoh callbacks call this, so decoding runs
 /// in parallel with the core thread); other inputs pass through.
@@ -23,22 +16,6 @@ pub fn precheck(input: Input, limits: &Limits) -> Input {
         }
         other => other,
     }
-}
-
-/// What the check of an input found; the core thread applies it.
-#[derive(Debug)]
-pub(crate) enum Checked {
-    Observation(Box<Observation>, Vec<u8>, u64, Instant),
-    Status(Box<RobotStatus>, Vec<u8>, u64),
-    Rejected(RejectedRecord, Reason),
-    Alive(String, bool),
-    Admin(
-        cartomatic_fusion::records::AdminAction,
-        String,
-        tokio::sync::oneshot::Sender<Result<Option<FusedObject>, AdminError>>,
-    ),
-    Flush(tokio::sync::oneshot::Sender<()>),
-    Shutdown,
 }
 
 pub(crate) fn rejected(

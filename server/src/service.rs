@@ -3,62 +3,12 @@
 //! and the log, so the log order is the order in which inputs were applied.
 
 use crate::metrics::Metrics;
-use cartomatic_fusion::records::AdminAction;
-use cartomatic_fusion::world::{AdminError, World};
+pub use crate::queue::Input;
+use cartomatic_fusion::world::World;
 use cartomatic_proto::FusedObject;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Instant;
-
-/// One input of the core thread.
-#[derive(Debug)]
-pub enum Input {
-    /// An observation payload as received.
-    Observation {
-        /// Zenoh key.
-        key: String,
-        /// Payload bytes.
-        payload: Vec<u8>,
-        /// Receive time (ns since the Unix epoch).
-        received_ns: u64,
-        /// Receive instant (latency metric).
-        received: Instant,
-    },
-    /// A status payload as received.
-    Status {
-        /// Zenoh key.
-        key: String,
-        /// Payload bytes.
-        payload: Vec<u8>,
-        /// Receive time (ns since the Unix epoch).
-        received_ns: u64,
-    },
-    /// A robot's liveliness token appeared (true) or went (false).
-    Alive {
-        /// Robot id.
-        robot_id: String,
-        /// Present or gone.
-        alive: bool,
-    },
-    /// An admin action from HTTP.
-    Admin {
-        /// The action.
-        action: AdminAction,
-        /// Who asked.
-        actor: String,
-        /// Where the result goes.
-        reply: tokio::sync::oneshot::Sender<Result<Option<FusedObject>, AdminError>>,
-    },
-    /// Write the pending changes and flush the log now (tests, shutdown).
-    Flush {
-        /// Signalled when done.
-        done: tokio::sync::oneshot::Sender<()>,
-    },
-    /// An observation or status validated off the core thread ([`crate::precheck::precheck`]).
-    Checked(Box<crate::precheck::Prechecked>),
-    /// Stop the core thread after finishing the log.
-    Shutdown,
-}
 
 /// A change of the object map, as streamed (`GET /api/v1/events`, Zenoh `server/updates`).
 #[derive(Debug, Clone, PartialEq)]

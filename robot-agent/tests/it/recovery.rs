@@ -8,13 +8,14 @@ use crate::common;
 
 use cartomatic_proto::{Observation, keys};
 use cartomatic_sim::{SimConfig, Simulation};
+use cartomatic_zenoh::presets;
 use robot_agent::node::{AgentConfig, Source, run_agent};
 use std::collections::BTreeSet;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 use zenoh::Wait;
-use zenoh_ext::{AdvancedSubscriberBuilderExt, HistoryConfig, RecoveryConfig};
+use zenoh_ext::AdvancedSubscriberBuilderExt;
 
 type Received = BTreeSet<(u64, u32)>;
 
@@ -62,8 +63,8 @@ fn late_and_restarted_subscribers_recover_every_observation() {
     let declare = || {
         subscriber_session
             .declare_subscriber(keys::ALL_OBSERVATIONS)
-            .history(HistoryConfig::default().detect_late_publishers())
-            .recovery(RecoveryConfig::default().heartbeat())
+            .history(presets::history())
+            .recovery(presets::recovery())
             .subscriber_detection()
             .wait()
             .unwrap()

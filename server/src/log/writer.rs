@@ -370,10 +370,7 @@ pub(super) fn open_log(cfg: &LogConfig) -> Result<OpenLog, LogError> {
 /// Picks the next file name (see [`LogWriter::create`]) and creates the file; never
 /// overwrites one.
 pub(super) fn create_next_file(dir: &Path) -> Result<(PathBuf, File), LogError> {
-    let now = SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
-    let mut stamp = utc_stamp(now);
+    let mut stamp = utc_stamp(cartomatic_zenoh::now_ns() / 1_000_000_000);
     let mut counter = 0u64;
     for entry in std::fs::read_dir(dir).map_err(io_error(dir))? {
         let entry = entry.map_err(io_error(dir))?;

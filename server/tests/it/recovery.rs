@@ -10,6 +10,7 @@ use crate::common;
 
 use cartomatic_proto::{FusedObject, Observation, keys};
 use cartomatic_server::log::{Channel, log_files, read_file};
+use cartomatic_zenoh::presets;
 use common::Truth;
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -18,7 +19,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 use zenoh::Wait;
-use zenoh_ext::{AdvancedPublisherBuilderExt, CacheConfig, MissDetectionConfig};
+use zenoh_ext::AdvancedPublisherBuilderExt;
 
 struct Server {
     child: Child,
@@ -75,10 +76,8 @@ fn publish(
             let publisher = s
                 .declare_publisher(keys::observations(&robot).unwrap())
                 .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
-                .cache(CacheConfig::default().max_samples(10_000))
-                .sample_miss_detection(
-                    MissDetectionConfig::default().heartbeat(Duration::from_millis(500)),
-                )
+                .cache(presets::cache(10_000))
+                .sample_miss_detection(presets::miss_detection())
                 .publisher_detection()
                 .wait()
                 .unwrap();
