@@ -34,7 +34,7 @@
 # 5000/s), MAX_PUBLISH_SECS (300: the measured publish stops there even if N are not out, e.g.
 # when the server pushes back), ZENOH_PORT (7447), RAW_PORT (7448), HTTP (127.0.0.1:18080), POLL_INTERVAL_MS (20), RAW_ONLY (1: part (a) only),
 # KEEP_TMP (1: keep the work folder with every JSON summary and log), SERVER (the server binary,
-# default target/release/server).
+# default target/release/server), LOADGEN (the load generator, default target/release/cartomatic-loadgen).
 #
 # Needs: cargo, curl, jq. Run from anywhere; it works from the repository root.
 set -euo pipefail
@@ -59,7 +59,7 @@ PUBLISHER_NICE=${PUBLISHER_NICE:-0}
 POLLER_NICE=${POLLER_NICE:--10}
 KEEP_TMP=${KEEP_TMP:-0}
 
-LOADGEN=target/release/cartomatic-loadgen
+LOADGEN=${LOADGEN:-target/release/cartomatic-loadgen}
 SERVER=${SERVER:-target/release/server}
 
 die() {
