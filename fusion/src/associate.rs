@@ -127,6 +127,24 @@ impl AssociationConfig {
     }
 }
 
+/// The information matrix `R⁻¹` of an observation's effective covariance `r`, by Cholesky.
+/// A covariance that is not positive definite (validation refuses them on the wire; a log
+/// replay or a direct caller may still bring one) contributes its diagonal only, each variance
+/// at least `floor`: it still places the object, but cannot tilt a well-seen track's
+/// information into an indefinite matrix and throw its position off the map.
+pub fn information(r: &Matrix3<f64>, floor: f64) -> Matrix3<f64> {
+    match r.cholesky() {
+        Some(ch) => ch.inverse(),
+        None => Matrix3::from_fn(|i, j| {
+            if i == j {
+                1.0 / r[(i, i)].max(floor).max(f64::MIN_POSITIVE)
+            } else {
+                0.0
+            }
+        }),
+    }
+}
+
 /// Frames remembered per track for the one-observation-per-frame rule.
 const FRAME_RING: usize = 16;
 
@@ -204,8 +222,12 @@ impl Track {
         self.cov.fixed_view::<2, 2>(0, 0).into_owned()
     }
 
+    /// The covariance and mean from the information form; kept as they were unless the
+    /// information matrix is positive definite (Cholesky), so a track never holds a covariance
+    /// that is not.
     fn refresh(&mut self) {
-        if let Some(c) = self.info.try_inverse() {
+        if let Some(ch) = self.info.cholesky() {
+            let c = ch.inverse();
             self.cov = c;
             self.mean = c * self.info_mean;
         }
@@ -430,7 +452,7 @@ impl Tracker {
             Some((_, id)) => (id, false),
             None => (self.create(cell, obs_ll.len()), true),
         };
-        let info_r = r.try_inverse().unwrap_or_else(Matrix3::identity);
+        let info_r = information(&r, self.cfg.min_sigma_m.powi(2));
         let x = Vector3::from(obs.position);
         let old_cell;
         {
@@ -441,9 +463,14 @@ impl Tracker {
                     absorbed: Vec::new(),
                 };
             };
-            t.info += info_r;
-            t.info_mean += info_r * x;
-            t.refresh();
+            // The update is refused where it would leave the information matrix not positive
+            // definite (it cannot with a positive-definite `info_r`; this guards the rest).
+            let info = t.info + info_r;
+            if info.cholesky().is_some() {
+                t.info = info;
+                t.info_mean += info_r * x;
+                t.refresh();
+            }
             for k in 0..3 {
                 t.size_sum[k] += obs.size[k];
             }

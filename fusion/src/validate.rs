@@ -371,6 +371,19 @@ fn check_covariance(c: &[[f64; 3]; 3], max_variance: f64) -> Result<(), Rejectio
             }
         }
     }
+    // Sylvester's criterion for semi-definiteness: every principal minor non-negative. The
+    // diagonal and the 2×2 minors are checked above; the determinant is the last one (a
+    // matrix with fine 2×2 minors and a negative determinant has a negative eigenvalue).
+    // Tolerance: relative to the product of the variances, for rounding in the agent.
+    let det = c[0][0] * (c[1][1] * c[2][2] - c[1][2] * c[2][1])
+        - c[0][1] * (c[1][0] * c[2][2] - c[1][2] * c[2][0])
+        + c[0][2] * (c[1][0] * c[2][1] - c[1][1] * c[2][0]);
+    if det < -1e-9 * (c[0][0] * c[1][1] * c[2][2]) - 1e-30 {
+        return Err(reject(
+            Reason::BadCovariance,
+            format!("not positive semi-definite (determinant {det:.3e})"),
+        ));
+    }
     Ok(())
 }
 

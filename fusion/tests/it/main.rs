@@ -2,4 +2,5 @@
 //! module is one former test file.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod covariance;
 mod validate;
