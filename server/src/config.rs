@@ -287,6 +287,7 @@ impl ServerConfig {
             tick: Duration::from_millis(self.ingest.tick_ms),
             snapshot_period: Duration::from_millis(self.ingest.snapshot_ms),
             queue_warn: self.ingest.queue,
+            rejected_bytes_per_s: self.log.rejected_bytes_per_s,
             ..CoreOptions::default()
         }
     }

@@ -42,6 +42,8 @@ pub struct CoreOptions {
     pub batch: usize,
     /// Queue depth above which the core warns (at most every 10 s).
     pub queue_warn: usize,
+    /// `[log].rejected_bytes_per_s`: the `/rejected` channel's byte budget.
+    pub rejected_bytes_per_s: u64,
 }
 
 impl Default for CoreOptions {
@@ -52,6 +54,7 @@ impl Default for CoreOptions {
             snapshot_period: Duration::from_secs(1),
             batch: 512,
             queue_warn: 65_536,
+            rejected_bytes_per_s: crate::log::LogConfig::default().rejected_bytes_per_s,
         }
     }
 }
@@ -173,6 +176,42 @@ struct Core {
     snapshot_made: bool,
     last_queue_warn: Instant,
     last_build: Duration,
+    rejected_budget: ByteBudget,
+    /// Rejections not logged since the last warning about them.
+    rejected_unlogged: u64,
+    last_unlogged_warn: Instant,
+}
+
+/// A token bucket of bytes: `rate` a second, bursts up to one second's worth.
+#[derive(Debug)]
+struct ByteBudget {
+    rate: f64,
+    tokens: f64,
+    last: Instant,
+}
+
+impl ByteBudget {
+    fn new(rate: u64) -> Self {
+        Self {
+            rate: rate as f64,
+            tokens: rate as f64,
+            last: Instant::now(),
+        }
+    }
+
+    /// Takes `bytes` if the budget holds them.
+    fn take(&mut self, bytes: usize) -> bool {
+        let now = Instant::now();
+        let refill = now.duration_since(self.last).as_secs_f64() * self.rate;
+        self.tokens = (self.tokens + refill).min(self.rate);
+        self.last = now;
+        if self.tokens >= bytes as f64 {
+            self.tokens -= bytes as f64;
+            true
+        } else {
+            false
+        }
+    }
 }
 
 impl Core {
@@ -310,11 +349,24 @@ impl Core {
                             shared.metrics.received_observation();
                         }
                         let t = rec.received_ns;
-                        entries.push(Entry::Json(
-                            Channel::Rejected,
-                            t,
-                            serde_json::to_value(rec).unwrap_or_default(),
-                        ));
+                        let json = serde_json::to_vec(&rec).unwrap_or_default();
+                        if self.rejected_budget.take(json.len()) {
+                            entries.push(Entry::Raw(Channel::Rejected, t, json.into()));
+                        } else {
+                            shared.metrics.rejected_unlogged.inc();
+                            self.rejected_unlogged += 1;
+                            if self.last_unlogged_warn.elapsed() >= Duration::from_secs(10) {
+                                tracing::warn!(
+                                    "{} rejected messages not written to /rejected: over \
+                                     [log].rejected_bytes_per_s = {} (counted by reason in \
+                                     cartomatic_messages_rejected_total)",
+                                    self.rejected_unlogged,
+                                    self.opts.rejected_bytes_per_s
+                                );
+                                self.rejected_unlogged = 0;
+                                self.last_unlogged_warn = Instant::now();
+                            }
+                        }
                     }
                     Checked::Alive(robot, alive) => {
                         world.robot_alive(&robot, alive);
@@ -534,6 +586,11 @@ pub fn run(
         snapshot_made: false,
         last_queue_warn: Instant::now(),
         last_build: Duration::ZERO,
+        rejected_budget: ByteBudget::new(opts.rejected_bytes_per_s),
+        rejected_unlogged: 0,
+        last_unlogged_warn: Instant::now()
+            .checked_sub(Duration::from_secs(10))
+            .unwrap_or_else(Instant::now),
         opts,
     };
     loop {

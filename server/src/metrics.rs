@@ -60,6 +60,8 @@ pub struct Metrics {
     pub log_bytes: Counter,
     /// Log write errors.
     pub log_errors: Counter,
+    /// Rejected messages counted but not written to `/rejected` (over `[log].rejected_bytes_per_s`).
+    pub rejected_unlogged: Counter,
     /// Messages waiting in the ingest queue.
     pub queue_depth: Gauge,
     /// Robots online.
@@ -93,6 +95,7 @@ impl Metrics {
             Family::new_with_constructor(|| Histogram::new(exponential_buckets(1e-4, 2.0, 16)));
         let log_bytes = Counter::default();
         let log_errors = Counter::default();
+        let rejected_unlogged = Counter::default();
         let queue_depth = Gauge::default();
         let robots_online = Gauge::default();
         let samples_missed = Counter::default();
@@ -129,6 +132,11 @@ impl Metrics {
             log_bytes.clone(),
         );
         registry.register("log_errors", "MCAP log write errors", log_errors.clone());
+        registry.register(
+            "rejected_unlogged",
+            "Rejected messages counted but not written to /rejected: over [log].rejected_bytes_per_s",
+            rejected_unlogged.clone(),
+        );
         registry.register(
             "ingest_queue_depth",
             "Messages waiting to be processed",
@@ -181,6 +189,7 @@ impl Metrics {
             http_latency,
             log_bytes,
             log_errors,
+            rejected_unlogged,
             queue_depth,
             robots_online,
             samples_missed,

@@ -145,6 +145,12 @@ pub struct LogConfig {
     /// zstd level (1, the default, is the fastest; 0 is zstd's own default, 3). Measured in
     /// the load benchmark: the log write was a quarter of the core thread at level 3.
     pub zstd_level: u32,
+    /// Most bytes of `/rejected` records written per second, averaged over a burst of as
+    /// many (a token bucket): a robot sending garbage cannot fill the disk with it. Past the
+    /// budget a rejection is still counted by reason (`cartomatic_messages_rejected_total`)
+    /// and in `cartomatic_rejected_unlogged_total`, and a warning says so every 10 s; it is
+    /// not written. Default 256 KiB/s.
+    pub rejected_bytes_per_s: u64,
 }
 
 impl Default for LogConfig {
@@ -157,6 +163,7 @@ impl Default for LogConfig {
             zstd: true,
             zstd_threads: 0,
             zstd_level: 1,
+            rejected_bytes_per_s: 256 * 1024,
         }
     }
 }

@@ -66,6 +66,7 @@ fn hostile_messages_are_all_rejected_by_reason_and_change_nothing() {
     let model_file = dir.join("model.json");
     model.save(&model_file).unwrap();
     let (zp, hp) = (common::free_port(), common::free_port());
+    let server_started = Instant::now();
     let mut child = common::spawn_server(
         zp,
         hp,
@@ -169,6 +170,12 @@ fn hostile_messages_are_all_rejected_by_reason_and_change_nothing() {
     }
     let (status, _) = common::http_get(&format!("{base}/api/v1/health"));
     assert_eq!(status, 200, "the server still answers");
+    let (_, metrics) = common::http_get(&format!("{base}/metrics"));
+    let unlogged: u64 = metrics
+        .lines()
+        .find_map(|l| l.strip_prefix("cartomatic_rejected_unlogged_total "))
+        .map(|v| v.trim().parse().unwrap())
+        .unwrap();
 
     let _ = session.close().wait();
     let _ = Command::new("kill")
@@ -179,5 +186,33 @@ fn hostile_messages_are_all_rejected_by_reason_and_change_nothing() {
         std::thread::sleep(Duration::from_millis(50));
     }
     let _ = child.kill();
+    let ran = server_started.elapsed().as_secs_f64();
+
+    // Issue #16, scenario 4: the `/rejected` channel keeps to its byte budget
+    // (`[log].rejected_bytes_per_s`, 256 KiB/s by default, bursts of one second's worth), so
+    // garbage cannot fill the disk; what it does not write is counted.
+    let (mut logged, mut logged_bytes) = (0u64, 0usize);
+    cartomatic_server::log::read_dir(&dir.join("logs"), |rec| {
+        if rec.channel == cartomatic_server::log::Channel::Rejected {
+            logged += 1;
+            logged_bytes += rec.data.len();
+        }
+    })
+    .unwrap();
+    let budget = 256.0 * 1024.0 * (ran + 1.0);
+    println!(
+        "/rejected: {logged} records, {logged_bytes} bytes in {ran:.1} s (budget {budget:.0}); \
+         {unlogged} counted, not written"
+    );
+    assert!(
+        (logged_bytes as f64) <= budget,
+        "{logged_bytes} bytes over {budget:.0}"
+    );
+    assert!(unlogged > 0, "the campaign is larger than the budget");
+    assert_eq!(
+        logged + unlogged,
+        HOSTILE as u64,
+        "each rejection logged or counted"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
