@@ -134,14 +134,6 @@ impl ClassVector {
         v[..n].fill(x);
         Self { len: n as u8, v }
     }
-
-    /// From a slice (cut at [`MAX_CLASSES`]).
-    pub fn from_slice(s: &[f64]) -> Self {
-        let mut out = Self::zeros(s.len());
-        let n = out.len();
-        out.copy_from_slice(&s[..n]);
-        out
-    }
 }
 
 impl Deref for ClassVector {
@@ -227,6 +219,6 @@ mod tests {
         let mut v = ClassVector::zeros(3);
         v[2] = 1.5;
         assert_eq!(&*v, &[0.0, 0.0, 1.5]);
-        assert_eq!(ClassVector::from_slice(&[1.0; 100]).len(), MAX_CLASSES);
+        assert_eq!(ClassVector::zeros(100).len(), MAX_CLASSES);
     }
 }

@@ -252,11 +252,6 @@ impl Likelihoods {
         }
     }
 
-    /// The class list.
-    pub fn classes(&self) -> &Arc<ClassList> {
-        &self.classes
-    }
-
     /// Loads the calibration of a model (`robot-agent train` output).
     pub fn add_model(&mut self, model: &ModelInfo, cfg: &FusionConfig) -> Result<(), String> {
         let lik = ModelLikelihood::from_calibration(

@@ -416,7 +416,7 @@ impl World {
         let post = posterior(&t.evidence);
         let (mut status, best, mut confidence) =
             decide(&post, t.observations, t.confirmed(), &self.cfg.fusion);
-        let classes = self.likelihoods.classes();
+        let classes = &self.cfg.classes;
         let mut class = best.map(|k| classes.name(k).to_owned());
         if let Some(k) = t.class_override {
             status = ObjectStatus::Resolved;

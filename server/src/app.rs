@@ -11,7 +11,6 @@ use cartomatic_fusion::world::World;
 use std::net::SocketAddr;
 
 use std::sync::Arc;
-use zenoh::Wait;
 
 /// Why the server could not start.
 #[derive(Debug, thiserror::Error)]
@@ -211,19 +210,6 @@ pub async fn start(opts: ServeOptions) -> Result<Running, StartError> {
         http,
         stop_http,
     })
-}
-
-/// Waits (up to `timeout`) until `session` has a peer or router.
-pub fn wait_for_peer(session: &zenoh::Session, timeout: std::time::Duration) -> bool {
-    let start = std::time::Instant::now();
-    while start.elapsed() < timeout {
-        let info = session.info();
-        if info.peers_zid().wait().next().is_some() || info.routers_zid().wait().next().is_some() {
-            return true;
-        }
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
-    false
 }
 
 /// Resolves at Ctrl-C or, on Unix, SIGTERM (systemd's stop).

@@ -34,44 +34,18 @@ pub fn sim_model() -> cartomatic_classify::model::Model {
 
 /// A free TCP endpoint on loopback, as a Zenoh locator.
 pub fn loopback_endpoint() -> String {
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
-    format!("tcp/127.0.0.1:{port}")
+    cartomatic_zenoh::loopback::endpoint().unwrap()
 }
 
 /// Waits until `session` has a peer (messages put before that are lost).
 pub fn wait_connected(session: &zenoh::Session) {
-    use zenoh::Wait;
-    let t = std::time::Instant::now();
-    while session.info().peers_zid().wait().next().is_none() {
-        assert!(
-            t.elapsed() < std::time::Duration::from_secs(15),
-            "sessions did not connect"
-        );
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
+    assert!(
+        cartomatic_zenoh::loopback::wait_connected(session, std::time::Duration::from_secs(15)),
+        "sessions did not connect"
+    );
 }
 
 /// A listening session and a session connected to it, both on loopback.
 pub fn connected_pair() -> (zenoh::Session, zenoh::Session) {
-    use cartomatic_zenoh::ZenohArgs;
-    let endpoint = loopback_endpoint();
-    let listener = ZenohArgs {
-        listen: vec![endpoint.clone()],
-        ..ZenohArgs::default()
-    }
-    .open()
-    .unwrap();
-    let connector = ZenohArgs {
-        connect: vec![endpoint],
-        ..ZenohArgs::default()
-    }
-    .open()
-    .unwrap();
-    wait_connected(&connector);
-    wait_connected(&listener);
-    (listener, connector)
+    cartomatic_zenoh::loopback::connected_pair().unwrap()
 }

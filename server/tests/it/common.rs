@@ -226,7 +226,7 @@ pub fn session_connected_to(port: u16) -> zenoh::Session {
     let session = zenoh::open(zenoh_connecting(&format!("tcp/127.0.0.1:{port}")))
         .wait()
         .unwrap();
-    assert!(cartomatic_server::app::wait_for_peer(
+    assert!(cartomatic_zenoh::loopback::wait_connected(
         &session,
         std::time::Duration::from_secs(10)
     ));

@@ -62,7 +62,7 @@ fn publish(
             .wait()
             .unwrap();
         assert!(
-            cartomatic_server::app::wait_for_peer(&session, Duration::from_secs(10)),
+            cartomatic_zenoh::loopback::wait_connected(&session, Duration::from_secs(10)),
             "{robot} did not connect"
         );
         let mine: Vec<Observation> = stream

@@ -52,7 +52,7 @@ async fn three_agents_through_a_zenoh_router() {
         zenoh(&[], std::slice::from_ref(&router_ep), "peer"),
     )
     .await;
-    assert!(cartomatic_server::app::wait_for_peer(
+    assert!(cartomatic_zenoh::loopback::wait_connected(
         server.session(),
         Duration::from_secs(10)
     ));
@@ -165,7 +165,7 @@ async fn the_link_cut_and_restored_loses_nothing() {
         zenoh_retrying(std::slice::from_ref(&router_ep)),
     )
     .await;
-    assert!(cartomatic_server::app::wait_for_peer(
+    assert!(cartomatic_zenoh::loopback::wait_connected(
         server.session(),
         Duration::from_secs(10)
     ));

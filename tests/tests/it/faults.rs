@@ -250,7 +250,7 @@ async fn observations_lost_silently_are_refetched_from_the_robot_cache() {
     let robot = zenoh::open(zenoh(&[], &[endpoint(port)], "peer"))
         .await
         .unwrap();
-    assert!(cartomatic_server::app::wait_for_peer(
+    assert!(cartomatic_zenoh::loopback::wait_connected(
         server.session(),
         Duration::from_secs(10)
     ));
