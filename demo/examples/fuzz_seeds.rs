@@ -356,11 +356,15 @@ fn mcap_seeds(example: &Observation, dir: &Path) -> Result<usize> {
         let mut w = LogWriter::create(&cfg)?;
         let mut t = example.stamp_ns;
         // Two objects seen by two robots over three frames, a status, then admin actions.
+        let mut ids: Vec<String> = Vec::new();
         for seq in 0..3 {
             for (robot, dx) in [("r1", 0.0), ("r2", 0.02)] {
                 for (k, (x, y)) in [(1.0, 1.0), (3.0, 2.0)].into_iter().enumerate() {
                     let mut o = variant(example, robot, seq, x + dx, y);
                     o.object_index = u32::try_from(k)?;
+                    if ids.len() == k {
+                        ids.push(cartomatic_fusion::world::first_observation_id(&o));
+                    }
                     t += 1_000_000;
                     w.write(Channel::Observations, t, &serde_json::to_vec(&o)?)?;
                 }
@@ -383,12 +387,12 @@ fn mcap_seeds(example: &Observation, dir: &Path) -> Result<usize> {
         w.write(Channel::RobotStatus, t + 1, &serde_json::to_vec(&status)?)?;
         let admin = [
             AdminAction::SetClass {
-                object_id: "obj-000001".to_owned(),
+                object_id: ids[0].clone(),
                 class: "fan".to_owned(),
             },
             AdminAction::Merge {
-                keep: "obj-000001".to_owned(),
-                absorb: "obj-000002".to_owned(),
+                keep: ids[0].clone(),
+                absorb: ids[1].clone(),
             },
         ];
         for (i, action) in admin.into_iter().enumerate() {

@@ -65,6 +65,19 @@ pub struct AssociationConfig {
     /// (footprint circles 0.3 m apart) are never that close, and neither are the red ball and
     /// the orange cylinder 0.3 m apart of the fusion tests (0.8 × 0.27 m).
     pub overlap_merge: f64,
+    /// Most tracks in all; an observation that would start one more is refused
+    /// (`track_cap`). A CAROTTE arena holds tens of objects; the cap bounds memory (each track
+    /// keeps `recent_observations` payloads) and the cost of each tick's object list.
+    pub max_tracks: usize,
+    /// Most tracks seen by one robot alone (a robot reporting hundreds of tiny objects per
+    /// frame cannot crowd the map out); further new tracks it would start are refused
+    /// (`track_cap`).
+    pub max_tracks_per_robot: usize,
+    /// An unconfirmed track seen by one robot alone (one frame) is dropped once that robot's
+    /// stamps have moved on this long without seeing it again (s); 0 keeps them. Checked every
+    /// [`crate::world::EXPIRY_EVERY`] observations of the robot, from the robots' own stamps
+    /// (so a replay expires the same tracks).
+    pub tentative_expiry_s: u64,
 }
 
 impl Default for AssociationConfig {
@@ -80,6 +93,9 @@ impl Default for AssociationConfig {
             merge: true,
             wall_margin_m: 0.1,
             overlap_merge: 0.8,
+            max_tracks: 10_000,
+            max_tracks_per_robot: 1_000,
+            tentative_expiry_s: 600,
         }
     }
 }
@@ -115,6 +131,13 @@ impl AssociationConfig {
             if !(v.is_finite() && v >= 0.0) {
                 return err(name, v, "must be ≥ 0");
             }
+        }
+        if self.max_tracks == 0 || self.max_tracks_per_robot == 0 {
+            return Err(crate::ConfigError::new(
+                "association.max_tracks",
+                format!("{} / {}", self.max_tracks, self.max_tracks_per_robot),
+                "max_tracks and max_tracks_per_robot must be > 0",
+            ));
         }
         if self.recent_observations > 1000 {
             return Err(crate::ConfigError::new(
@@ -384,13 +407,16 @@ impl Tracker {
     /// Associates one observation (already validated and de-duplicated) whose candidate set
     /// has log-likelihoods `obs_ll`, updating or creating a track, then merging.
     /// `json` is the observation's JSON, kept among the track's recent observations.
+    /// With `may_create` false, an observation that would start a track is not fused (`None`):
+    /// the caller's track caps (see [`crate::world`]).
     pub fn associate(
         &mut self,
         obs: &Observation,
         json: bytes::Bytes,
         obs_ll: &ClassVector,
-    ) -> Association {
-        let a = self.associate_ref(obs, obs_ll);
+        may_create: bool,
+    ) -> Option<Association> {
+        let a = self.associate_ref(obs, obs_ll, may_create)?;
         if self.cfg.recent_observations > 0
             && let Some(t) = self.tracks.get_mut(&a.track)
         {
@@ -402,7 +428,7 @@ impl Tracker {
                 json,
             });
         }
-        a
+        Some(a)
     }
 
     /// Whether tracks keep recent observations (`[association].recent_observations` > 0).
@@ -410,7 +436,12 @@ impl Tracker {
         self.cfg.recent_observations > 0
     }
 
-    fn associate_ref(&mut self, obs: &Observation, obs_ll: &ClassVector) -> Association {
+    fn associate_ref(
+        &mut self,
+        obs: &Observation,
+        obs_ll: &ClassVector,
+        may_create: bool,
+    ) -> Option<Association> {
         let robot = self.robot(&obs.robot_id, obs.session);
         let frame = (robot, obs.frame_seq);
         let r = self.effective_cov(obs);
@@ -450,18 +481,19 @@ impl Tracker {
         }
         let (id, created) = match best {
             Some((_, id)) => (id, false),
-            None => (self.create(cell, obs_ll.len()), true),
+            None if may_create => (self.create(cell, obs_ll.len()), true),
+            None => return None,
         };
         let info_r = information(&r, self.cfg.min_sigma_m.powi(2));
         let x = Vector3::from(obs.position);
         let old_cell;
         {
             let Some(t) = self.tracks.get_mut(&id) else {
-                return Association {
+                return Some(Association {
                     track: id,
                     created,
                     absorbed: Vec::new(),
-                };
+                });
             };
             // The update is refused where it would leave the information matrix not positive
             // definite (it cannot with a positive-definite `info_r`; this guards the rest).
@@ -508,11 +540,11 @@ impl Tracker {
                 survivor = keep;
             }
         }
-        Association {
+        Some(Association {
             track: survivor,
             created,
             absorbed,
-        }
+        })
     }
 
     fn create(&mut self, cell: (i32, i32), classes: usize) -> u64 {

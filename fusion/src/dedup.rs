@@ -16,6 +16,13 @@
 //! Within a session, a frame older than the window is refused as `stale` unless its stamp is
 //! newer than the robot's newest one: for agents that send no session (0), that is how a
 //! restart is detected, trusting the robot's clock (RELIABILITY.md, "Clock skew and reboots").
+//!
+//! **Frame jumps.** A frame more than the window plus [`FRAME_JUMP_SLACK`] ahead of its run's
+//! newest, beyond what [`MAX_FRAME_RATE_HZ`] allows in the time its stamp says has passed, is
+//! refused as a jump ([`Seen::Jump`]) and changes nothing: a frame number near 10¹⁵ (a bug, a
+//! flipped bit) would otherwise make every later frame of the run look older than the window.
+//! Stamps are trusted here only because the server refuses those far ahead of its own clock
+//! before they reach the window ([`crate::validate::check_stamp`]).
 
 use std::collections::{HashMap, VecDeque};
 
@@ -24,6 +31,14 @@ pub const RETIRED_SESSIONS: usize = 16;
 
 /// Largest object index the masks hold (4 × 64 bits).
 pub const MAX_OBJECT_INDEX: u32 = 255;
+
+/// The fastest frame rate a run may number its frames at: a Kinect gives 30 frames a second;
+/// a third of a margin for agents that number sub-frames.
+pub const MAX_FRAME_RATE_HZ: u64 = 100;
+
+/// Frames a run may jump ahead beyond its window whatever its stamps say (dropped frames,
+/// stamps of coarse clocks).
+pub const FRAME_JUMP_SLACK: u64 = 1_000;
 
 /// What [`Dedup::insert`] found.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -34,6 +49,9 @@ pub enum Seen {
     Duplicate,
     /// Older than the window.
     Stale,
+    /// Further ahead of its run's newest frame than any camera can go in the time its stamp
+    /// says has passed: refused, the window unchanged.
+    Jump,
 }
 
 #[derive(Debug, Clone)]
@@ -116,6 +134,10 @@ impl Dedup {
             w.newest_stamp_ns = stamp_ns;
             w.restarts += 1;
             w.unique = 0;
+        } else if seq > w.newest_seq
+            && seq - w.newest_seq > max_jump(window, w.newest_stamp_ns, stamp_ns)
+        {
+            return Seen::Jump;
         } else if seq.saturating_add(window) <= w.newest_seq {
             if stamp_ns <= w.newest_stamp_ns {
                 return Seen::Stale;
@@ -158,6 +180,15 @@ impl Dedup {
     pub fn restarts(&self, robot: &str) -> u64 {
         self.robots.get(robot).map_or(0, |w| w.restarts)
     }
+}
+
+/// The largest forward jump of a run's frame number from a frame stamped `newest_ns` to one
+/// stamped `stamp_ns`: the window, the slack, and [`MAX_FRAME_RATE_HZ`] frames per second.
+fn max_jump(window: u64, newest_ns: u64, stamp_ns: u64) -> u64 {
+    let elapsed_s = stamp_ns.saturating_sub(newest_ns) / 1_000_000_000;
+    window
+        .saturating_add(FRAME_JUMP_SLACK)
+        .saturating_add(elapsed_s.saturating_mul(MAX_FRAME_RATE_HZ))
 }
 
 #[cfg(test)]
@@ -234,6 +265,35 @@ mod tests {
             d.insert("r1", 1, 0, 0, 0),
             Seen::New,
             "forgotten: taken for a new run"
+        );
+    }
+
+    #[test]
+    fn a_frame_jump_no_camera_can_make_is_refused() {
+        let mut d = Dedup::new(100);
+        let s = 1_000_000_000u64;
+        for seq in 0..50 {
+            assert_eq!(d.insert("r1", 3, seq, 0, 10 * s + seq), Seen::New);
+        }
+        // A frame near 10^15 a moment later: refused, the run untouched.
+        assert_eq!(
+            d.insert("r1", 3, 1_000_000_000_000_000, 0, 10 * s + 60),
+            Seen::Jump
+        );
+        assert_eq!(d.insert("r1", 3, 50, 0, 10 * s + 50), Seen::New);
+        assert_eq!(d.insert("r1", 3, 49, 0, 10 * s + 49), Seen::Duplicate);
+        assert_eq!(d.unique("r1"), 51);
+        assert_eq!(d.restarts("r1"), 0);
+        // The window plus the slack is always allowed; an hour later, 100 frames a second more.
+        assert_eq!(
+            d.insert("r1", 3, 50 + 100 + FRAME_JUMP_SLACK, 0, 10 * s + 70),
+            Seen::New
+        );
+        let later = 3_600 * s;
+        assert_eq!(d.insert("r1", 3, 300_000, 0, 10 * s + later), Seen::New);
+        assert_eq!(
+            d.insert("r1", 3, 300_000 + 2 * FRAME_JUMP_SLACK, 0, 10 * s + later),
+            Seen::Jump
         );
     }
 }

@@ -36,7 +36,19 @@ pub struct Limits {
     pub max_name_len: usize,
     /// The classes a candidate may name (the server's class list).
     pub classes: Arc<ClassList>,
+    /// How far a stamp may be ahead of the server's clock (ns): robots' clocks may be hours
+    /// apart, but a stamp days ahead (or `u64::MAX`) is a bug that would freeze the robot's
+    /// pose and its run's stamps ([`check_stamp`]). `[limits].max_stamp_ahead_s`.
+    pub max_stamp_ahead_ns: u64,
 }
+
+/// The default of [`Limits::max_stamp_ahead_ns`]: a day, twice the largest skew a robot's
+/// unset clock showed in the clock-skew tests.
+pub const DEFAULT_MAX_STAMP_AHEAD_NS: u64 = 86_400 * 1_000_000_000;
+
+/// The largest `frame_seq` accepted: 2⁴⁰, 366 years of frames at 100 Hz. Further jumps within a
+/// run are bounded by [`crate::dedup::MAX_FRAME_RATE_HZ`].
+pub const MAX_FRAME_SEQ: u64 = 1 << 40;
 
 impl Default for Limits {
     fn default() -> Self {
@@ -53,6 +65,7 @@ impl Default for Limits {
             max_features: 64,
             max_name_len: 128,
             classes: crate::classes::thesis(),
+            max_stamp_ahead_ns: DEFAULT_MAX_STAMP_AHEAD_NS,
         }
     }
 }
@@ -120,11 +133,18 @@ pub enum Reason {
     /// On a wall of the floor plan: a piece of the building, not an object
     /// (`[association].wall_margin_m`, see [`crate::world::World::set_walls`]).
     OnWall,
+    /// A stamp further ahead of the server's clock than [`Limits::max_stamp_ahead_ns`].
+    StampAhead,
+    /// A frame number no camera reaches: over [`MAX_FRAME_SEQ`], or further ahead of its run
+    /// than [`crate::dedup::MAX_FRAME_RATE_HZ`] allows.
+    FrameJump,
+    /// Would start a track past `[association].max_tracks` or `max_tracks_per_robot`.
+    TrackCap,
 }
 
 impl Reason {
     /// Every reason, for metrics pre-registration.
-    pub const ALL: [Reason; 14] = [
+    pub const ALL: [Reason; 17] = [
         Reason::PayloadTooLarge,
         Reason::InvalidJson,
         Reason::BadKey,
@@ -139,6 +159,9 @@ impl Reason {
         Reason::Duplicate,
         Reason::Stale,
         Reason::OnWall,
+        Reason::StampAhead,
+        Reason::FrameJump,
+        Reason::TrackCap,
     ];
 
     /// The snake_case label.
@@ -158,6 +181,9 @@ impl Reason {
             Reason::Duplicate => "duplicate",
             Reason::Stale => "stale",
             Reason::OnWall => "on_wall",
+            Reason::StampAhead => "stamp_ahead",
+            Reason::FrameJump => "frame_jump",
+            Reason::TrackCap => "track_cap",
         }
     }
 }
@@ -258,6 +284,12 @@ pub fn check_observation(
         }
     }
     // Counts and lengths.
+    if obs.frame_seq > MAX_FRAME_SEQ {
+        return Err(reject(
+            Reason::FrameJump,
+            format!("frame_seq {} > {MAX_FRAME_SEQ}", obs.frame_seq),
+        ));
+    }
     let (lo, hi) = limits.point_count;
     if obs.point_count < lo || obs.point_count > hi {
         return Err(reject(
@@ -382,6 +414,24 @@ fn check_covariance(c: &[[f64; 3]; 3], max_variance: f64) -> Result<(), Rejectio
         return Err(reject(
             Reason::BadCovariance,
             format!("not positive semi-definite (determinant {det:.3e})"),
+        ));
+    }
+    Ok(())
+}
+
+/// Checks a stamp (an observation's or a status's) against the server's clock at receipt:
+/// more than [`Limits::max_stamp_ahead_ns`] ahead is refused as [`Reason::StampAhead`]. Run on
+/// receipt only: a replay applies what passed, whatever the clock says then.
+pub fn check_stamp(stamp_ns: u64, received_ns: u64, limits: &Limits) -> Result<(), Rejection> {
+    let ahead = stamp_ns.saturating_sub(received_ns);
+    if ahead > limits.max_stamp_ahead_ns {
+        return Err(reject(
+            Reason::StampAhead,
+            format!(
+                "stamp {stamp_ns} is {} s ahead of the server's clock (at most {} s)",
+                ahead / 1_000_000_000,
+                limits.max_stamp_ahead_ns / 1_000_000_000
+            ),
         ));
     }
     Ok(())

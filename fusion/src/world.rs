@@ -2,7 +2,7 @@
 //! deterministic: the same sequence of [`World::ingest`], [`World::admin`] calls gives the
 //! same objects with the same ids, which is how a restart rebuilds the state from the log.
 
-use crate::associate::{AssociationConfig, Track, Tracker};
+use crate::associate::{AssociationConfig, Recent, Track, Tracker};
 use crate::classes::ClassList;
 use crate::dedup::{Dedup, Seen};
 use crate::fusion::{FusionConfig, Likelihoods, decide, posterior};
@@ -27,6 +27,12 @@ pub enum Ingested {
     Stale,
     /// On a wall of the floor plan ([`World::set_walls`]).
     OnWall,
+    /// A frame number further ahead of its run than any camera goes
+    /// ([`crate::dedup::Seen::Jump`]).
+    FrameJump,
+    /// It would start a track past [`AssociationConfig::max_tracks`] or its robot's
+    /// [`AssociationConfig::max_tracks_per_robot`].
+    TrackCap,
 }
 
 /// An admin action that cannot be applied.
@@ -41,6 +47,10 @@ pub enum AdminError {
     /// Merge of an object with itself.
     #[error("cannot merge {0} with itself")]
     SameObject(String),
+    /// The log cannot be written: the action would not survive a restart (the server's
+    /// answer; the world never gives it).
+    #[error("the log is not durable: {0}")]
+    NotDurable(String),
 }
 
 /// A robot as the server knows it (`GET /api/v1/robots`).
@@ -88,7 +98,7 @@ impl ObjectFilter {
 /// Objects changed since the last [`World::take_changes`].
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Changes {
-    /// Objects created or updated, by id order.
+    /// Objects created or updated, in track order.
     pub updated: Vec<FusedObject>,
     /// Ids of objects gone (merged into another or deleted).
     pub removed: Vec<String>,
@@ -107,14 +117,20 @@ pub struct CoreConfig {
     pub classes: std::sync::Arc<ClassList>,
 }
 
-/// Object id as served: `obj-` and the track number.
-pub fn object_id(track: u64) -> String {
-    format!("obj-{track:06}")
-}
-
-/// Track number of an object id.
-pub fn track_of(id: &str) -> Option<u64> {
-    id.strip_prefix("obj-")?.parse().ok()
+/// The id of an object first seen by observation `obs`: `obj-{robot_id}-{session, 8 hex
+/// digits}-{frame_seq}-{object_index}`, e.g. `obj-r3-5f3a9c01-1042-2`.
+///
+/// Ids come from the identity of the track's first observation, not from the order tracks
+/// were created in (issue #16, scenario 5): a replay that skips part of a file (a corrupt
+/// chunk) numbers tracks differently, and an admin action logged later ("delete obj-000002")
+/// would hit another object. An object whose first observation was itself lost gets another
+/// id, so such an action finds nothing (counted as a bad record) instead of the wrong object.
+/// The same identity twice (an agent without sessions restarting at frame 0) gets `~2`, `~3`.
+pub fn first_observation_id(obs: &Observation) -> String {
+    format!(
+        "obj-{}-{:08x}-{}-{}",
+        obs.robot_id, obs.session, obs.frame_seq, obs.object_index
+    )
 }
 
 /// Counters of the state (for metrics and `/health`).
@@ -133,6 +149,10 @@ pub struct WorldCounts {
     pub merges: u64,
     /// Admin actions applied.
     pub admin_actions: u64,
+    /// Observations refused because they would start a track past a cap.
+    pub track_cap: u64,
+    /// Unconfirmed single-robot tracks dropped ([`AssociationConfig::tentative_expiry_s`]).
+    pub expired: u64,
     /// Tracks by status: tentative, ambiguous, resolved.
     pub tentative: u64,
     /// Confirmed tracks with several classes possible.
@@ -150,11 +170,23 @@ pub struct World {
     dedup: Dedup,
     robots: BTreeMap<String, RobotInfo>,
     dirty: BTreeSet<u64>,
-    removed: Vec<u64>,
+    /// Ids of the objects removed since the last [`World::take_changes`].
+    removed: Vec<String>,
     counts: WorldCounts,
     walls: Vec<crate::floorplan::Wall>,
     audits: std::collections::HashMap<String, Audit>,
+    /// Object id of each track ([`first_observation_id`]), and back.
+    names: std::collections::HashMap<u64, String>,
+    by_name: std::collections::HashMap<String, u64>,
+    /// Tracks seen by one robot alone, with that robot, and how many each robot has
+    /// ([`AssociationConfig::max_tracks_per_robot`]).
+    solo: std::collections::HashMap<u64, String>,
+    solo_tracks: BTreeMap<String, BTreeSet<u64>>,
 }
+
+/// How often (in a robot's fused observations) its stale unconfirmed tracks are looked for
+/// ([`AssociationConfig::tentative_expiry_s`]).
+pub const EXPIRY_EVERY: u64 = 256;
 
 /// Shortest wait between two cache refetches of one robot asked by [`World::audit`]; it
 /// doubles while the shortfall persists, up to [`AUDIT_BACKOFF_MAX`].
@@ -189,6 +221,10 @@ impl World {
             counts: WorldCounts::default(),
             walls: Vec::new(),
             audits: std::collections::HashMap::new(),
+            names: std::collections::HashMap::new(),
+            by_name: std::collections::HashMap::new(),
+            solo: std::collections::HashMap::new(),
+            solo_tracks: BTreeMap::new(),
             cfg,
         }
     }
@@ -282,20 +318,13 @@ impl World {
                 self.counts.stale += 1;
                 return Ingested::Stale;
             }
+            Seen::Jump => return Ingested::FrameJump,
         }
         if self.on_wall([obs.position[0], obs.position[1]]) {
             self.counts.on_wall += 1;
             return Ingested::OnWall;
         }
         let ll = self.likelihoods.log_likelihood(obs);
-        // The robot's bookkeeping first, while the observation is still here (no copy of
-        // its id): association always fuses it.
-        let r = self.robot_entry(&obs.robot_id);
-        r.observations += 1;
-        if obs.stamp_ns >= r.last_seen_ns {
-            r.last_seen_ns = obs.stamp_ns;
-            r.pose = Some(obs.robot_pose.clone());
-        }
         let payload = match payload {
             Some(p) => p,
             None if self.tracker.keeps_recent() => {
@@ -303,21 +332,173 @@ impl World {
             }
             None => bytes::Bytes::new(),
         };
-        let a = self.tracker.associate(obs, payload, &ll);
+        // At a cap, the expired tracks go first. A sweep that removes nothing changes nothing,
+        // and one that removes a track makes room, so the observation is fused and logged:
+        // a replay, which sees only what was fused, sweeps at the same points.
+        if !self.may_create(&obs.robot_id) {
+            let solo_full =
+                self.solo_len(&obs.robot_id) >= self.cfg.association.max_tracks_per_robot;
+            if solo_full {
+                let now = self.robot_now(&obs.robot_id, obs.stamp_ns);
+                self.expire(&obs.robot_id, now);
+            } else {
+                let robots: Vec<String> = self.solo_tracks.keys().cloned().collect();
+                for r in robots {
+                    let now = self.robot_now(&r, if r == obs.robot_id { obs.stamp_ns } else { 0 });
+                    self.expire(&r, now);
+                }
+            }
+        }
+        let may_create = self.may_create(&obs.robot_id);
+        let Some(a) = self.tracker.associate(obs, payload, &ll, may_create) else {
+            self.counts.track_cap += 1;
+            return Ingested::TrackCap;
+        };
+        let r = self.robot_entry(&obs.robot_id);
+        r.observations += 1;
+        if obs.stamp_ns >= r.last_seen_ns {
+            r.last_seen_ns = obs.stamp_ns;
+            r.pose = Some(obs.robot_pose.clone());
+        }
+        let (sweep, robot_now) = (r.observations.is_multiple_of(EXPIRY_EVERY), r.last_seen_ns);
         self.counts.fused += 1;
         self.counts.merges += a.absorbed.len() as u64;
+        if !self.names.contains_key(&a.track) {
+            self.name(a.track, obs);
+        }
+        if a.created {
+            self.solo.insert(a.track, obs.robot_id.clone());
+            self.solo_tracks
+                .entry(obs.robot_id.clone())
+                .or_default()
+                .insert(a.track);
+        }
         self.dirty.insert(a.track);
         for gone in a.absorbed {
             self.dirty.remove(&gone);
-            self.removed.push(gone);
+            let id = self.forget(gone);
+            self.removed.push(id);
+        }
+        self.unsolo_if_shared(a.track);
+        if sweep {
+            self.expire(&obs.robot_id, robot_now);
         }
         Ingested::Fused(a.track)
+    }
+
+    /// Gives track `track`, started by `obs`, its id ([`first_observation_id`]).
+    fn name(&mut self, track: u64, obs: &Observation) {
+        let base = first_observation_id(obs);
+        let mut id = base.clone();
+        let mut n = 1;
+        while self.by_name.contains_key(&id) {
+            n += 1;
+            id = format!("{base}~{n}");
+        }
+        self.by_name.insert(id.clone(), track);
+        self.names.insert(track, id);
+    }
+
+    /// Stops counting `track` against its robot's [`AssociationConfig::max_tracks_per_robot`]
+    /// once another robot has seen it.
+    fn unsolo_if_shared(&mut self, track: u64) {
+        let shared = self.tracker.get(track).is_some_and(|t| t.robots.len() > 1);
+        if shared {
+            self.unsolo(track);
+        }
+    }
+
+    fn unsolo(&mut self, track: u64) {
+        if let Some(r) = self.solo.remove(&track)
+            && let Some(set) = self.solo_tracks.get_mut(&r)
+        {
+            set.remove(&track);
+        }
+    }
+
+    /// Tracks `robot` alone saw.
+    fn solo_len(&self, robot: &str) -> usize {
+        self.solo_tracks.get(robot).map_or(0, BTreeSet::len)
+    }
+
+    /// Whether an observation of `robot` may start a track ([`AssociationConfig::max_tracks`],
+    /// [`AssociationConfig::max_tracks_per_robot`]).
+    fn may_create(&self, robot: &str) -> bool {
+        self.tracker.len() < self.cfg.association.max_tracks
+            && self.solo_len(robot) < self.cfg.association.max_tracks_per_robot
+    }
+
+    /// `robot`'s newest stamp, with `stamp_ns`.
+    fn robot_now(&self, robot: &str, stamp_ns: u64) -> u64 {
+        self.robots
+            .get(robot)
+            .map_or(0, |r| r.last_seen_ns)
+            .max(stamp_ns)
+    }
+
+    /// Drops `robot`'s unconfirmed tracks it alone saw, not seen again for
+    /// [`AssociationConfig::tentative_expiry_s`] of its own stamps up to `now_ns`.
+    fn expire(&mut self, robot: &str, now_ns: u64) {
+        let ttl = self
+            .cfg
+            .association
+            .tentative_expiry_s
+            .saturating_mul(1_000_000_000);
+        if ttl == 0 {
+            return;
+        }
+        let Some(solo) = self.solo_tracks.get(robot) else {
+            return;
+        };
+        // In track order, so that a replay removes (and reports) them in the same order.
+        let gone: Vec<u64> = solo
+            .iter()
+            .copied()
+            .filter(|t| {
+                self.tracker.get(*t).is_some_and(|t| {
+                    !t.confirmed()
+                        && t.class_override.is_none()
+                        && t.last_seen_ns.saturating_add(ttl) < now_ns
+                })
+            })
+            .collect();
+        for t in gone {
+            self.tracker.remove(t);
+            self.dirty.remove(&t);
+            let id = self.forget(t);
+            self.removed.push(id);
+            self.counts.expired += 1;
+        }
+    }
+
+    /// Drops track `track`'s id (merged away or deleted) and returns it.
+    fn forget(&mut self, track: u64) -> String {
+        self.unsolo(track);
+        let id = self
+            .names
+            .remove(&track)
+            .unwrap_or_else(|| format!("obj-track-{track}"));
+        self.by_name.remove(&id);
+        id
+    }
+
+    /// The id of track `track`.
+    pub fn object_id(&self, track: u64) -> String {
+        self.names
+            .get(&track)
+            .cloned()
+            .unwrap_or_else(|| format!("obj-track-{track}"))
+    }
+
+    /// The track of object `id`.
+    pub fn track_of(&self, id: &str) -> Option<u64> {
+        self.by_name.get(id).copied()
     }
 
     /// Applies an admin action; returns the object it leaves (none for a delete).
     pub fn admin(&mut self, action: &AdminAction) -> Result<Option<FusedObject>, AdminError> {
         let find = |w: &Self, id: &str| {
-            track_of(id)
+            w.track_of(id)
                 .filter(|t| w.tracker.get(*t).is_some())
                 .ok_or_else(|| AdminError::NotFound(id.to_owned()))
         };
@@ -343,7 +524,9 @@ impl World {
                 self.tracker.merge(k, a);
                 self.counts.merges += 1;
                 self.dirty.remove(&a);
-                self.removed.push(a);
+                let id = self.forget(a);
+                self.removed.push(id);
+                self.unsolo_if_shared(k);
                 self.dirty.insert(k);
                 Some(k)
             }
@@ -351,7 +534,8 @@ impl World {
                 let t = find(self, object_id)?;
                 self.tracker.remove(t);
                 self.dirty.remove(&t);
-                self.removed.push(t);
+                let id = self.forget(t);
+                self.removed.push(id);
                 None
             }
         };
@@ -434,7 +618,7 @@ impl World {
             .collect();
         candidates.sort_by(|a, b| b.probability.total_cmp(&a.probability));
         FusedObject {
-            id: object_id(t.id),
+            id: self.object_id(t.id),
             class,
             confidence,
             status,
@@ -456,16 +640,21 @@ impl World {
 
     /// One object by id, with its recent observations (oldest first).
     pub fn object(&self, id: &str) -> Option<(FusedObject, Vec<Observation>)> {
-        let t = self.tracker.get(track_of(id)?)?;
-        Some((
-            self.fused_from(t),
-            t.recent.iter().filter_map(|r| r.decode()).collect(),
-        ))
+        let (o, recent) = self.object_raw(id)?;
+        Some((o, recent.iter().filter_map(Recent::decode).collect()))
     }
 
-    /// Every object passing `filter`, by id.
+    /// [`World::object`] with the recent observations as received, to decode once the world's
+    /// lock is released (they are shared, not copied).
+    pub fn object_raw(&self, id: &str) -> Option<(FusedObject, Vec<Recent>)> {
+        let t = self.tracker.get(self.track_of(id)?)?;
+        Some((self.fused_from(t), t.recent.iter().cloned().collect()))
+    }
+
+    /// Every object passing `filter`, by id (the order `GET /api/v1/objects` pages in).
     pub fn objects(&self, filter: &ObjectFilter) -> Vec<FusedObject> {
-        self.tracker
+        let mut objects: Vec<FusedObject> = self
+            .tracker
             .ids()
             .into_iter()
             .filter_map(|id| self.tracker.get(id))
@@ -478,7 +667,9 @@ impl World {
                     && filter.status.is_none_or(|s| o.status == s)
                     && filter.min_confidence.is_none_or(|m| o.confidence >= m)
             })
-            .collect()
+            .collect();
+        objects.sort_unstable_by(|a, b| a.id.cmp(&b.id));
+        objects
     }
 
     /// Robots, by id.
@@ -492,17 +683,18 @@ impl World {
         let removed = std::mem::take(&mut self.removed);
         Changes {
             updated: dirty.into_iter().filter_map(|t| self.fused(t)).collect(),
-            removed: removed.into_iter().map(object_id).collect(),
+            removed,
         }
     }
 
-    /// Changes since the last call, and the whole list, each object computed once: the tracks
-    /// changed, the ids removed, and every object.
-    pub fn take_dirty_and_objects(&mut self) -> (BTreeSet<u64>, Vec<String>, Vec<FusedObject>) {
+    /// Changes since the last call, and the whole list, each object computed once: the ids
+    /// of the objects changed, the ids removed, and every object.
+    pub fn take_dirty_and_objects(&mut self) -> (BTreeSet<String>, Vec<String>, Vec<FusedObject>) {
         let dirty = std::mem::take(&mut self.dirty);
         let removed = std::mem::take(&mut self.removed);
         let all = self.objects(&ObjectFilter::default());
-        (dirty, removed.into_iter().map(object_id).collect(), all)
+        let dirty = dirty.into_iter().map(|t| self.object_id(t)).collect();
+        (dirty, removed, all)
     }
 
     /// Whether anything changed since the last [`World::take_changes`].
@@ -510,10 +702,17 @@ impl World {
         !self.dirty.is_empty() || !self.removed.is_empty()
     }
 
-    /// Counters, with the tracks counted by status.
-    pub fn counts(&self) -> WorldCounts {
+    /// Counters, without the tracks by status (which cost a posterior per track): the
+    /// core thread adds those from the object list it builds anyway.
+    pub fn counters(&self) -> WorldCounts {
         let mut c = self.counts;
         c.merges = c.merges.max(self.tracker.merges());
+        c
+    }
+
+    /// Counters, with the tracks counted by status.
+    pub fn counts(&self) -> WorldCounts {
+        let mut c = self.counters();
         for id in self.tracker.ids() {
             if let Some(o) = self.fused(id) {
                 match o.status {

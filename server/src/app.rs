@@ -159,20 +159,40 @@ pub async fn start(opts: ServeOptions) -> Result<Running, StartError> {
     let http_addr = listener.local_addr()?;
     let app = crate::http::router(Arc::clone(&shared), &cfg.http);
     let (stop_http, stopped) = tokio::sync::oneshot::channel::<()>();
+    let listener = crate::http::CappedListener::new(listener, cfg.http.max_connections);
     let http = tokio::spawn(crate::http::serve(listener, app, async move {
         let _ = stopped.await;
     }));
     tracing::info!("HTTP on http://{http_addr}");
 
     let replayed = if opts.replay {
-        let s = Arc::clone(&shared);
+        // Replayed away from the lock, so that `/health` and the other routes answer (not
+        // ready) during a long replay (issue #16, scenario 8); the world goes back once built.
+        let placeholder = World::new(shared.world().config().clone());
+        let mut world = std::mem::replace(&mut *shared.world(), placeholder);
         let dir = cfg.log.dir.clone();
-        tokio::task::spawn_blocking(move || replay_dir(&mut s.world(), &dir))
-            .await
-            .map_err(|e| StartError::Config(format!("replay task: {e}")))??
+        let (world, replayed) = tokio::task::spawn_blocking(move || {
+            let r = replay_dir(&mut world, &dir);
+            (world, r)
+        })
+        .await
+        .map_err(|e| StartError::Config(format!("replay task: {e}")))?;
+        *shared.world() = world;
+        replayed?
     } else {
         ReplayReport::default()
     };
+    for u in &replayed.unreadable {
+        shared.metrics.log_files_unreadable.inc();
+        let what = match &u.moved_to {
+            Some(to) => format!("{}; moved to {}", u.error, to.display()),
+            None => u.error.clone(),
+        };
+        shared.set_problem(
+            &format!("unreadable_log_file {}", u.path.display()),
+            Some(what),
+        );
+    }
     if !replayed.files.is_empty() {
         tracing::info!(
             "replayed {} files: {} observations, {} admin actions, {} objects ({} truncated files)",

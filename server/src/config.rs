@@ -27,6 +27,9 @@ pub struct IngestConfig {
     pub max_variance_m2: f64,
     /// Most points in an object.
     pub max_point_count: u64,
+    /// How far ahead of the server's clock a stamp may be (s); further is refused as
+    /// `stamp_ahead` (robots' clocks may be hours apart: a day by default).
+    pub max_stamp_ahead_s: u64,
     /// Ingest queue depth above which the server warns that it is falling behind (the queue
     /// itself is unbounded: Zenoh callbacks never block).
     pub queue: usize,
@@ -49,6 +52,7 @@ impl Default for IngestConfig {
             max_size_m: l.max_size_m,
             max_variance_m2: l.max_variance_m2,
             max_point_count: l.point_count.1,
+            max_stamp_ahead_s: l.max_stamp_ahead_ns / 1_000_000_000,
             queue: 65_536,
             dedup_window_frames: DEFAULT_DEDUP_WINDOW,
             tick_ms: 100,
@@ -206,6 +210,7 @@ impl ServerConfig {
                 self.ingest.max_payload_bytes as u64,
             ),
             ("ingest.max_point_count", self.ingest.max_point_count),
+            ("ingest.max_stamp_ahead_s", self.ingest.max_stamp_ahead_s),
             ("log.rotate_bytes", self.log.rotate_bytes),
             (
                 "log.flush_period_ms",
@@ -266,6 +271,7 @@ impl ServerConfig {
             max_variance_m2: self.ingest.max_variance_m2,
             point_count: (1, self.ingest.max_point_count),
             classes: Arc::clone(classes),
+            max_stamp_ahead_ns: self.ingest.max_stamp_ahead_s.saturating_mul(1_000_000_000),
             ..Limits::default()
         }
     }

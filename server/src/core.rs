@@ -13,13 +13,13 @@
 //! observations a second the stream stays readable); every `snapshot_period` (1 s) it logs the
 //! changed objects on `/objects`, a `foxglove.SceneUpdate` on `/scene`, and flushes the log.
 
-use crate::log::{Channel, LogWriter, frame_transform, log_message, scene_update_json};
+use crate::log::{Channel, LogError, LogWriter, frame_transform, log_message, scene_update_json};
 use crate::precheck::{check, rejected};
 use crate::queue::Checked;
 use crate::service::{Input, ObjectEvent, Refetch, Shared, now_ns};
 use cartomatic_fusion::records::AdminRecord;
 use cartomatic_fusion::validate::{Limits, Reason, Rejection};
-use cartomatic_fusion::world::{Ingested, track_of};
+use cartomatic_fusion::world::{AdminError, Ingested, WorldCounts};
 use cartomatic_proto::{FusedObject, ObjectStatus};
 use std::collections::BTreeSet;
 use std::sync::Arc;
@@ -80,10 +80,16 @@ enum Entry {
 enum LogMsg {
     /// A batch's entries, in order: one channel message per batch, not per observation.
     Entries(Vec<Entry>),
-    /// Flush, then run the callback (admin replies, `Input::Flush`): an acknowledged action is
-    /// on disk.
-    Flush(Option<Box<dyn FnOnce() + Send>>),
+    /// Flush (and with `sync`, `fsync`), then run the callback with whether everything written
+    /// since the last good flush is now on disk (admin replies, `Input::Flush`).
+    Flush {
+        sync: bool,
+        then: Option<AfterFlush>,
+    },
 }
+
+/// What runs once a flush is done, told whether the log is durable (`Err`: why not).
+type AfterFlush = Box<dyn FnOnce(Result<(), String>) + Send>;
 
 /// The log writer on its own thread: the core thread only hands it entries, in apply order
 /// (the MCAP write with zstd was a third of the core thread in the load benchmark).
@@ -99,12 +105,29 @@ impl LogSink {
             .name("cartomatic-log".into())
             .spawn(move || {
                 let mut errors = 0u64;
-                let fail = |errors: &mut u64, what: &str, err: &dyn std::fmt::Display| {
+                // The first error since the last good flush: what that flush will report.
+                let mut lost: Option<String> = None;
+                let fail = |errors: &mut u64,
+                            lost: &mut Option<String>,
+                            what: &str,
+                            err: &dyn std::fmt::Display| {
                     *errors += 1;
                     shared.metrics.log_errors.inc();
                     if errors.is_power_of_two() {
                         tracing::error!("MCAP log {what} failed ({errors} so far): {err}");
                     }
+                    let message = format!("{what} failed: {err}");
+                    shared.set_log_durable(false, Some(message.clone()));
+                    lost.get_or_insert(message);
+                };
+                // After a flush (and sync): `Ok` if everything written since the last good flush
+                // is on disk. A flush that works makes the log durable again from there on.
+                let flushed = |lost: &mut Option<String>, r: &Result<(), LogError>| match r {
+                    Ok(()) => {
+                        shared.set_log_durable(true, None);
+                        lost.take().map_or(Ok(()), Err)
+                    }
+                    Err(e) => Err(lost.clone().unwrap_or_else(|| e.to_string())),
                 };
                 loop {
                     match rx.recv_timeout(Duration::from_millis(200)) {
@@ -127,30 +150,41 @@ impl LogSink {
                                         .log_bytes
                                         .inc_by(log.bytes_written().saturating_sub(before)),
                                     Err(err) => {
-                                        fail(&mut errors, "write", &err);
+                                        fail(&mut errors, &mut lost, "write", &err);
                                         0
                                     }
                                 };
                             }
                         }
-                        Ok(LogMsg::Flush(then)) => {
-                            if let Err(err) = log.flush() {
-                                fail(&mut errors, "flush", &err);
+                        Ok(LogMsg::Flush { sync, then }) => {
+                            let r = if sync { log.sync() } else { log.flush() };
+                            if let Err(err) = &r {
+                                fail(&mut errors, &mut lost, "flush", err);
                             }
+                            let r = flushed(&mut lost, &r);
                             if let Some(f) = then {
-                                f();
+                                f(r);
                             }
                         }
                         Err(flume::RecvTimeoutError::Timeout) => {
-                            if let Err(err) = log.maybe_flush() {
-                                fail(&mut errors, "flush", &err);
+                            // Data waits at most `flush_period` for the OS and `fsync_period`
+                            // for the disk; a log that failed is retried here until it works.
+                            if lost.is_some() {
+                                // Failing: try again (quietly: the failure was reported).
+                                if log.flush().is_ok() {
+                                    let _ = flushed(&mut lost, &Ok(()));
+                                }
+                            } else if let Err(err) =
+                                log.maybe_flush().and_then(|()| log.maybe_sync())
+                            {
+                                fail(&mut errors, &mut lost, "flush", &err);
                             }
                         }
                         Err(flume::RecvTimeoutError::Disconnected) => break,
                     }
                 }
                 if let Err(err) = log.finish() {
-                    fail(&mut errors, "finish", &err);
+                    fail(&mut errors, &mut lost, "finish", &err);
                 }
                 errors
             })?;
@@ -167,13 +201,15 @@ struct Core {
     opts: CoreOptions,
     report: CoreReport,
     /// Tracks changed since the last log snapshot, and ids removed.
-    snapshot_updated: BTreeSet<u64>,
+    snapshot_updated: BTreeSet<String>,
     snapshot_removed: Vec<String>,
     /// The last tick's objects, with each one's JSON (what the log snapshot writes).
     last_objects: Option<TickObjects>,
     last_tick: Instant,
     last_snapshot: Instant,
     snapshot_made: bool,
+    /// Tracks by status (tentative, ambiguous, resolved) in the last object list built.
+    by_status: [u64; 3],
     last_queue_warn: Instant,
     last_build: Duration,
     rejected_budget: ByteBudget,
@@ -223,26 +259,31 @@ impl Core {
         }
     }
 
-    /// Flushes the log, then runs `then` (at once when there is no log).
-    fn flush_log_then(&mut self, then: Option<Box<dyn FnOnce() + Send>>) {
+    /// Flushes (with `sync`, `fsync`s) the log, then runs `then` with whether it is durable
+    /// (at once, durable, when there is no log).
+    fn flush_log_then(
+        &mut self,
+        sync: bool,
+        then: Option<AfterFlush>,
+    ) {
         match &self.log {
             Some(log) => {
-                if let Err(flume::SendError(LogMsg::Flush(Some(f)))) =
-                    log.tx.send(LogMsg::Flush(then))
+                if let Err(flume::SendError(LogMsg::Flush { then: Some(f), .. })) =
+                    log.tx.send(LogMsg::Flush { sync, then })
                 {
-                    f();
+                    f(Err("the log writer stopped".to_owned()));
                 }
             }
             None => {
                 if let Some(f) = then {
-                    f();
+                    f(Ok(()));
                 }
             }
         }
     }
 
     fn flush_log(&mut self) {
-        self.flush_log_then(None);
+        self.flush_log_then(false, None);
     }
 
     /// Applies one batch; returns false on shutdown.
@@ -283,20 +324,36 @@ impl Core {
                                 self.report.rejected += 1;
                                 shared.metrics.reject(Reason::Duplicate);
                             }
-                            outcome @ (Ingested::Stale | Ingested::OnWall) => {
-                                let (reason, detail) = if outcome == Ingested::Stale {
-                                    (
+                            outcome @ (Ingested::Stale
+                            | Ingested::OnWall
+                            | Ingested::FrameJump
+                            | Ingested::TrackCap) => {
+                                let (reason, detail) = match outcome {
+                                    Ingested::Stale => (
                                         Reason::Stale,
                                         format!(
                                             "frame {}: older than the window, or an earlier run",
                                             obs.frame_seq
                                         ),
-                                    )
-                                } else {
-                                    (
+                                    ),
+                                    Ingested::FrameJump => (
+                                        Reason::FrameJump,
+                                        format!(
+                                            "frame {}: further ahead of its run than {} frames/s",
+                                            obs.frame_seq,
+                                            cartomatic_fusion::dedup::MAX_FRAME_RATE_HZ
+                                        ),
+                                    ),
+                                    Ingested::TrackCap => (
+                                        Reason::TrackCap,
+                                        "it would start a track past [association].max_tracks or \
+                                         max_tracks_per_robot"
+                                            .to_owned(),
+                                    ),
+                                    _ => (
                                         Reason::OnWall,
                                         "centroid on a wall of the floor plan".to_owned(),
-                                    )
+                                    ),
                                 };
                                 self.report.rejected += 1;
                                 shared.metrics.reject(reason);
@@ -384,6 +441,15 @@ impl Core {
                         ));
                     }
                     Checked::Admin(action, actor, reply) => {
+                        // A log known to fail would lose the action: refused, not applied.
+                        if self.log.is_some()
+                            && let Some(why) = shared.log_not_durable()
+                        {
+                            tracing::warn!(%actor, ?action, "admin action refused: log not durable");
+                            let _ = reply
+                                .send(Err(AdminError::NotDurable(format!("not applied: {why}"))));
+                            continue;
+                        }
                         let result = world.admin(&action);
                         let t = now_ns();
                         match &result {
@@ -415,12 +481,22 @@ impl Core {
         }
         self.write_all(entries);
         if admin_done {
-            // An acknowledged admin action is on disk: the replies go after the flush.
-            self.flush_log_then(Some(Box::new(move || {
-                for (reply, result) in replies {
-                    let _ = reply.send(result);
-                }
-            })));
+            // An acknowledged admin action is on disk (`fsync`ed): the replies go after; if
+            // the log could not make it durable, they say so (503), though it was applied.
+            self.flush_log_then(
+                true,
+                Some(Box::new(move |durable: Result<(), String>| {
+                    for (reply, result) in replies {
+                        let result = match (&durable, result) {
+                            (Err(why), Ok(_)) => Err(AdminError::NotDurable(format!(
+                                "applied, but not on disk: {why}"
+                            ))),
+                            (_, r) => r,
+                        };
+                        let _ = reply.send(result);
+                    }
+                })),
+            );
         } else {
             for (reply, result) in replies {
                 let _ = reply.send(result);
@@ -429,11 +505,14 @@ impl Core {
         if !flushes.is_empty() {
             self.tick(true);
             self.snapshot(true);
-            self.flush_log_then(Some(Box::new(move || {
-                for done in flushes {
-                    let _ = done.send(());
-                }
-            })));
+            self.flush_log_then(
+                false,
+                Some(Box::new(move |_| {
+                    for done in flushes {
+                        let _ = done.send(());
+                    }
+                })),
+            );
         }
         keep_running
     }
@@ -447,13 +526,14 @@ impl Core {
             return;
         }
         self.last_tick = Instant::now();
-        let (dirty, removed, all) = {
+        let (dirty, removed, all, counters, len) = {
             let mut world = self.shared.world();
+            let (counters, len) = (world.counters(), world.len() as u64);
             if world.has_changes() || !self.snapshot_made {
                 let (dirty, removed, all) = world.take_dirty_and_objects();
-                (dirty, removed, Some(all))
+                (dirty, removed, Some(all), counters, len)
             } else {
-                (BTreeSet::new(), Vec::new(), None)
+                (BTreeSet::new(), Vec::new(), None, counters, len)
             }
         };
         match all {
@@ -470,6 +550,7 @@ impl Core {
                         ObjectStatus::Resolved => 2,
                     }] += 1;
                 }
+                self.by_status = by_status;
                 let [tentative, ambiguous, resolved] = by_status;
                 self.shared
                     .metrics
@@ -479,10 +560,8 @@ impl Core {
                     .map(|o| serde_json::to_vec(o).unwrap_or_default().into())
                     .collect();
                 for (o, json) in objects.iter().zip(&parts) {
-                    if let Some(t) = track_of(&o.id)
-                        && dirty.contains(&t)
-                    {
-                        self.snapshot_updated.insert(t);
+                    if dirty.contains(&o.id) {
+                        self.snapshot_updated.insert(o.id.clone());
                         let _ = self
                             .shared
                             .events
@@ -495,10 +574,18 @@ impl Core {
             }
             None => self.shared.touch_snapshot(),
         }
+        let [tentative, ambiguous, resolved] = self.by_status;
+        self.shared.set_counts(
+            len,
+            WorldCounts {
+                tentative,
+                ambiguous,
+                resolved,
+                ..counters
+            },
+        );
         for id in removed {
-            if let Some(t) = track_of(&id) {
-                self.snapshot_updated.remove(&t);
-            }
+            self.snapshot_updated.remove(&id);
             self.snapshot_removed.push(id.clone());
             let _ = self.shared.events.send(Arc::new(ObjectEvent::Removed(id)));
         }
@@ -532,7 +619,7 @@ impl Core {
             && !changed.is_empty()
         {
             for (o, json) in objects.iter().zip(parts) {
-                if track_of(&o.id).is_some_and(|t| changed.contains(&t)) {
+                if changed.contains(&o.id) {
                     updated.push(o);
                     let bytes = bytes::Bytes::from_owner(Arc::clone(json));
                     entries.push(Entry::Raw(Channel::Objects, t, bytes));
@@ -584,6 +671,7 @@ pub fn run(
         last_tick: Instant::now(),
         last_snapshot: Instant::now(),
         snapshot_made: false,
+        by_status: [0; 3],
         last_queue_warn: Instant::now(),
         last_build: Duration::ZERO,
         rejected_budget: ByteBudget::new(opts.rejected_bytes_per_s),

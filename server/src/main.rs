@@ -203,14 +203,17 @@ fn replay(a: ReplayArgs) -> Result<()> {
     let report = replay_files(&mut world, &files, |f, n| {
         bar.set_message(format!("{} ({n} messages)", f.display()));
         bar.inc(1);
-    })
-    .context("replaying")?;
+    });
     bar.finish_and_clear();
+    for u in &report.unreadable {
+        eprintln!("skipped {}: {}", u.path.display(), u.error);
+    }
     let objects = world.objects(&ObjectFilter::default());
     eprintln!(
-        "{} files ({} truncated), {} observations, {} admin actions, {} bad records → {} objects",
+        "{} files ({} truncated, {} unreadable), {} observations, {} admin actions, {} bad records → {} objects",
         report.files.len(),
         report.truncated.len(),
+        report.unreadable.len(),
         report.observations,
         report.admin_actions,
         report.bad_records,

@@ -29,6 +29,13 @@ pub struct StatusLabel {
     pub status: String,
 }
 
+/// Label of an HTTP cap.
+#[derive(Debug, Clone, Hash, PartialEq, Eq, EncodeLabelSet)]
+pub struct LimitLabel {
+    /// `requests` or `event_streams`.
+    pub limit: String,
+}
+
 /// Labels of an HTTP request.
 #[derive(Debug, Clone, Hash, PartialEq, Eq, EncodeLabelSet)]
 pub struct HttpLabel {
@@ -62,6 +69,12 @@ pub struct Metrics {
     pub log_errors: Counter,
     /// Rejected messages counted but not written to `/rejected` (over `[log].rejected_bytes_per_s`).
     pub rejected_unlogged: Counter,
+    /// HTTP requests refused by a cap, by `limit` (`requests`, `event_streams`).
+    pub http_refused: Family<LimitLabel, Counter>,
+    /// Log files found unreadable at start and moved aside.
+    pub log_files_unreadable: Counter,
+    /// 1 while the log is durable, 0 from a write or flush error until a flush works again.
+    pub log_durable: Gauge,
     /// Messages waiting in the ingest queue.
     pub queue_depth: Gauge,
     /// Robots online.
@@ -97,6 +110,17 @@ impl Metrics {
         let log_errors = Counter::default();
         let rejected_unlogged = Counter::default();
         let queue_depth = Gauge::default();
+        let log_files_unreadable = Counter::default();
+        let log_durable = Gauge::default();
+        log_durable.set(1);
+        let http_refused = Family::<LimitLabel, Counter>::default();
+        for limit in ["requests", "event_streams"] {
+            http_refused
+                .get_or_create(&LimitLabel {
+                    limit: limit.to_owned(),
+                })
+                .inc_by(0);
+        }
         let robots_online = Gauge::default();
         let samples_missed = Counter::default();
         let cache_refetches = Counter::default();
@@ -136,6 +160,21 @@ impl Metrics {
             "rejected_unlogged",
             "Rejected messages counted but not written to /rejected: over [log].rejected_bytes_per_s",
             rejected_unlogged.clone(),
+        );
+        registry.register(
+            "http_refused",
+            "HTTP requests answered 503 by a cap ([http].max_concurrent_requests, max_event_streams)",
+            http_refused.clone(),
+        );
+        registry.register(
+            "log_durable",
+            "1 while the MCAP log is durable; 0 after a write or flush error until a flush works",
+            log_durable.clone(),
+        );
+        registry.register(
+            "log_files_unreadable",
+            "Log files that could not be read at start, skipped and moved aside",
+            log_files_unreadable.clone(),
         );
         registry.register(
             "ingest_queue_depth",
@@ -190,6 +229,9 @@ impl Metrics {
             log_bytes,
             log_errors,
             rejected_unlogged,
+            log_files_unreadable,
+            log_durable,
+            http_refused,
             queue_depth,
             robots_online,
             samples_missed,
@@ -248,6 +290,15 @@ impl Metrics {
     /// Counts an observation message received.
     pub fn received_observation(&self) {
         self.received_observations.inc();
+    }
+
+    /// Counts a request refused by the cap `limit`.
+    pub fn http_refused(&self, limit: &str) {
+        self.http_refused
+            .get_or_create(&LimitLabel {
+                limit: limit.to_owned(),
+            })
+            .inc();
     }
 
     /// Counts a status message received.

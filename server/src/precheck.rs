@@ -43,7 +43,9 @@ pub(crate) fn check(input: Input, limits: &Limits) -> Checked {
             payload,
             received_ns,
             received,
-        } => match validate::observation(&key, &payload, limits) {
+        } => match validate::observation(&key, &payload, limits)
+            .and_then(|o| validate::check_stamp(o.stamp_ns, received_ns, limits).map(|()| o))
+        {
             Ok(o) => Checked::Observation(Box::new(o), payload, received_ns, received),
             Err(r) => Checked::Rejected(rejected(&key, &payload, received_ns, &r), r.reason),
         },
@@ -51,7 +53,9 @@ pub(crate) fn check(input: Input, limits: &Limits) -> Checked {
             key,
             payload,
             received_ns,
-        } => match validate::status(&key, &payload, limits) {
+        } => match validate::status(&key, &payload, limits)
+            .and_then(|s| validate::check_stamp(s.stamp_ns, received_ns, limits).map(|()| s))
+        {
             Ok(s) => Checked::Status(Box::new(s), payload, received_ns),
             Err(r) => Checked::Rejected(rejected(&key, &payload, received_ns, &r), r.reason),
         },

@@ -30,7 +30,25 @@ pub struct ReplayReport {
     pub statuses: u64,
     /// Records that did not decode or apply (counted, skipped).
     pub bad_records: u64,
+    /// Files that could not be read at all (not MCAP: a file of zeros after a power loss, a
+    /// stray file), skipped; [`replay_dir`] moves them aside.
+    pub unreadable: Vec<Unreadable>,
 }
+
+/// A log file that could not be read at all.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct Unreadable {
+    /// Where it was.
+    pub path: PathBuf,
+    /// Why it could not be read.
+    pub error: String,
+    /// Where [`replay_dir`] moved it (`None`: not moved, see `error`).
+    pub moved_to: Option<PathBuf>,
+}
+
+/// The folder, inside the log folder, where [`replay_dir`] moves unreadable files: out of the
+/// replay's way (it reads `*.mcap` of the log folder itself), kept for a post-mortem.
+pub const UNREADABLE_DIR: &str = "unreadable";
 
 /// Applies one record to `world`.
 pub fn apply(world: &mut World, rec: &ReplayRecord, report: &mut ReplayReport) {
@@ -60,15 +78,26 @@ pub fn apply(world: &mut World, rec: &ReplayRecord, report: &mut ReplayReport) {
     }
 }
 
-/// Replays `files` in order into `world`; `progress` is called after each file.
+/// Replays `files` in order into `world`; `progress` is called after each file. A file that
+/// cannot be read at all is skipped and listed in [`ReplayReport::unreadable`].
 pub fn replay_files(
     world: &mut World,
     files: &[PathBuf],
     mut progress: impl FnMut(&Path, u64),
-) -> Result<ReplayReport, LogError> {
+) -> ReplayReport {
     let mut report = ReplayReport::default();
     for f in files {
-        let r = read_file(f, |rec| apply(world, &rec, &mut report))?;
+        let r = match read_file(f, |rec| apply(world, &rec, &mut report)) {
+            Ok(r) => r,
+            Err(e) => {
+                report.unreadable.push(Unreadable {
+                    path: f.clone(),
+                    error: e.to_string(),
+                    moved_to: None,
+                });
+                continue;
+            }
+        };
         if r.truncated {
             report.truncated.push(f.clone());
         }
@@ -77,13 +106,47 @@ pub fn replay_files(
     }
     // Replayed changes are not news.
     world.take_changes();
-    Ok(report)
+    report
 }
 
-/// Replays every log file of `dir` (none if it does not exist).
+/// Replays every log file of `dir` (none if it does not exist). A file that cannot be read at
+/// all does not stop the start: it is reported (a warning, [`ReplayReport::unreadable`]) and
+/// moved to [`UNREADABLE_DIR`] (issue #16, scenario 6).
 pub fn replay_dir(world: &mut World, dir: &Path) -> Result<ReplayReport, LogError> {
     let files = log_files(dir)?;
-    replay_files(world, &files, |f, n| {
+    let mut report = replay_files(world, &files, |f, n| {
         tracing::info!("replayed {} ({n} messages)", f.display());
-    })
+    });
+    for u in &mut report.unreadable {
+        let aside = dir.join(UNREADABLE_DIR);
+        let target = u.path.file_name().map(|name| aside.join(name));
+        let moved = target
+            .ok_or_else(|| "no file name".to_owned())
+            .and_then(|t| {
+                std::fs::create_dir_all(&aside)
+                    .and_then(|()| std::fs::rename(&u.path, &t))
+                    .map(|()| t)
+                    .map_err(|e| e.to_string())
+            });
+        match moved {
+            Ok(t) => {
+                tracing::warn!(
+                    "log file {} unreadable ({}): moved to {}",
+                    u.path.display(),
+                    u.error,
+                    t.display()
+                );
+                u.moved_to = Some(t);
+            }
+            Err(e) => {
+                tracing::warn!(
+                    "log file {} unreadable ({}), skipped; could not move it aside: {e}",
+                    u.path.display(),
+                    u.error
+                );
+                u.error = format!("{}; not moved aside: {e}", u.error);
+            }
+        }
+    }
+    Ok(report)
 }

@@ -7,7 +7,7 @@ pub use crate::queue::Input;
 use cartomatic_fusion::world::World;
 use cartomatic_proto::FusedObject;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex, MutexGuard};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::time::Instant;
 
 /// A change of the object map, as streamed (`GET /api/v1/events`, Zenoh `server/updates`).
@@ -51,6 +51,11 @@ pub struct Shared {
     pub floorplan: std::sync::RwLock<cartomatic_fusion::floorplan::FloorPlan>,
     /// Where cache refetch requests go (set when Zenoh ingest starts).
     refetch: std::sync::OnceLock<tokio::sync::mpsc::UnboundedSender<Refetch>>,
+    /// What is wrong without stopping the server, by kind: `/health` says `degraded` and
+    /// lists them ([`Shared::set_problem`]).
+    problems: Mutex<std::collections::BTreeMap<String, String>>,
+    /// The core thread's counters as of its last tick, for `/health` without the world lock.
+    counts: Mutex<Option<(Instant, u64, cartomatic_fusion::world::WorldCounts)>>,
 }
 
 /// A publication cache to fetch again (the gap filler of [`crate::ingest`]).
@@ -102,8 +107,67 @@ impl Shared {
                 &cartomatic_fusion::validate::ArenaBounds::default(),
             )),
             refetch: std::sync::OnceLock::new(),
+            problems: Mutex::new(std::collections::BTreeMap::new()),
+            counts: Mutex::new(None),
         });
         (shared, rx)
+    }
+
+    /// Publishes the objects and counters as of now (the core thread, each tick).
+    pub fn set_counts(&self, objects: u64, counts: cartomatic_fusion::world::WorldCounts) {
+        *self.counts.lock().unwrap_or_else(PoisonError::into_inner) =
+            Some((Instant::now(), objects, counts));
+    }
+
+    /// The objects and counters of the core's last tick, if within `max_age`.
+    pub fn counts(
+        &self,
+        max_age: std::time::Duration,
+    ) -> Option<(u64, cartomatic_fusion::world::WorldCounts)> {
+        self.counts
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .filter(|(t, _, _)| t.elapsed() <= max_age)
+            .map(|(_, n, c)| (n, c))
+    }
+
+    /// Records whether the log is durable (the log thread, after each write and flush); the
+    /// problem `log` says why not, and `cartomatic_log_durable` is 0 meanwhile.
+    pub fn set_log_durable(&self, durable: bool, why: Option<String>) {
+        self.metrics.log_durable.set(i64::from(durable));
+        self.set_problem("log", if durable { None } else { why });
+    }
+
+    /// Why the log is not durable, if it is not.
+    pub fn log_not_durable(&self) -> Option<String> {
+        self.problems
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .get("log")
+            .cloned()
+    }
+
+    /// Reports a problem of kind `kind` (`Some`: what it is) or its end (`None`).
+    pub fn set_problem(&self, kind: &str, what: Option<String>) {
+        let mut p = self.problems.lock().unwrap_or_else(PoisonError::into_inner);
+        match what {
+            Some(w) => {
+                p.insert(kind.to_owned(), w);
+            }
+            None => {
+                p.remove(kind);
+            }
+        }
+    }
+
+    /// The current problems, as `kind: what`, in kind order.
+    pub fn problems(&self) -> Vec<String> {
+        self.problems
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .iter()
+            .map(|(k, w)| format!("{k}: {w}"))
+            .collect()
     }
 
     /// Asks for a cache refetch; dropped before Zenoh ingest has started (log replay).

@@ -47,7 +47,7 @@ pub(super) fn missing_object() -> ApiError {
     put,
     path = "/api/v1/admin/objects/{id}/class",
     tag = "admin",
-    params(("id" = String, Path, description = "Object id", example = "obj-000001")),
+    params(("id" = String, Path, description = "Object id", example = "obj-r3-5f3a9c01-1042-2")),
     request_body = SetClassBody,
     security(("bearer" = [])),
     responses(
@@ -58,7 +58,7 @@ pub(super) fn missing_object() -> ApiError {
         (status = 413, description = "Body too large", body = ErrorBody),
         (status = 415, description = "Body is not `application/json`", body = ErrorBody),
         (status = 422, description = "Body does not match the schema", body = ErrorBody),
-        (status = 503, description = "Admin disabled (no token configured) or core stopped", body = ErrorBody),
+        (status = 503, description = "Admin disabled (no token configured), core stopped, or the log not durable (the action was not applied, or not made durable: see the message)", body = ErrorBody),
     )
 )]
 pub(super) async fn set_class(
@@ -92,7 +92,7 @@ pub(super) async fn set_class(
         (status = 413, description = "Body too large", body = ErrorBody),
         (status = 415, description = "Body is not `application/json`", body = ErrorBody),
         (status = 422, description = "Body does not match the schema", body = ErrorBody),
-        (status = 503, description = "Admin disabled (no token configured) or core stopped", body = ErrorBody),
+        (status = 503, description = "Admin disabled (no token configured), core stopped, or the log not durable (the action was not applied, or not made durable: see the message)", body = ErrorBody),
     )
 )]
 pub(super) async fn merge(
@@ -115,13 +115,13 @@ pub(super) async fn merge(
     delete,
     path = "/api/v1/admin/objects/{id}",
     tag = "admin",
-    params(("id" = String, Path, description = "Object id", example = "obj-000001")),
+    params(("id" = String, Path, description = "Object id", example = "obj-r3-5f3a9c01-1042-2")),
     security(("bearer" = [])),
     responses(
         (status = 204, description = "Deleted"),
         (status = 401, description = "Missing or wrong bearer token", body = ErrorBody),
         (status = 404, description = "No such object", body = ErrorBody),
-        (status = 503, description = "Admin disabled (no token configured) or core stopped", body = ErrorBody),
+        (status = 503, description = "Admin disabled (no token configured), core stopped, or the log not durable (the action was not applied, or not made durable: see the message)", body = ErrorBody),
     )
 )]
 pub(super) async fn delete_object(

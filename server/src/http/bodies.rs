@@ -30,7 +30,13 @@ pub struct ErrorBody {
 pub struct ObjectList {
     /// The objects passing the filters, by id.
     pub objects: Vec<FusedObject>,
+    /// With `limit`, when more objects pass the filters: the `cursor` of the next page.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub next: Option<String>,
 }
+
+/// Largest page of `GET /api/v1/objects?limit=`.
+pub const MAX_PAGE: usize = 10_000;
 
 /// `GET /api/v1/objects/{id}`: the object and the observations fused into it last.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
@@ -81,12 +87,16 @@ pub enum HealthStatus {
     Ok,
     /// Still replaying the log.
     Starting,
+    /// Ready, but something is wrong that an operator must look at (`problems` says what:
+    /// the log not durable, an unreadable log file moved aside, ...).
+    Degraded,
 }
 
 /// `GET /api/v1/health`.
 #[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
 pub struct Health {
-    /// `ok` when ready, `starting` while the log is replayed.
+    /// `ok` when ready, `starting` while the log is replayed, `degraded` when ready with
+    /// `problems`.
     pub status: HealthStatus,
     /// Ready to serve live data.
     pub ready: bool,
@@ -98,6 +108,8 @@ pub struct Health {
     pub counts: WorldCounts,
     /// The MCAP log being written, if any.
     pub log_file: Option<String>,
+    /// What is wrong, as `kind: what` (empty when all is well).
+    pub problems: Vec<String>,
 }
 
 /// Body of `PUT /api/v1/admin/objects/{id}/class`.
@@ -114,10 +126,10 @@ pub struct SetClassBody {
 #[serde(deny_unknown_fields)]
 pub struct MergeBody {
     /// The object that stays.
-    #[schema(example = "obj-000001")]
+    #[schema(example = "obj-r3-5f3a9c01-1042-2")]
     pub keep: String,
     /// The object merged into it (it disappears).
-    #[schema(example = "obj-000002")]
+    #[schema(example = "obj-r1-5f3a9c01-977-0")]
     pub absorb: String,
 }
 
@@ -149,6 +161,12 @@ pub struct ObjectsQuery {
     /// Only objects at least this confident (0 to 1).
     #[param(value_type = Option<f64>, minimum = 0, maximum = 1)]
     pub min_confidence: Option<String>,
+    /// At most this many objects (1 to 10,000); the answer's `next` is the cursor of the rest.
+    #[param(value_type = Option<usize>, minimum = 1, maximum = 10000)]
+    pub limit: Option<String>,
+    /// Only objects whose id comes after this one (the `next` of the previous page).
+    #[param(value_type = Option<String>)]
+    pub cursor: Option<String>,
 }
 
 /// Format of the competition report.

@@ -21,6 +21,13 @@ pub struct HttpConfig {
     /// leaves them as started. Below 0 the API stays responsive while ingest saturates the
     /// CPUs; it needs root or `CAP_SYS_NICE` (else a warning, and the level stays 0).
     pub thread_nice: i32,
+    /// Most connections held open at once; further ones wait in the kernel's accept queue.
+    pub max_connections: usize,
+    /// Most requests in flight at once (health and metrics apart); further ones get 503 with
+    /// `Retry-After`.
+    pub max_concurrent_requests: usize,
+    /// Most event streams (`/api/v1/events`) open at once; further ones get 503.
+    pub max_event_streams: usize,
 }
 
 impl Default for HttpConfig {
@@ -32,6 +39,9 @@ impl Default for HttpConfig {
             admin_token_file: None,
             admin_token_env: DEFAULT_ADMIN_TOKEN_ENV.to_owned(),
             thread_nice: 0,
+            max_connections: 512,
+            max_concurrent_requests: 64,
+            max_event_streams: 32,
         }
     }
 }

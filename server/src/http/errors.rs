@@ -64,6 +64,7 @@ impl From<AdminError> for ApiError {
         let status = match e {
             AdminError::NotFound(_) => StatusCode::NOT_FOUND,
             AdminError::UnknownClass(_) | AdminError::SameObject(_) => StatusCode::BAD_REQUEST,
+            AdminError::NotDurable(_) => StatusCode::SERVICE_UNAVAILABLE,
         };
         Self::new(status, e.to_string())
     }
@@ -115,8 +116,8 @@ impl FromRequestParts<Arc<Shared>> for Admin {
         let ok = given.is_some_and(|t| bool::from(t.as_bytes().ct_eq(expected.as_bytes())));
         let peer = parts
             .extensions
-            .get::<ConnectInfo<SocketAddr>>()
-            .map_or_else(|| "unknown".to_owned(), |c| c.0.to_string());
+            .get::<ConnectInfo<PeerAddr>>()
+            .map_or_else(|| "unknown".to_owned(), |c| c.0.0.to_string());
         if !ok {
             let message = if given.is_some() {
                 "invalid bearer token"

@@ -36,12 +36,25 @@ pub(super) fn sse_event(item: Result<Arc<ObjectEvent>, BroadcastStreamRecvError>
     path = "/api/v1/events",
     tag = "objects",
     responses((status = 200, description = "An endless `text/event-stream`", body = String,
-        content_type = "text/event-stream"))
+        content_type = "text/event-stream"),
+        (status = 503, description = "Too many event streams open (`[http].max_event_streams`)", body = ErrorBody))
 )]
 pub(super) async fn events(
     State(shared): State<Arc<Shared>>,
     stop: Option<Extension<ShutdownSignal>>,
-) -> Sse<impl Stream<Item = Result<Event, Infallible>>> {
+    caps: Option<Extension<Caps>>,
+) -> Result<Sse<impl Stream<Item = Result<Event, Infallible>>>, Response> {
+    // Held by the stream while it is open (`[http].max_event_streams`).
+    let permit = match caps {
+        Some(Extension(caps)) => match caps.event_streams.try_acquire_owned() {
+            Ok(p) => Some(p),
+            Err(_) => {
+                shared.metrics.http_refused("event_streams");
+                return Err(busy("too many event streams open"));
+            }
+        },
+        None => None,
+    };
     let rx = shared.events.subscribe();
     let stop: Pin<Box<dyn Future<Output = ()> + Send>> = match stop {
         Some(Extension(ShutdownSignal(mut rx))) => Box::pin(async move {
@@ -51,7 +64,10 @@ pub(super) async fn events(
         None => Box::pin(futures::future::pending()),
     };
     let stream = BroadcastStream::new(rx)
-        .filter_map(|item| std::future::ready(sse_event(item).map(Ok)))
+        .filter_map(move |item| {
+            let _held = &permit;
+            std::future::ready(sse_event(item).map(Ok))
+        })
         .take_until(stop);
-    Sse::new(stream).keep_alive(KeepAlive::new().interval(SSE_KEEP_ALIVE))
+    Ok(Sse::new(stream).keep_alive(KeepAlive::new().interval(SSE_KEEP_ALIVE)))
 }

@@ -13,9 +13,14 @@ use super::*;
     )
 )]
 pub(super) async fn health(State(shared): State<Arc<Shared>>) -> (StatusCode, Json<Health>) {
-    let (objects, counts) = {
-        let world = shared.world();
-        (world.len() as u64, world.counts())
+    // The core thread's counters of its last tick; the world (and every posterior) only
+    // when no core thread runs (issue #16, scenario 8).
+    let (objects, counts) = match shared.counts(crate::service::SNAPSHOT_MAX_AGE) {
+        Some(c) => c,
+        None => {
+            let world = shared.world();
+            (world.len() as u64, world.counts())
+        }
     };
     let log_file = shared
         .log_path
@@ -24,17 +29,19 @@ pub(super) async fn health(State(shared): State<Arc<Shared>>) -> (StatusCode, Js
         .as_ref()
         .map(|p| p.display().to_string());
     let ready = shared.is_ready();
+    let problems = shared.problems();
     let body = Health {
-        status: if ready {
-            HealthStatus::Ok
-        } else {
-            HealthStatus::Starting
+        status: match (ready, problems.is_empty()) {
+            (false, _) => HealthStatus::Starting,
+            (true, true) => HealthStatus::Ok,
+            (true, false) => HealthStatus::Degraded,
         },
         ready,
         uptime_s: shared.started.elapsed().as_secs_f64(),
         objects,
         counts,
         log_file,
+        problems,
     };
     let status = if ready {
         StatusCode::OK

@@ -19,9 +19,9 @@ pub(super) fn report_csv(rows: &[ReportRow]) -> String {
     tag = "objects",
     params(ReportQuery),
     responses(
-        (status = 200, description = "Resolved objects, by id", content(
+        (status = 200, description = "Resolved objects, in creation order", content(
             (Report = "application/json"),
-            (String = "text/csv", example = "id,class,x,y,z,confidence\nobj-000001,red_ball,2.31,4.02,0.21,0.98\n"),
+            (String = "text/csv", example = "id,class,x,y,z,confidence\nobj-r3-5f3a9c01-1042-2,red_ball,2.31,4.02,0.21,0.98\n"),
         )),
         (status = 400, description = "Unknown format", body = ErrorBody),
     )

@@ -46,6 +46,10 @@ pub fn router(shared: Arc<Shared>, cfg: &HttpConfig) -> Router {
         .fallback(no_route)
         .layer(DefaultBodyLimit::max(cfg.body_limit_bytes))
         .layer(axum::middleware::from_fn_with_state(
+            shared.clone(),
+            limit_concurrency,
+        ))
+        .layer(axum::middleware::from_fn_with_state(
             cfg.body_limit_bytes,
             limit_body,
         ))
@@ -55,14 +59,15 @@ pub fn router(shared: Arc<Shared>, cfg: &HttpConfig) -> Router {
         ))
         .layer(tower_http::trace::TraceLayer::new_for_http())
         .layer(Extension(OpenApiJson(Arc::new(doc))))
+        .layer(Extension(Caps::new(cfg)))
         .with_state(shared)
 }
 
 /// Serves `app` on `listener` until `shutdown` completes, then finishes the requests in
 /// flight (event streams end at once). Handlers see the peer address
-/// ([`ConnectInfo<SocketAddr>`]).
+/// ([`ConnectInfo<PeerAddr>`]).
 pub async fn serve(
-    listener: tokio::net::TcpListener,
+    listener: CappedListener,
     app: Router,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> std::io::Result<()> {
@@ -74,7 +79,7 @@ pub async fn serve(
     };
     axum::serve(
         listener,
-        app.into_make_service_with_connect_info::<SocketAddr>(),
+        app.into_make_service_with_connect_info::<PeerAddr>(),
     )
     .with_graceful_shutdown(signal)
     .await

@@ -151,6 +151,18 @@ pub struct LogConfig {
     /// and in `cartomatic_rejected_unlogged_total`, and a warning says so every 10 s; it is
     /// not written. Default 256 KiB/s.
     pub rejected_bytes_per_s: u64,
+    /// Longest time written data waits before it is `fsync`ed (what a power loss can lose);
+    /// admin actions are `fsync`ed before they are answered. Default 5 s.
+    #[serde(
+        rename = "fsync_period_ms",
+        serialize_with = "serialize_millis",
+        deserialize_with = "deserialize_millis"
+    )]
+    pub fsync_period: Duration,
+    /// The retention limit: when a new file is opened, the oldest log files are deleted until
+    /// the folder holds at most this many bytes with the new file; 0 keeps everything. What is
+    /// deleted is no longer replayed at start. Default 32 GiB.
+    pub max_dir_bytes: u64,
 }
 
 impl Default for LogConfig {
@@ -164,6 +176,8 @@ impl Default for LogConfig {
             zstd_threads: 0,
             zstd_level: 1,
             rejected_bytes_per_s: 256 * 1024,
+            fsync_period: Duration::from_secs(5),
+            max_dir_bytes: 32 << 30,
         }
     }
 }

@@ -11,6 +11,8 @@ pub(super) struct OpenLog {
     bytes: Arc<AtomicU64>,
     /// MCAP channel id of each [`Channel`] once registered in this file.
     ids: [Option<u16>; 8],
+    /// A second handle on the file, for `fsync` while the writer owns the first.
+    sync: File,
 }
 
 impl OpenLog {
@@ -92,6 +94,12 @@ pub struct LogWriter {
     messages: u64,
     messages_flushed: u64,
     retry_at: Option<Instant>,
+    /// A file was abandoned after an error and what it held since its last flush is lost:
+    /// [`LogWriter::flush`] fails until a flush on a new file succeeds.
+    broken: bool,
+    last_sync: Instant,
+    /// Files deleted by the retention limit.
+    pruned: u64,
 }
 
 impl std::fmt::Debug for LogWriter {
@@ -126,6 +134,7 @@ impl LogWriter {
                 })?;
         }
         std::fs::create_dir_all(&cfg.dir).map_err(io_error(&cfg.dir))?;
+        let pruned = prune(&cfg.dir, cfg.max_dir_bytes, cfg.rotate_bytes, None);
         let current = open_log(cfg)?;
         Ok(Self {
             cfg: cfg.clone(),
@@ -139,6 +148,9 @@ impl LogWriter {
             messages: 0,
             messages_flushed: 0,
             retry_at: None,
+            broken: false,
+            last_sync: Instant::now(),
+            pruned,
         })
     }
 
@@ -192,9 +204,15 @@ impl LogWriter {
     }
 
     /// Finishes the current chunk and hands everything written so far to the OS: it survives a
-    /// crash of the process (not of the machine: there is no `fsync`).
+    /// crash of the process (a power loss only once [`LogWriter::sync`]ed). After a file was
+    /// abandoned (a write error) this fails until a new file is open and flushed: what the
+    /// abandoned file held since its last flush is lost, and a caller waiting for durability
+    /// must hear it.
     pub fn flush(&mut self) -> Result<(), LogError> {
         self.last_flush = Instant::now();
+        if self.current.is_none() && self.broken {
+            self.reopen()?;
+        }
         let Some(file) = self.current.as_mut() else {
             return Ok(());
         };
@@ -204,7 +222,35 @@ impl LogWriter {
         }
         self.dirty = false;
         self.messages_flushed = self.messages;
+        if self.broken {
+            self.broken = false;
+            return Err(LogError::Unavailable);
+        }
         Ok(())
+    }
+
+    /// [`LogWriter::flush`], then `fsync` the file: what was written survives a power loss.
+    pub fn sync(&mut self) -> Result<(), LogError> {
+        self.flush()?;
+        self.last_sync = Instant::now();
+        match &self.current {
+            Some(file) => file.sync.sync_data().map_err(io_error(&file.path)),
+            None => Ok(()),
+        }
+    }
+
+    /// [`LogWriter::sync`] if [`LogConfig::fsync_period`] has passed since the last one.
+    pub fn maybe_sync(&mut self) -> Result<(), LogError> {
+        if self.last_sync.elapsed() >= self.cfg.fsync_period {
+            self.sync()
+        } else {
+            Ok(())
+        }
+    }
+
+    /// Files deleted so far by [`LogConfig::max_dir_bytes`].
+    pub fn files_pruned(&self) -> u64 {
+        self.pruned
     }
 
     /// Flushes if messages are waiting and [`LogConfig::flush_period`] has passed since the
@@ -281,6 +327,12 @@ impl LogWriter {
     }
 
     fn open_next(&mut self) -> Result<(), LogError> {
+        self.pruned += prune(
+            &self.cfg.dir,
+            self.cfg.max_dir_bytes,
+            self.cfg.rotate_bytes,
+            self.current.as_ref().map(|f| f.path.as_path()),
+        );
         let opened = std::fs::create_dir_all(&self.cfg.dir)
             .map_err(io_error(&self.cfg.dir))
             .and_then(|()| open_log(&self.cfg));
@@ -310,6 +362,7 @@ impl LogWriter {
             // returns at once.
             drop(file);
         }
+        self.broken = true;
         self.dirty = false;
         self.retry_at = Some(Instant::now() + RETRY_AFTER);
     }
@@ -341,6 +394,7 @@ pub(super) fn register(
 /// Creates the next log file in `cfg.dir` and starts an MCAP writer on it.
 pub(super) fn open_log(cfg: &LogConfig) -> Result<OpenLog, LogError> {
     let (path, file) = create_next_file(&cfg.dir)?;
+    let sync = file.try_clone().map_err(io_error(&path))?;
     let bytes = Arc::new(AtomicU64::new(0));
     let sink = CountingFile {
         inner: BufWriter::with_capacity(FILE_BUFFER, file),
@@ -364,7 +418,55 @@ pub(super) fn open_log(cfg: &LogConfig) -> Result<OpenLog, LogError> {
         path,
         bytes,
         ids: [None; 8],
+        sync,
     })
+}
+
+/// The retention limit ([`LogConfig::max_dir_bytes`]; 0: none): deletes the oldest log files
+/// of `dir` (name order), never `keep`, until they and a new file of `room` bytes fit.
+/// Returns how many it deleted. Errors are logged, not returned: retention must not stop the
+/// log.
+pub(super) fn prune(dir: &Path, max_dir_bytes: u64, room: u64, keep: Option<&Path>) -> u64 {
+    if max_dir_bytes == 0 {
+        return 0;
+    }
+    let files = match log_files(dir) {
+        Ok(f) => f,
+        Err(e) => {
+            tracing::warn!("log retention: {e}");
+            return 0;
+        }
+    };
+    let mut sized: Vec<(PathBuf, u64)> = files
+        .into_iter()
+        .map(|p| {
+            let len = std::fs::metadata(&p).map_or(0, |m| m.len());
+            (p, len)
+        })
+        .collect();
+    let mut total: u64 = sized.iter().map(|(_, n)| n).sum();
+    let budget = max_dir_bytes.saturating_sub(room.min(max_dir_bytes / 2));
+    let mut deleted = 0;
+    for (path, len) in sized.drain(..) {
+        if total <= budget {
+            break;
+        }
+        if keep == Some(path.as_path()) {
+            continue;
+        }
+        match std::fs::remove_file(&path) {
+            Ok(()) => {
+                total = total.saturating_sub(len);
+                deleted += 1;
+                tracing::warn!(
+                    "log retention: deleted {} ({len} bytes; [log].max_dir_bytes = {max_dir_bytes})",
+                    path.display()
+                );
+            }
+            Err(e) => tracing::warn!("log retention: deleting {}: {e}", path.display()),
+        }
+    }
+    deleted
 }
 
 /// Picks the next file name (see [`LogWriter::create`]) and creates the file; never

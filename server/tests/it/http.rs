@@ -917,6 +917,7 @@ async fn real_server() {
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();
     let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+    let listener = http::CappedListener::new(listener, cfg.max_connections);
     let server = tokio::spawn(http::serve(listener, f.app.clone(), async move {
         let _ = stop_rx.await;
     }));
@@ -1527,4 +1528,176 @@ async fn the_floor_plan_serves_the_bounds_and_the_walls() {
     let plan = get(&f.app, "/api/v1/floorplan").await.json();
     assert_eq!(plan["arena"]["max"], json!([12.0, 8.0, 3.0]));
     assert_eq!(plan["walls"][0]["to"], json!([12.0, 0.0]));
+}
+
+/// Issue #16, scenario 8: requests in flight and event streams are capped; past a cap the
+/// answer is 503 with `Retry-After` at once, counted, and health still answers.
+#[tokio::test]
+async fn slow_handlers_are_capped_and_health_still_answers() {
+    let cfg = HttpConfig {
+        max_concurrent_requests: 3,
+        max_event_streams: 2,
+        request_timeout_ms: 60_000,
+        ..HttpConfig::default()
+    };
+    // A core that takes every input and never answers: admin requests stay in flight.
+    let mut world = World::new(CoreConfig::default());
+    fill(&mut world);
+    let (shared, rx) = Shared::new(world, Some(TOKEN.into()));
+    shared.set_ready(true);
+    let app = http::router(shared.clone(), &cfg);
+    let bx = id_at(&shared, BOX);
+    let uri = format!("/api/v1/admin/objects/{bx}/class");
+    let slow = || {
+        let app = app.clone();
+        let uri = uri.clone();
+        tokio::spawn(async move {
+            send(
+                &app,
+                request(
+                    Method::PUT,
+                    &uri,
+                    Some(TOKEN),
+                    Some(json!({"class": "fan"})),
+                ),
+            )
+            .await
+        })
+    };
+    let in_flight: Vec<_> = (0..3).map(|_| slow()).collect();
+    let start = Instant::now();
+    while rx.len() < 3 && start.elapsed() < Duration::from_secs(10) {
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    assert_eq!(rx.len(), 3, "three admin requests waiting on the core");
+    let refused = get(&app, "/api/v1/objects").await;
+    refused.assert_error(StatusCode::SERVICE_UNAVAILABLE);
+    assert_eq!(refused.headers[header::RETRY_AFTER], "1");
+    let health = get(&app, "/api/v1/health").await;
+    assert_eq!(health.status, StatusCode::OK, "health is not capped");
+    let metrics = get(&app, "/metrics").await.text();
+    assert!(
+        metrics.contains("cartomatic_http_refused_total{limit=\"requests\"} 1"),
+        "{metrics}"
+    );
+    for h in in_flight {
+        h.abort();
+    }
+    tokio::time::timeout(Duration::from_secs(5), async {
+        while get(&app, "/api/v1/objects").await.status != StatusCode::OK {
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+    })
+    .await
+    .expect("the permits come back when the requests end");
+
+    // Event streams: two open, the third refused, one closed, the next one accepted.
+    let open = || {
+        app.clone()
+            .oneshot(request(Method::GET, "/api/v1/events", None, None))
+    };
+    let a = open().await.unwrap();
+    let b = open().await.unwrap();
+    assert_eq!((a.status(), b.status()), (StatusCode::OK, StatusCode::OK));
+    let c = open().await.unwrap();
+    assert_eq!(c.status(), StatusCode::SERVICE_UNAVAILABLE);
+    drop(a);
+    let d = open().await.unwrap();
+    assert_eq!(
+        d.status(),
+        StatusCode::OK,
+        "a closed stream frees its place"
+    );
+    let metrics = get(&app, "/metrics").await.text();
+    assert!(
+        metrics.contains("cartomatic_http_refused_total{limit=\"event_streams\"} 1"),
+        "{metrics}"
+    );
+    drop((b, d));
+}
+
+/// Issue #16, scenario 8: at most `[http].max_connections` connections are held; one more waits
+/// in the accept queue and is served when one closes.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn connections_are_capped() {
+    let cfg = HttpConfig {
+        max_connections: 2,
+        ..HttpConfig::default()
+    };
+    let f = fixture_with(Some(TOKEN), &cfg);
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    let listener = http::CappedListener::new(listener, cfg.max_connections);
+    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+    let server = tokio::spawn(http::serve(listener, f.app.clone(), async move {
+        let _ = stop_rx.await;
+    }));
+    let held: Vec<std::net::TcpStream> = (0..2)
+        .map(|_| std::net::TcpStream::connect(addr).unwrap())
+        .collect();
+    // Let the server accept both (each holds a permit while open).
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(http_get_status(&format!("http://{addr}/api/v1/health")));
+    });
+    assert!(
+        rx.recv_timeout(Duration::from_millis(700)).is_err(),
+        "a third connection is not served while two are held"
+    );
+    drop(held);
+    assert_eq!(rx.recv_timeout(Duration::from_secs(10)).unwrap(), 200);
+    let _ = stop_tx.send(());
+    server.await.unwrap().unwrap();
+}
+
+fn http_get_status(url: &str) -> u16 {
+    let agent: ureq::Agent = ureq::Agent::config_builder()
+        .http_status_as_error(false)
+        .timeout_global(Some(Duration::from_secs(20)))
+        .build()
+        .into();
+    agent.get(url).call().map_or(0, |r| r.status().as_u16())
+}
+
+/// Issue #16, scenario 3: the list pages by id with `limit` and `cursor`.
+#[tokio::test]
+async fn the_object_list_pages_by_cursor() {
+    let f = fixture();
+    let all = get(&f.app, "/api/v1/objects").await.json();
+    let all = ids(&all);
+    assert!(all.len() >= 3, "{all:?}");
+    let mut sorted = all.clone();
+    sorted.sort();
+    assert_eq!(all, sorted, "listed by id");
+    for limit in [1, 2] {
+        let (mut paged, mut cursor) = (Vec::new(), None::<String>);
+        loop {
+            let uri = match &cursor {
+                Some(c) => format!("/api/v1/objects?limit={limit}&cursor={c}"),
+                None => format!("/api/v1/objects?limit={limit}"),
+            };
+            let page = get(&f.app, &uri).await;
+            assert_eq!(page.status, StatusCode::OK);
+            let v = page.json();
+            let got = ids(&v);
+            assert!(got.len() <= limit);
+            paged.extend(got);
+            match v.get("next").and_then(Value::as_str) {
+                Some(n) => cursor = Some(n.to_owned()),
+                None => break,
+            }
+        }
+        assert_eq!(paged, all, "limit {limit}");
+    }
+    let last = all.last().unwrap();
+    let v = get(&f.app, &format!("/api/v1/objects?limit=5&cursor={last}"))
+        .await
+        .json();
+    assert!(ids(&v).is_empty() && v.get("next").is_none(), "{v}");
+    for bad in ["0", "10001", "x"] {
+        get(&f.app, &format!("/api/v1/objects?limit={bad}"))
+            .await
+            .assert_error(StatusCode::BAD_REQUEST);
+    }
 }

@@ -7,6 +7,7 @@ mod clock_skew;
 mod common;
 mod fusion_streams;
 mod fuzz_regressions;
+mod hardening;
 mod hostile;
 mod http;
 mod log;
