@@ -377,6 +377,7 @@ fn mcap_seeds(example: &Observation, dir: &Path) -> Result<usize> {
             frames_processed: 3,
             frames_dropped: 0,
             observations_published: 6,
+            observations_evicted: 0,
             frame_rate_hz: 5.0,
             processing_ms_p50: 40.0,
             processing_ms_p99: 90.0,

@@ -109,6 +109,11 @@ pub struct RobotStatus {
     pub frames_dropped: u64,
     /// Observations published since start.
     pub observations_published: u64,
+    /// Of those, how many left the publication cache while no subscriber was there to take
+    /// them (a long outage): lost for good. The server's loss audit does not ask for them
+    /// again. Absent (0) from agents before this field.
+    #[serde(default)]
+    pub observations_evicted: u64,
     /// Frames processed per second over the last report period.
     pub frame_rate_hz: f64,
     /// Median per-frame processing time (ms) over a recent window.

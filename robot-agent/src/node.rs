@@ -272,11 +272,77 @@ pub struct AgentStats {
     pub frames_dropped: u64,
     /// Observations published.
     pub observations_published: u64,
+    /// Of those, evicted from the publication cache before any subscriber could take them
+    /// ([`CacheWatch`]).
+    pub observations_evicted: u64,
     /// Errors by kind.
     pub errors: BTreeMap<String, u64>,
     /// Per-frame processing times of the last frames (ms).
     #[serde(skip)]
     pub recent_ms: Vec<f64>,
+}
+
+/// Counts the observations a long outage costs (issue #16, scenario 10): while no subscriber
+/// matches the observation publisher, what is published waits in its cache, which keeps the
+/// last `cache` of them. When a subscriber comes back (and fetches the cache), the ones before
+/// those are gone; while none is there, each publish past `cache` evicts one more. The agent
+/// warns (every 10 s at most) and reports the count in its status
+/// (`observations_evicted`), so that the server records the loss instead of asking for it
+/// again and again.
+#[derive(Debug, Clone)]
+pub struct CacheWatch {
+    cache: u64,
+    /// Published since a subscriber last matched.
+    unmatched: u64,
+    /// Evicted during earlier outages.
+    lost: u64,
+    last_warn: Option<Instant>,
+}
+
+impl CacheWatch {
+    /// A watch over a cache of `cache` observations.
+    pub fn new(cache: usize) -> Self {
+        Self {
+            cache: cache as u64,
+            unmatched: 0,
+            lost: 0,
+            last_warn: None,
+        }
+    }
+
+    /// Records one observation published, with whether a subscriber matched then.
+    pub fn published(&mut self, matched: bool) {
+        if matched {
+            self.lost += self.unmatched.saturating_sub(self.cache);
+            self.unmatched = 0;
+        } else {
+            self.unmatched += 1;
+        }
+    }
+
+    /// Observations evicted before any subscriber could take them.
+    pub fn evicted(&self) -> u64 {
+        self.lost + self.unmatched.saturating_sub(self.cache)
+    }
+
+    /// Warns (at most every 10 s) while observations are being evicted unseen.
+    fn warn(&mut self, robot: &str) {
+        if self.unmatched > self.cache
+            && self
+                .last_warn
+                .is_none_or(|t| t.elapsed() >= Duration::from_secs(10))
+        {
+            self.last_warn = Some(Instant::now());
+            tracing::warn!(
+                robot,
+                evicted = self.evicted(),
+                "no server for {} observations: the publication cache ({} observations) is \
+                 full and the oldest are lost",
+                self.unmatched,
+                self.cache
+            );
+        }
+    }
 }
 
 impl AgentStats {
@@ -447,6 +513,7 @@ pub fn run_agent(
         None => None,
     };
     let mut stats = AgentStats::default();
+    let mut cache_watch = CacheWatch::new(config.cache_samples);
     let mut renderer = Renderer::default();
     let started = Instant::now();
     let mut last_status = Instant::now();
@@ -491,6 +558,11 @@ pub fn run_agent(
                     stats.error("record");
                 }
             }
+            // Whether a subscriber (the server) is there to take this frame's observations.
+            let matched = publisher
+                .matching_status()
+                .wait()
+                .map_or(true, |m| m.matching());
             for (obs, _) in processor.process(&frame.cloud, &config.robot_id, k, stamp, frame.pose)
             {
                 if let Some(r) = recorder.as_mut()
@@ -500,12 +572,17 @@ pub fn run_agent(
                 }
                 match serde_json::to_vec(&obs) {
                     Ok(bytes) => match publisher.put(bytes).wait() {
-                        Ok(()) => stats.observations_published += 1,
+                        Ok(()) => {
+                            stats.observations_published += 1;
+                            cache_watch.published(matched);
+                        }
                         Err(_) => stats.error("publish"),
                     },
                     Err(_) => stats.error("encode"),
                 }
             }
+            cache_watch.warn(&config.robot_id);
+            stats.observations_evicted = cache_watch.evicted();
             last_pose = Some(Pose {
                 position: [frame.pose[0], frame.pose[1], 0.0],
                 orientation: cartomatic_perception::placement::yaw_quaternion(frame.pose[2]),
@@ -563,11 +640,37 @@ fn status_of(
         frames_processed: stats.frames_processed,
         frames_dropped: stats.frames_dropped,
         observations_published: stats.observations_published,
+        observations_evicted: stats.observations_evicted,
         frame_rate_hz: rate,
         processing_ms_p50: stats.quantile_ms(0.5),
         processing_ms_p99: stats.quantile_ms(0.99),
         errors: stats.errors.clone(),
         model_id: processor.model.model_id.clone(),
         version: env!("CARGO_PKG_VERSION").to_string(),
+    }
+}
+
+#[cfg(test)]
+mod cache_watch_tests {
+    use super::CacheWatch;
+
+    #[test]
+    fn an_outage_longer_than_the_cache_is_counted() {
+        let mut w = CacheWatch::new(10);
+        for _ in 0..5 {
+            w.published(true);
+        }
+        assert_eq!(w.evicted(), 0);
+        for _ in 0..25 {
+            w.published(false);
+        }
+        assert_eq!(w.evicted(), 15, "25 unseen, the last 10 in the cache");
+        w.published(true);
+        assert_eq!(w.evicted(), 15, "the subscriber fetched the last 10");
+        for _ in 0..8 {
+            w.published(false);
+        }
+        w.published(true);
+        assert_eq!(w.evicted(), 15, "a short outage: all in the cache");
     }
 }

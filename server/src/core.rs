@@ -210,6 +210,8 @@ struct Core {
     snapshot_made: bool,
     /// Tracks by status (tentative, ambiguous, resolved) in the last object list built.
     by_status: [u64; 3],
+    /// Per robot, the observations its last status said its cache evicted unseen.
+    evicted: std::collections::HashMap<String, u64>,
     last_queue_warn: Instant,
     last_build: Duration,
     rejected_budget: ByteBudget,
@@ -261,11 +263,7 @@ impl Core {
 
     /// Flushes (with `sync`, `fsync`s) the log, then runs `then` with whether it is durable
     /// (at once, durable, when there is no log).
-    fn flush_log_then(
-        &mut self,
-        sync: bool,
-        then: Option<AfterFlush>,
-    ) {
+    fn flush_log_then(&mut self, sync: bool, then: Option<AfterFlush>) {
         match &self.log {
             Some(log) => {
                 if let Err(flume::SendError(LogMsg::Flush { then: Some(f), .. })) =
@@ -378,16 +376,37 @@ impl Core {
                                 frame_transform(&st.robot_id, pose, st.stamp_ns),
                             ));
                         }
+                        // What the robot says its cache lost in an outage is lost: recorded,
+                        // and not asked for again (issue #16, scenario 10).
+                        let seen = self.evicted.entry(st.robot_id.clone()).or_default();
+                        if st.observations_evicted < *seen {
+                            *seen = 0; // a new run of the agent
+                        }
+                        let newly = st.observations_evicted - *seen;
+                        if newly > 0 {
+                            *seen = st.observations_evicted;
+                            shared.metrics.observations_lost.inc_by(newly);
+                            tracing::warn!(
+                                robot = %st.robot_id,
+                                lost = st.observations_evicted,
+                                "the robot's publication cache evicted {newly} more observations \
+                                 before the server could take them: lost"
+                            );
+                        }
+                        let recoverable = st
+                            .observations_published
+                            .saturating_sub(st.observations_evicted);
                         // The loss audit, only when the queue is short: a backed-up queue
                         // holds observations the status already counts.
                         if shared.input.len() <= AUDIT_MAX_QUEUE
-                            && world.audit(&st.robot_id, st.observations_published, Instant::now())
+                            && world.audit(&st.robot_id, recoverable, Instant::now())
                         {
                             tracing::warn!(
                                 robot = %st.robot_id,
                                 "fewer observations arrived than the robot reported published; \
                                  fetching its caches again"
                             );
+                            shared.metrics.audit_refetches.inc();
                             shared.request_refetch(Refetch::Robot(st.robot_id.clone()));
                         }
                         world.robot_status(*st);
@@ -672,6 +691,7 @@ pub fn run(
         last_snapshot: Instant::now(),
         snapshot_made: false,
         by_status: [0; 3],
+        evicted: std::collections::HashMap::new(),
         last_queue_warn: Instant::now(),
         last_build: Duration::ZERO,
         rejected_budget: ByteBudget::new(opts.rejected_bytes_per_s),

@@ -73,6 +73,10 @@ pub struct Metrics {
     pub http_refused: Family<LimitLabel, Counter>,
     /// Log files found unreadable at start and moved aside.
     pub log_files_unreadable: Counter,
+    /// Observations robots reported evicted from their caches before the server took them.
+    pub observations_lost: Counter,
+    /// Cache refetches the loss audit asked for (a shortfall against a robot's status).
+    pub audit_refetches: Counter,
     /// 1 while the log is durable, 0 from a write or flush error until a flush works again.
     pub log_durable: Gauge,
     /// Messages waiting in the ingest queue.
@@ -112,6 +116,8 @@ impl Metrics {
         let queue_depth = Gauge::default();
         let log_files_unreadable = Counter::default();
         let log_durable = Gauge::default();
+        let observations_lost = Counter::default();
+        let audit_refetches = Counter::default();
         log_durable.set(1);
         let http_refused = Family::<LimitLabel, Counter>::default();
         for limit in ["requests", "event_streams"] {
@@ -165,6 +171,16 @@ impl Metrics {
             "http_refused",
             "HTTP requests answered 503 by a cap ([http].max_concurrent_requests, max_event_streams)",
             http_refused.clone(),
+        );
+        registry.register(
+            "observations_lost",
+            "Observations robots reported evicted from their publication caches before the server took them (a long outage)",
+            observations_lost.clone(),
+        );
+        registry.register(
+            "loss_audit_refetches",
+            "Cache refetches asked for by the loss audit (fewer observations recorded than a robot's status says it published)",
+            audit_refetches.clone(),
         );
         registry.register(
             "log_durable",
@@ -231,6 +247,8 @@ impl Metrics {
             rejected_unlogged,
             log_files_unreadable,
             log_durable,
+            observations_lost,
+            audit_refetches,
             http_refused,
             queue_depth,
             robots_online,

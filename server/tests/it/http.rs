@@ -89,6 +89,7 @@ fn fill(world: &mut World) {
         frames_processed: 100,
         frames_dropped: 1,
         observations_published: 27,
+        observations_evicted: 0,
         frame_rate_hz: 10.0,
         processing_ms_p50: 12.0,
         processing_ms_p99: 30.0,

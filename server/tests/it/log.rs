@@ -155,6 +155,7 @@ fn sample(channel: Channel, i: u64) -> Vec<u8> {
             frames_processed: 10 * i,
             frames_dropped: 0,
             observations_published: 20 * i,
+            observations_evicted: 0,
             frame_rate_hz: 9.5,
             processing_ms_p50: 40.0,
             processing_ms_p99: 80.0,

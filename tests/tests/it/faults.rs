@@ -289,6 +289,7 @@ async fn observations_lost_silently_are_refetched_from_the_robot_cache() {
             frames_processed: 60,
             frames_dropped: 0,
             observations_published: n,
+            observations_evicted: 0,
             frame_rate_hz: 5.0,
             processing_ms_p50: 10.0,
             processing_ms_p99: 20.0,
@@ -335,4 +336,85 @@ async fn observations_lost_silently_are_refetched_from_the_robot_cache() {
     server.shutdown().await;
     let _ = robot.close().await;
     let _ = collector.close().await;
+}
+
+/// Issue #16, scenario 10: an outage longer than the agent's publication cache loses
+/// observations for good; the audit used to ask for them again every few seconds, for ever
+/// (back-off to 5 minutes). The agent now counts what its cache evicted unseen and says so in
+/// its status; the server records the loss (`cartomatic_observations_lost_total`) and its loss
+/// audit stops asking.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_long_outage_is_recorded_as_lost_and_not_asked_for_again() {
+    use robot_agent::node::{AgentConfig, Source, run_agent};
+    let Scenario {
+        model,
+        model_file,
+        sim,
+        log,
+        ..
+    } = scenario("long-outage");
+    let port = free_port();
+    // The agent starts with no server: its observations wait in a cache of 10.
+    let mut cfg = AgentConfig::new("r1");
+    cfg.rate_hz = 10.0;
+    cfg.max_frames = Some(80);
+    cfg.cache_samples = 10;
+    cfg.status_period = Duration::from_millis(500);
+    let source = Source::Sim {
+        sim: Box::new(sim.clone()),
+        robot: 0,
+        start_s: 0.0,
+    };
+    let agent_zenoh = zenoh_retrying(&[endpoint(port)]);
+    let agent_model = model.clone();
+    let agent = std::thread::spawn(move || {
+        let session = zenoh::Wait::wait(zenoh::open(agent_zenoh)).unwrap();
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let stats = run_agent(&session, agent_model, source, &cfg, stop).unwrap();
+        // Online a while after its last frame: statuses keep coming from the last report.
+        std::thread::sleep(Duration::from_millis(500));
+        let _ = zenoh::Wait::wait(session.close());
+        stats
+    });
+    // The outage: the server comes up 3 s (30 frames) later.
+    tokio::time::sleep(Duration::from_secs(3)).await;
+    let mut config = demo::server_config(&sim, "127.0.0.1:0", &log, &model_file);
+    config.ingest.resync_window_s = 0;
+    let server = cartomatic_server::app::start(cartomatic_server::app::ServeOptions {
+        config,
+        zenoh: zenoh(&[endpoint(port)], &[], "peer"),
+        replay: false,
+        log: true,
+        walls: Some(demo::walls_of(&sim)),
+    })
+    .await
+    .unwrap();
+    let stats = tokio::task::spawn_blocking(move || agent.join().unwrap())
+        .await
+        .unwrap();
+    // A status report per 0.5 s reached the server for the last 5 s: enough for the audit to
+    // have asked twice (2 s, then 4 s back-off) had it taken the loss for a gap.
+    let m = &server.shared.metrics;
+    eprintln!(
+        "published {}, evicted unseen {}; server: lost {}, audit refetches {}, fused {}",
+        stats.observations_published,
+        stats.observations_evicted,
+        m.observations_lost.get(),
+        m.audit_refetches.get(),
+        server.shared.world().counts().fused,
+    );
+    assert!(stats.observations_evicted > 0, "{stats:?}");
+    assert_eq!(m.observations_lost.get(), stats.observations_evicted);
+    assert_eq!(
+        m.audit_refetches.get(),
+        0,
+        "the audit did not ask for the lost"
+    );
+    let c = server.shared.world().counts();
+    assert_eq!(
+        c.fused + c.on_wall + stats.observations_evicted,
+        stats.observations_published,
+        "everything else arrived"
+    );
+    server.shutdown().await;
 }
