@@ -177,6 +177,27 @@ async fn an_agent_killed_and_restarted_loses_nothing_it_had_sent() {
     );
 }
 
+/// The demo arena's server listening on `port`, without the start-up re-sync (whose fresh
+/// subscriber would fetch the caches by itself) and without replay.
+async fn server_without_resync(
+    sim: &cartomatic_sim::Simulation,
+    log: &std::path::Path,
+    model_file: &std::path::Path,
+    port: u16,
+) -> cartomatic_server::app::Running {
+    let mut config = demo::server_config(sim, "127.0.0.1:0", log, model_file);
+    config.ingest.resync_window_s = 0;
+    cartomatic_server::app::start(cartomatic_server::app::ServeOptions {
+        config,
+        zenoh: zenoh(&[endpoint(port)], &[], "peer"),
+        replay: false,
+        log: true,
+        walls: Some(demo::walls_of(sim)),
+    })
+    .await
+    .unwrap()
+}
+
 /// Observations lost without Zenoh noticing are fetched again from the robot's publication
 /// cache, found by the loss audit.
 ///
@@ -236,17 +257,7 @@ async fn observations_lost_silently_are_refetched_from_the_robot_cache() {
 
     let port = free_port();
     // Without the start-up re-sync, whose fresh subscriber would fetch the cache by itself.
-    let mut config = demo::server_config(&sim, "127.0.0.1:0", &log, &model_file);
-    config.ingest.resync_window_s = 0;
-    let server = cartomatic_server::app::start(cartomatic_server::app::ServeOptions {
-        config,
-        zenoh: zenoh(&[endpoint(port)], &[], "peer"),
-        replay: false,
-        log: true,
-        walls: Some(demo::walls_of(&sim)),
-    })
-    .await
-    .unwrap();
+    let server = server_without_resync(&sim, &log, &model_file, port).await;
     let robot = zenoh::open(zenoh(&[], &[endpoint(port)], "peer"))
         .await
         .unwrap();
@@ -378,17 +389,7 @@ async fn a_long_outage_is_recorded_as_lost_and_not_asked_for_again() {
     });
     // The outage: the server comes up 3 s (30 frames) later.
     tokio::time::sleep(Duration::from_secs(3)).await;
-    let mut config = demo::server_config(&sim, "127.0.0.1:0", &log, &model_file);
-    config.ingest.resync_window_s = 0;
-    let server = cartomatic_server::app::start(cartomatic_server::app::ServeOptions {
-        config,
-        zenoh: zenoh(&[endpoint(port)], &[], "peer"),
-        replay: false,
-        log: true,
-        walls: Some(demo::walls_of(&sim)),
-    })
-    .await
-    .unwrap();
+    let server = server_without_resync(&sim, &log, &model_file, port).await;
     let stats = tokio::task::spawn_blocking(move || agent.join().unwrap())
         .await
         .unwrap();
