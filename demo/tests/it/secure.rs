@@ -45,32 +45,32 @@ fn server_config(certs: &Path, port: u16) -> zenoh::Config {
     set(
         &mut c,
         "transport/link/tls/root_ca_certificate",
-        p("ca.pem").into(),
+        p("server/ca.pem").into(),
     );
     set(
         &mut c,
         "transport/link/tls/listen_private_key",
-        p("server-key.pem").into(),
+        p("server/server-key.pem").into(),
     );
     set(
         &mut c,
         "transport/link/tls/listen_certificate",
-        p("server.pem").into(),
+        p("server/server.pem").into(),
     );
     set(
         &mut c,
         "transport/link/tls/connect_private_key",
-        p("server-key.pem").into(),
+        p("server/server-key.pem").into(),
     );
     set(
         &mut c,
         "transport/link/tls/connect_certificate",
-        p("server.pem").into(),
+        p("server/server.pem").into(),
     );
     set(
         &mut c,
         "transport/auth/usrpwd/dictionary_file",
-        p("credentials.txt").into(),
+        p("server/credentials.txt").into(),
     );
     c
 }
@@ -90,7 +90,8 @@ fn client_config(
         "robot.json5"
     };
     let mut c = zenoh::Config::from_file(repo().join("config/secure").join(file)).unwrap();
-    let p = |f: &str| certs.join(f).display().to_string();
+    // `who`'s own bundle.
+    let p = |f: &str| certs.join(who).join(f).display().to_string();
     set(
         &mut c,
         "connect/endpoints",
@@ -124,7 +125,7 @@ fn client_config(
             serde_json::Value::Null,
         );
     }
-    let right = std::fs::read_to_string(certs.join(format!("{who}.password"))).unwrap();
+    let right = std::fs::read_to_string(certs.join(who).join(format!("{who}.password"))).unwrap();
     set(&mut c, "transport/auth/usrpwd/user", who.into());
     set(
         &mut c,
@@ -318,6 +319,228 @@ async fn secure_setup_admits_robots_as_themselves_only() {
 
     let _ = r1.close().await;
     let _ = viewer.close().await;
+    server.shutdown().await;
+    let _ = std::fs::remove_dir_all(&certs);
+}
+
+/// Issue #16, scenario 9: one bundle per device, 0700 folders and 0600 files; a robot's holds
+/// the CA certificate, its own certificate, key and password, and nothing of the CA key or of
+/// other devices; `--revoke` takes a robot's password out of the server's dictionary.
+#[test]
+fn credentials_come_in_one_private_bundle_per_device() {
+    use std::os::unix::fs::PermissionsExt;
+    let certs = certs();
+    let names = |dir: &Path| -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    };
+    assert_eq!(names(&certs), ["ca", "r1", "r2", "r3", "server", "viewer"]);
+    assert_eq!(names(&certs.join("ca")), ["ca-key.pem", "ca.pem"]);
+    assert_eq!(
+        names(&certs.join("server")),
+        ["ca.pem", "credentials.txt", "server-key.pem", "server.pem"]
+    );
+    for who in ["r1", "r2", "r3", "viewer"] {
+        assert_eq!(
+            names(&certs.join(who)),
+            [
+                "ca.pem".to_owned(),
+                format!("{who}-key.pem"),
+                format!("{who}.password"),
+                format!("{who}.pem")
+            ],
+            "{who}'s bundle holds its own only"
+        );
+    }
+    let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+    assert_eq!(mode(&certs), 0o700);
+    for dir in names(&certs) {
+        let dir = certs.join(dir);
+        assert_eq!(mode(&dir), 0o700, "{}", dir.display());
+        for f in names(&dir) {
+            assert_eq!(mode(&dir.join(&f)), 0o600, "{}/{f}", dir.display());
+        }
+    }
+    let users = |certs: &Path| -> Vec<String> {
+        std::fs::read_to_string(certs.join("server/credentials.txt"))
+            .unwrap()
+            .lines()
+            .map(|l| l.split(':').next().unwrap().to_owned())
+            .collect()
+    };
+    assert_eq!(users(&certs), ["r1", "r2", "r3", "viewer"]);
+    let status = std::process::Command::new(repo().join("config/secure/make-certs.sh"))
+        .args(["--revoke".as_ref(), certs.as_os_str(), "r2".as_ref()])
+        .stdout(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success());
+    assert_eq!(users(&certs), ["r1", "r3", "viewer"]);
+    assert!(!certs.join("r2").exists());
+    assert_eq!(mode(&certs.join("server/credentials.txt")), 0o600);
+    let _ = std::fs::remove_dir_all(&certs);
+}
+
+/// Issue #16, scenario 9: the access control against a robot subscribing to every robot's
+/// keys, r1's certificate with r2's password, a put by the viewer; and a revoked robot.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn access_control_holds_against_wildcards_mixed_credentials_and_the_viewer() {
+    let certs = certs();
+    let port = cartomatic_zenoh::loopback::free_port().unwrap();
+    let (_, model_file) = demo::demo_model(
+        None,
+        &std::env::temp_dir().join("cartomatic-e2e-model-cache"),
+    )
+    .unwrap();
+    let sim = demo::simulation(7, 3, 30);
+    let log = certs.join("logs");
+    let start_server = || async {
+        app::start(ServeOptions {
+            config: demo::server_config(&sim, "127.0.0.1:0", &log, &model_file),
+            zenoh: server_config(&certs, port),
+            replay: false,
+            log: true,
+            walls: None,
+        })
+        .await
+        .unwrap()
+    };
+    let server = start_server().await;
+    let mut frame = 0u64;
+    let mut obs = |robot: &str| {
+        let mut o: Observation =
+            serde_json::from_str(include_str!("../../../data/observation.json")).unwrap();
+        o.robot_id = robot.into();
+        o.position = [1.0 + frame as f64, 2.0, 0.2];
+        o.frame_seq = frame;
+        o.stamp_ns = cartomatic_zenoh::now_ns();
+        frame += 1;
+        serde_json::to_vec(&o).unwrap()
+    };
+    // Waits until the server has fused `n` observations in all.
+    let fused = |server: &app::Running, n: u64| {
+        let start = Instant::now();
+        while server.shared.world().counts().fused < n && start.elapsed() < Duration::from_secs(10)
+        {
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        std::thread::sleep(Duration::from_millis(300));
+        server.shared.world().counts().fused
+    };
+
+    // r1 subscribes to every robot's keys; r2 publishes its own observation.
+    let r1 = zenoh::open(client_config(&certs, port, "r1", true, None))
+        .await
+        .unwrap();
+    let heard = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let h = std::sync::Arc::clone(&heard);
+    let _spy = r1
+        .declare_subscriber("cartomatic/v1/robots/**")
+        .callback(move |_| {
+            h.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        })
+        .await
+        .unwrap();
+    let r2 = zenoh::open(client_config(&certs, port, "r2", true, None))
+        .await
+        .unwrap();
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    r2.put(keys::observations("r2").unwrap(), obs("r2"))
+        .await
+        .unwrap();
+    assert_eq!(fused(&server, 1), 1, "r2's own observation is in");
+    assert_eq!(
+        heard.load(std::sync::atomic::Ordering::Relaxed),
+        0,
+        "r1's wildcard subscription hears nothing of r2"
+    );
+
+    // r1's certificate with r2's user and password: no subject matches both, so nothing it
+    // sends is allowed, under r1's key or r2's.
+    let mut mixed = client_config(&certs, port, "r1", true, None);
+    let r2_password = std::fs::read_to_string(certs.join("r2/r2.password")).unwrap();
+    let r2_password = r2_password.trim();
+    set(&mut mixed, "transport/auth/usrpwd/user", "r2".into());
+    set(
+        &mut mixed,
+        "transport/auth/usrpwd/password",
+        r2_password.into(),
+    );
+    if let Ok(mixed) = zenoh::open(mixed).await {
+        for robot in ["r1", "r2"] {
+            mixed
+                .put(keys::observations(robot).unwrap(), obs(robot))
+                .await
+                .unwrap();
+        }
+        let _ = mixed.close().await;
+    }
+    // The viewer puts an observation under r3's key and an update on the server's key.
+    let viewer = zenoh::open(client_config(&certs, port, "viewer", true, None))
+        .await
+        .unwrap();
+    viewer
+        .put(keys::observations("r3").unwrap(), obs("r3"))
+        .await
+        .unwrap();
+    viewer
+        .put(keys::SERVER_UPDATES, r#"{"id":"fake"}"#)
+        .await
+        .unwrap();
+    // A sentinel from r2 itself: once it is in, the others had their chance.
+    r2.put(keys::observations("r2").unwrap(), obs("r2"))
+        .await
+        .unwrap();
+    assert_eq!(fused(&server, 2), 2, "only r2's own two got in");
+    let robots: Vec<String> = server
+        .shared
+        .world()
+        .robots()
+        .into_iter()
+        .map(|r| r.robot_id)
+        .collect();
+    assert_eq!(
+        robots,
+        ["r2"],
+        "nothing from r1's session, the mixed one or the viewer"
+    );
+    assert_eq!(heard.load(std::sync::atomic::Ordering::Relaxed), 0);
+    let _ = viewer.close().await;
+    let _ = r2.close().await;
+    let _ = r1.close().await;
+    server.shutdown().await;
+
+    // r2 revoked (its robot stolen, with its bundle): after a restart it cannot connect with
+    // its certificate and password.
+    let stolen = certs.join("stolen-r2");
+    std::fs::create_dir_all(&stolen).unwrap();
+    for f in ["ca.pem", "r2.pem", "r2-key.pem", "r2.password"] {
+        std::fs::copy(certs.join("r2").join(f), stolen.join(f)).unwrap();
+    }
+    let status = std::process::Command::new(repo().join("config/secure/make-certs.sh"))
+        .args(["--revoke".as_ref(), certs.as_os_str(), "r2".as_ref()])
+        .stdout(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success());
+    std::fs::rename(&stolen, certs.join("r2")).unwrap();
+    let server = start_server().await;
+    assert!(
+        zenoh::open(client_config(&certs, port, "r2", true, None))
+            .await
+            .is_err(),
+        "the revoked r2 is refused"
+    );
+    assert!(
+        zenoh::open(client_config(&certs, port, "r1", true, None))
+            .await
+            .is_ok(),
+        "r1 still connects"
+    );
     server.shutdown().await;
     let _ = std::fs::remove_dir_all(&certs);
 }

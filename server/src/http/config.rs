@@ -2,6 +2,10 @@
 
 use super::*;
 
+/// The shortest admin token accepted: a short token is guessed (the routes answer 401 at any
+/// rate).
+pub const MIN_ADMIN_TOKEN_BYTES: usize = 16;
+
 /// The `[http]` table of `server.toml`.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -61,8 +65,12 @@ impl HttpConfig {
     ) -> Result<Option<String>, String> {
         let check = |token: &str, from: &str| {
             let token = token.trim();
-            if token.is_empty() {
-                Err(format!("admin token from {from} is empty"))
+            if token.len() < MIN_ADMIN_TOKEN_BYTES {
+                Err(format!(
+                    "admin token from {from} is {} bytes: at least {MIN_ADMIN_TOKEN_BYTES} \
+                     (e.g. `openssl rand -hex 16`)",
+                    token.len()
+                ))
             } else {
                 Ok(Some(token.to_owned()))
             }

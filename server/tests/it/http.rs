@@ -1460,10 +1460,16 @@ fn token_from_file() {
         admin_token_env: "CARTOMATIC_TEST_UNSET_TOKEN_VARIABLE".into(),
         ..HttpConfig::default()
     };
-    std::fs::write(&path, "  abc123\n").unwrap();
-    assert_eq!(cfg.load_token(), Ok(Some("abc123".into())));
-    std::fs::write(&path, " \n").unwrap();
-    assert!(cfg.load_token().unwrap_err().contains("empty"));
+    std::fs::write(&path, "  abc123-and-some-more\n").unwrap();
+    assert_eq!(cfg.load_token(), Ok(Some("abc123-and-some-more".into())));
+    // Issue #16, scenario 9: a token shorter than 16 bytes (or empty) is refused.
+    for short in [" \n", "abc123\n", "fifteen-bytes.."] {
+        std::fs::write(&path, short).unwrap();
+        assert!(
+            cfg.load_token().unwrap_err().contains("at least 16"),
+            "{short:?}"
+        );
+    }
     std::fs::remove_file(&path).unwrap();
     assert!(cfg.load_token().unwrap_err().contains("cannot read"));
     let none = HttpConfig {
