@@ -268,6 +268,10 @@ pub struct Association {
     pub absorbed: Vec<u64>,
 }
 
+/// Most bytes of recent observations a track keeps (beyond the newest one):
+/// [`AssociationConfig::recent_observations`] payloads of a typical 1–2 KiB fit.
+pub const RECENT_BYTES_MAX: usize = 64 * 1024;
+
 /// The tracks and their spatial index.
 #[derive(Debug, Clone)]
 pub struct Tracker {
@@ -427,6 +431,14 @@ impl Tracker {
                 key: (obs.stamp_ns, obs.frame_seq, obs.object_index),
                 json,
             });
+            // Bounded in bytes too: 20 payloads of 64 KiB (the largest valid) would make a
+            // robot flooding large observations cost 1.3 MB a track.
+            let mut bytes: usize = t.recent.iter().map(|r| r.json.len()).sum();
+            while bytes > RECENT_BYTES_MAX && t.recent.len() > 1 {
+                if let Some(old) = t.recent.pop_front() {
+                    bytes -= old.json.len();
+                }
+            }
         }
         Some(a)
     }

@@ -140,11 +140,15 @@ pub enum Reason {
     FrameJump,
     /// Would start a track past `[association].max_tracks` or `max_tracks_per_robot`.
     TrackCap,
+    /// Its robot was over its share (`[ingest].robot_rate`): dropped before decoding.
+    RateLimited,
+    /// The server's queue was full (`[ingest].queue_bytes`): dropped before decoding.
+    Overloaded,
 }
 
 impl Reason {
     /// Every reason, for metrics pre-registration.
-    pub const ALL: [Reason; 17] = [
+    pub const ALL: [Reason; 19] = [
         Reason::PayloadTooLarge,
         Reason::InvalidJson,
         Reason::BadKey,
@@ -162,6 +166,8 @@ impl Reason {
         Reason::StampAhead,
         Reason::FrameJump,
         Reason::TrackCap,
+        Reason::RateLimited,
+        Reason::Overloaded,
     ];
 
     /// The snake_case label.
@@ -184,6 +190,8 @@ impl Reason {
             Reason::StampAhead => "stamp_ahead",
             Reason::FrameJump => "frame_jump",
             Reason::TrackCap => "track_cap",
+            Reason::RateLimited => "rate_limited",
+            Reason::Overloaded => "overloaded",
         }
     }
 }

@@ -31,8 +31,18 @@ pub struct IngestConfig {
     /// `stamp_ahead` (robots' clocks may be hours apart: a day by default).
     pub max_stamp_ahead_s: u64,
     /// Ingest queue depth above which the server warns that it is falling behind (the queue
-    /// itself is unbounded: Zenoh callbacks never block).
+    /// is bounded in bytes, `queue_bytes`: Zenoh callbacks never block, they drop).
     pub queue: usize,
+    /// Live observations a second each robot may send (its fair share; bursts of
+    /// `robot_burst`); past it they are dropped as `rate_limited`, and fetched from its cache
+    /// later by the loss audit. 0: no limit.
+    pub robot_rate: f64,
+    /// Burst of `robot_rate` (at least an agent's cache, so a restarted server's history fetch
+    /// passes).
+    pub robot_burst: f64,
+    /// Most observation bytes waiting for the core thread; past it they are dropped as
+    /// `overloaded` (and fetched later from the caches).
+    pub queue_bytes: u64,
     /// Duplicate-detection window per robot (frames).
     pub dedup_window_frames: u64,
     /// Period of change events (ms).
@@ -54,6 +64,9 @@ impl Default for IngestConfig {
             max_point_count: l.point_count.1,
             max_stamp_ahead_s: l.max_stamp_ahead_ns / 1_000_000_000,
             queue: 65_536,
+            robot_rate: crate::admission::AdmissionConfig::default().robot_rate,
+            robot_burst: crate::admission::AdmissionConfig::default().robot_burst,
+            queue_bytes: crate::admission::AdmissionConfig::default().queue_bytes,
             dedup_window_frames: DEFAULT_DEDUP_WINDOW,
             tick_ms: 100,
             snapshot_ms: 1000,
@@ -211,6 +224,7 @@ impl ServerConfig {
             ),
             ("ingest.max_point_count", self.ingest.max_point_count),
             ("ingest.max_stamp_ahead_s", self.ingest.max_stamp_ahead_s),
+            ("ingest.queue_bytes", self.ingest.queue_bytes),
             ("log.rotate_bytes", self.log.rotate_bytes),
             (
                 "log.flush_period_ms",
@@ -219,6 +233,14 @@ impl ServerConfig {
         ] {
             if v == 0 {
                 return Err(bad(key, 0, "must be > 0"));
+            }
+        }
+        for (key, v) in [
+            ("ingest.robot_rate", self.ingest.robot_rate),
+            ("ingest.robot_burst", self.ingest.robot_burst),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(bad(key, v, "must be ≥ 0"));
             }
         }
         for (key, v) in [
@@ -283,6 +305,15 @@ impl ServerConfig {
             fusion: self.fusion.clone(),
             dedup_window: self.ingest.dedup_window_frames,
             classes: Arc::clone(classes),
+        }
+    }
+
+    /// The admission limits ([`crate::admission`]).
+    pub fn admission(&self) -> crate::admission::AdmissionConfig {
+        crate::admission::AdmissionConfig {
+            robot_rate: self.ingest.robot_rate,
+            robot_burst: self.ingest.robot_burst,
+            queue_bytes: self.ingest.queue_bytes,
         }
     }
 

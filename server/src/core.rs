@@ -91,6 +91,9 @@ enum LogMsg {
 /// What runs once a flush is done, told whether the log is durable (`Err`: why not).
 type AfterFlush = Box<dyn FnOnce(Result<(), String>) + Send>;
 
+/// Batches waiting for the log thread at most.
+const LOG_QUEUE_BATCHES: usize = 16;
+
 /// The log writer on its own thread: the core thread only hands it entries, in apply order
 /// (the MCAP write with zstd was a third of the core thread in the load benchmark).
 struct LogSink {
@@ -100,7 +103,9 @@ struct LogSink {
 
 impl LogSink {
     fn spawn(mut log: LogWriter, shared: Arc<Shared>) -> std::io::Result<Self> {
-        let (tx, rx) = flume::unbounded::<LogMsg>();
+        // Bounded: a slow disk holds the core thread back, whose own queue is bounded in bytes
+        // (`crate::admission`), instead of filling memory with batches.
+        let (tx, rx) = flume::bounded::<LogMsg>(LOG_QUEUE_BATCHES);
         let handle = std::thread::Builder::new()
             .name("cartomatic-log".into())
             .spawn(move || {
@@ -212,6 +217,8 @@ struct Core {
     by_status: [u64; 3],
     /// Per robot, the observations its last status said its cache evicted unseen.
     evicted: std::collections::HashMap<String, u64>,
+    /// Per robot, its ingest latency histogram (looked up without allocating).
+    latency: std::collections::HashMap<String, prometheus_client::metrics::histogram::Histogram>,
     last_queue_warn: Instant,
     last_build: Duration,
     rejected_budget: ByteBudget,
@@ -253,6 +260,17 @@ impl ByteBudget {
 }
 
 impl Core {
+    /// Records `robot`'s ingest latency (`cartomatic_robot_ingest_latency_seconds`).
+    fn robot_latency(&mut self, robot: &str, seconds: f64) {
+        if let Some(h) = self.latency.get(robot) {
+            h.observe(seconds);
+            return;
+        }
+        let h = self.shared.metrics.robot_latency(robot);
+        h.observe(seconds);
+        self.latency.insert(robot.to_owned(), h);
+    }
+
     fn write_all(&mut self, entries: Vec<Entry>) {
         if let Some(log) = &self.log
             && !entries.is_empty()
@@ -286,6 +304,14 @@ impl Core {
 
     /// Applies one batch; returns false on shutdown.
     fn batch(&mut self, inputs: Vec<Input>) -> bool {
+        let admitted: usize = inputs
+            .iter()
+            .map(|i| match i {
+                Input::Checked(p) => p.1,
+                _ => 0,
+            })
+            .sum();
+        self.shared.admission.release(admitted);
         let checked: Vec<Checked> = inputs
             .into_iter()
             .map(|i| check(i, &self.opts.limits))
@@ -308,10 +334,9 @@ impl Core {
                             Ingested::Fused(_) => {
                                 self.report.fused += 1;
                                 shared.metrics.accepted.inc();
-                                shared
-                                    .metrics
-                                    .ingest_latency
-                                    .observe(received.elapsed().as_secs_f64());
+                                let latency = received.elapsed().as_secs_f64();
+                                shared.metrics.ingest_latency.observe(latency);
+                                self.robot_latency(&obs.robot_id, latency);
                                 entries.push(Entry::Raw(
                                     Channel::Observations,
                                     received_ns,
@@ -692,6 +717,7 @@ pub fn run(
         snapshot_made: false,
         by_status: [0; 3],
         evicted: std::collections::HashMap::new(),
+        latency: std::collections::HashMap::new(),
         last_queue_warn: Instant::now(),
         last_build: Duration::ZERO,
         rejected_budget: ByteBudget::new(opts.rejected_bytes_per_s),

@@ -15,8 +15,9 @@
 //! blocks, which makes Zenoh's reliable, blocking congestion control push back on the
 //! publishers rather than drop.
 
+use crate::admission::Admit;
 use crate::service::{Input, ObjectEvent, Refetch, Shared, now_ns};
-use cartomatic_fusion::validate::Limits;
+use cartomatic_fusion::validate::{Limits, Reason};
 use cartomatic_fusion::world::ObjectFilter;
 use cartomatic_proto::keys;
 use cartomatic_zenoh::presets;
@@ -89,15 +90,42 @@ pub fn objects_json(shared: &Shared) -> Vec<u8> {
     serde_json::to_vec(&serde_json::json!({ "objects": objects })).unwrap_or_default()
 }
 
-/// An observation received on `key`, into the core queue (decoded and validated first).
-fn feed(shared: &Shared, limits: &Limits, key: &str, payload: Vec<u8>) {
+/// An observation received on `key`, into the core queue (decoded and validated first), if
+/// admitted ([`crate::admission`]: `live` ones pass their robot's share; a cache refetch's
+/// only the queue's bound).
+fn feed(shared: &Shared, limits: &Limits, key: &str, payload: &zenoh::bytes::ZBytes, live: bool) {
+    let bytes = payload.len();
+    if let Some(robot) = keys::robot_of(key) {
+        let reason = match shared.admission.admit(robot, bytes, live) {
+            Admit::Yes => None,
+            Admit::RateLimited => Some(Reason::RateLimited),
+            Admit::Overloaded => Some(Reason::Overloaded),
+        };
+        if let Some(reason) = reason {
+            shared.metrics.received_observation();
+            shared.metrics.reject(reason);
+            return;
+        }
+    }
+    // Copied out of Zenoh's buffers only once admitted.
     let input = Input::Observation {
         key: key.to_owned(),
-        payload,
+        payload: payload.to_bytes().into_owned(),
         received_ns: now_ns(),
         received: Instant::now(),
     };
-    send(shared, crate::precheck::precheck(input, limits));
+    let input = match crate::precheck::precheck(input, limits) {
+        Input::Checked(mut p) => {
+            p.1 = if keys::robot_of(key).is_some() {
+                bytes
+            } else {
+                0
+            };
+            Input::Checked(p)
+        }
+        other => other,
+    };
+    send(shared, input);
 }
 
 /// How long reported misses are gathered before the caches are fetched, so that a burst of
@@ -200,7 +228,8 @@ pub async fn refetch_cache(
                 shared,
                 limits,
                 sample.key_expr().as_str(),
-                sample.payload().to_bytes().into_owned(),
+                sample.payload(),
+                false,
             );
             fed += 1;
         }
@@ -229,7 +258,8 @@ async fn observations_subscriber(
                 &s,
                 &limits,
                 sample.key_expr().as_str(),
-                sample.payload().to_bytes().into_owned(),
+                sample.payload(),
+                true,
             );
         })
         .await

@@ -12,6 +12,7 @@
 //! - [`config`]: `server.toml`, checked once when loaded; [`app`] starts and stops the whole
 //!   server in-process; [`fuzz`]: the bodies of the fuzz targets.
 
+pub mod admission;
 pub mod app;
 pub mod config;
 pub mod core;

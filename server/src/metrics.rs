@@ -22,6 +22,17 @@ pub struct ReasonLabel {
     pub reason: String,
 }
 
+/// Label of a robot.
+#[derive(Debug, Clone, Hash, PartialEq, Eq, EncodeLabelSet)]
+pub struct RobotLabel {
+    /// Robot id.
+    pub robot: String,
+}
+
+/// Robots with latency series of their own (label values are bounded: robot ids come from
+/// the network).
+pub const MAX_ROBOT_LABELS: usize = 64;
+
 /// Label of a track status.
 #[derive(Debug, Clone, Hash, PartialEq, Eq, EncodeLabelSet)]
 pub struct StatusLabel {
@@ -61,6 +72,8 @@ pub struct Metrics {
     pub tracks: Family<StatusLabel, Gauge>,
     /// Receive-to-fused latency (s).
     pub ingest_latency: Histogram,
+    /// The same by robot, for the first [`MAX_ROBOT_LABELS`] robots (then `(other)`).
+    pub robot_ingest_latency: Family<RobotLabel, Histogram>,
     /// HTTP request latency (s).
     pub http_latency: Family<HttpLabel, Histogram>,
     /// Bytes written to the MCAP log.
@@ -91,6 +104,8 @@ pub struct Metrics {
     received_observations: Counter,
     /// `received{kind="status"}`.
     received_status: Counter,
+    /// Robot label values handed out.
+    robot_labels: std::sync::atomic::AtomicU64,
 }
 
 impl Default for Metrics {
@@ -108,6 +123,8 @@ impl Metrics {
         let rejected = Family::<ReasonLabel, Counter>::default();
         let tracks = Family::<StatusLabel, Gauge>::default();
         let ingest_latency = Histogram::new(exponential_buckets(1e-5, 2.0, 20));
+        let robot_ingest_latency: Family<RobotLabel, Histogram> =
+            Family::new_with_constructor(|| Histogram::new(exponential_buckets(1e-5, 2.0, 20)));
         let http_latency: Family<HttpLabel, Histogram> =
             Family::new_with_constructor(|| Histogram::new(exponential_buckets(1e-4, 2.0, 16)));
         let log_bytes = Counter::default();
@@ -150,6 +167,11 @@ impl Metrics {
             "ingest_latency_seconds",
             "Time from receiving an observation to having fused it",
             ingest_latency.clone(),
+        );
+        registry.register(
+            "robot_ingest_latency_seconds",
+            "Time from receiving an observation to having fused it, by robot",
+            robot_ingest_latency.clone(),
         );
         registry.register(
             "http_request_duration_seconds",
@@ -235,12 +257,14 @@ impl Metrics {
         Self {
             received_observations,
             received_status,
+            robot_labels: std::sync::atomic::AtomicU64::new(0),
             registry,
             received,
             accepted,
             rejected,
             tracks,
             ingest_latency,
+            robot_ingest_latency,
             http_latency,
             log_bytes,
             log_errors,
@@ -308,6 +332,23 @@ impl Metrics {
     /// Counts an observation message received.
     pub fn received_observation(&self) {
         self.received_observations.inc();
+    }
+
+    /// `robot`'s latency histogram (`(other)` past [`MAX_ROBOT_LABELS`] robots).
+    pub fn robot_latency(&self, robot: &str) -> Histogram {
+        let known = self
+            .robot_labels
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let robot = if known < MAX_ROBOT_LABELS as u64 {
+            robot
+        } else {
+            "(other)"
+        };
+        self.robot_ingest_latency
+            .get_or_create(&RobotLabel {
+                robot: robot.to_owned(),
+            })
+            .clone()
     }
 
     /// Counts a request refused by the cap `limit`.

@@ -12,7 +12,7 @@ use cartomatic_fusion::validate::{self, Limits, Rejection};
 pub fn precheck(input: Input, limits: &Limits) -> Input {
     match input {
         Input::Observation { .. } | Input::Status { .. } => {
-            Input::Checked(Box::new(Prechecked(check(input, limits))))
+            Input::Checked(Box::new(Prechecked(check(input, limits), 0)))
         }
         other => other,
     }

@@ -58,9 +58,10 @@ pub enum Input {
     Shutdown,
 }
 
-/// An input already validated off the core thread ([`precheck`]).
+/// An input already validated off the core thread ([`precheck`]), with the payload bytes it
+/// was admitted with ([`crate::admission`]), released when the core takes it.
 #[derive(Debug)]
-pub struct Prechecked(pub(crate) Checked);
+pub struct Prechecked(pub(crate) Checked, pub(crate) usize);
 
 /// What the check of an input found; the core thread applies it.
 #[derive(Debug)]

@@ -35,6 +35,8 @@ pub struct Shared {
     pub classes: Arc<cartomatic_fusion::classes::ClassList>,
     /// Metrics.
     pub metrics: Metrics,
+    /// Per-robot shares and the queue's byte bound ([`crate::admission`]).
+    pub admission: crate::admission::Admission,
     /// Object changes, coalesced by the core thread (at most one per object per tick).
     pub events: tokio::sync::broadcast::Sender<Arc<ObjectEvent>>,
     /// The core thread's queue.
@@ -86,16 +88,19 @@ pub struct ObjectsSnapshot {
 impl Shared {
     /// Shared state around `world`; returns the receiving end of the ingest queue.
     pub fn new(world: World, admin_token: Option<String>) -> (Arc<Self>, flume::Receiver<Input>) {
-        // Unbounded: the Zenoh callbacks must never block. A callback blocked on a full queue
-        // holds the advanced subscriber's state lock, its history and recovery queries then
-        // time out behind full links, and the publishers stall (seen under load). The depth
-        // is a metric, and the core warns when it passes `[ingest].queue`.
+        // Unbounded as a channel: the Zenoh callbacks must never block. A callback blocked on a
+        // full queue holds the advanced subscriber's state lock, its history and recovery
+        // queries then time out behind full links, and the publishers stall (seen under load).
+        // Observations are bounded in bytes before they are sent (`crate::admission`: past
+        // the bound they are dropped, not waited for); the depth is a metric, and the core
+        // warns when it passes `[ingest].queue`.
         let (tx, rx) = flume::unbounded();
         let (events, _) = tokio::sync::broadcast::channel(4096);
         let shared = Arc::new(Self {
             classes: Arc::clone(world.classes()),
             world: Mutex::new(world),
             metrics: Metrics::new(),
+            admission: crate::admission::Admission::default(),
             events,
             input: tx,
             admin_token,

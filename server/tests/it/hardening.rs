@@ -727,3 +727,221 @@ fn the_log_folder_keeps_to_its_retention_limit() {
     assert!(frames[0] > 0, "the oldest went first");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A status report of `robot`, as an agent sends it.
+fn status_report(robot: &str, frames: u64, published: u64) -> cartomatic_proto::RobotStatus {
+    cartomatic_proto::RobotStatus {
+        robot_id: robot.to_owned(),
+        stamp_ns: cartomatic_zenoh::now_ns(),
+        pose: None,
+        frames_processed: frames,
+        frames_dropped: 0,
+        observations_published: published,
+        observations_evicted: 0,
+        frame_rate_hz: 5.0,
+        processing_ms_p50: 10.0,
+        processing_ms_p99: 20.0,
+        errors: Default::default(),
+        model_id: "test".to_owned(),
+        version: "test".to_owned(),
+    }
+}
+
+/// `(le, cumulative count)` of `robot`'s ingest latency histogram in a `/metrics` text.
+fn latency_buckets(metrics: &str, robot: &str) -> Vec<(f64, u64)> {
+    let tag = format!("robot=\"{robot}\"");
+    metrics
+        .lines()
+        .filter(|l| {
+            l.starts_with("cartomatic_robot_ingest_latency_seconds_bucket{") && l.contains(&tag)
+        })
+        .map(|l| {
+            let le = l.split("le=\"").nth(1).unwrap().split('"').next().unwrap();
+            let le = if le == "+Inf" {
+                f64::INFINITY
+            } else {
+                le.parse().unwrap()
+            };
+            (le, l.rsplit(' ').next().unwrap().parse().unwrap())
+        })
+        .collect()
+}
+
+/// The upper bound of the bucket holding the `q` quantile.
+fn quantile(buckets: &[(f64, u64)], q: f64) -> f64 {
+    let total = buckets.last().map_or(0, |b| b.1);
+    let want = (q * total as f64).ceil() as u64;
+    buckets
+        .iter()
+        .find(|(_, n)| *n >= want)
+        .map_or(f64::INFINITY, |(le, _)| *le)
+}
+
+/// Scenario 2: one robot publishing large valid observations as fast as its link takes them,
+/// for a minute, beside six normal robots. Before, its observations all went into unbounded
+/// queues. Now it gets its share (`[ingest].robot_rate`), the rest is dropped before decoding;
+/// the six keep their ingest latency (p99 under 100 ms), lose nothing, and the server's memory
+/// stays under 1 GiB.
+#[test]
+fn one_robot_flooding_for_a_minute_does_not_hurt_six_others() {
+    use zenoh::Wait;
+    use zenoh_ext::AdvancedPublisherBuilderExt;
+    const FLOOD: std::time::Duration = std::time::Duration::from_secs(60);
+    const MEMORY_CAP_KB: u64 = 1 << 20;
+    let dir = temp_dir("flood");
+    let (zp, hp) = (crate::common::free_port(), crate::common::free_port());
+    let mut child =
+        crate::common::spawn_server(zp, hp, &dir.join("logs"), &["--no-replay".as_ref()], &[]);
+    let base = format!("http://127.0.0.1:{hp}");
+    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    // Six normal robots: 3 objects a frame at 5 Hz, a status a second.
+    let normal: Vec<_> = (1..=6)
+        .map(|r| {
+            let stop = Arc::clone(&stop);
+            std::thread::spawn(move || {
+                let robot = format!("r{r}");
+                let session = crate::common::session_connected_to(zp);
+                let publisher = session
+                    .declare_publisher(keys::observations(&robot).unwrap())
+                    .cache(cartomatic_zenoh::presets::cache(10_000))
+                    .sample_miss_detection(cartomatic_zenoh::presets::miss_detection())
+                    .publisher_detection()
+                    .wait()
+                    .unwrap();
+                let status = session
+                    .declare_publisher(keys::status(&robot).unwrap())
+                    .wait()
+                    .unwrap();
+                let mut published = 0u64;
+                let mut frame = 0u64;
+                let mut last_status = Instant::now();
+                while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    for i in 0..3u32 {
+                        let mut o = observation(&robot, 1, frame);
+                        o.object_index = i;
+                        o.position = [-6.0 + 2.0 * r as f64, -4.0 + 3.0 * f64::from(i), 0.2];
+                        publisher
+                            .put(serde_json::to_vec(&o).unwrap())
+                            .wait()
+                            .unwrap();
+                        published += 1;
+                    }
+                    frame += 1;
+                    if last_status.elapsed().as_millis() >= 1000 {
+                        last_status = Instant::now();
+                        let st = status_report(&robot, frame, published);
+                        status.put(serde_json::to_vec(&st).unwrap()).wait().unwrap();
+                    }
+                    std::thread::sleep(std::time::Duration::from_millis(200));
+                }
+                // Statuses a while longer: the audit fetches anything missing.
+                for _ in 0..10 {
+                    let st = status_report(&robot, frame, published);
+                    status.put(serde_json::to_vec(&st).unwrap()).wait().unwrap();
+                    std::thread::sleep(std::time::Duration::from_millis(500));
+                }
+                drop(publisher);
+                let _ = session.close().wait();
+                (robot, published)
+            })
+        })
+        .collect();
+    // The flooder: 60 KiB valid observations (padded with JSON whitespace), as fast as the link
+    // takes them (congestion control: block).
+    let flooder = {
+        let stop = Arc::clone(&stop);
+        std::thread::spawn(move || {
+            let session = crate::common::session_connected_to(zp);
+            let publisher = session
+                .declare_publisher(keys::observations("r7").unwrap())
+                .congestion_control(zenoh::qos::CongestionControl::Block)
+                .wait()
+                .unwrap();
+            let mut sent = 0u64;
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                let mut o = observation("r7", 1, sent);
+                let cell = sent % 900;
+                o.position = [-15.0 + (cell % 30) as f64, -15.0 + (cell / 30) as f64, 0.2];
+                let mut bytes = serde_json::to_vec(&o).unwrap();
+                bytes.resize(60 * 1024, b' ');
+                publisher.put(bytes).wait().unwrap();
+                sent += 1;
+            }
+            let _ = session.close().wait();
+            sent
+        })
+    };
+    std::thread::sleep(FLOOD);
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let flooded = flooder.join().unwrap();
+    let published: Vec<(String, u64)> = normal.into_iter().map(|h| h.join().unwrap()).collect();
+
+    // The six lose nothing (what the flood made the server drop comes back from their caches).
+    let start = Instant::now();
+    let robots = loop {
+        let (_, body) = crate::common::http_get(&format!("{base}/api/v1/robots"));
+        let v: serde_json::Value = serde_json::from_str(&body).unwrap_or_default();
+        let got: std::collections::BTreeMap<String, u64> = v["robots"]
+            .as_array()
+            .map(|a| {
+                a.iter()
+                    .map(|r| {
+                        (
+                            r["robot_id"].as_str().unwrap().to_owned(),
+                            r["observations"].as_u64().unwrap(),
+                        )
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        let done = published.iter().all(|(r, n)| got.get(r) == Some(n));
+        if done || start.elapsed().as_secs() > 60 {
+            break got;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(500));
+    };
+    let (_, metrics) = crate::common::http_get(&format!("{base}/metrics"));
+    let status = std::fs::read_to_string(format!("/proc/{}/status", child.id())).unwrap();
+    let peak_kb: u64 = status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.trim().trim_end_matches(" kB").trim().parse().ok())
+        .unwrap();
+    crate::common::stop_gracefully(&mut child);
+    let count = |reason: &str| -> u64 {
+        metrics
+            .lines()
+            .find_map(|l| {
+                l.strip_prefix(&format!(
+                    "cartomatic_messages_rejected_total{{reason=\"{reason}\"}} "
+                ))
+            })
+            .map_or(0, |v| v.trim().parse().unwrap())
+    };
+    let mut p99s = Vec::new();
+    for (robot, n) in &published {
+        let b = latency_buckets(&metrics, robot);
+        p99s.push((robot.clone(), quantile(&b, 0.99)));
+        assert_eq!(robots.get(robot), Some(n), "{robot} lost nothing");
+    }
+    println!(
+        "flooder sent {flooded} (60 KiB each): rate_limited {}, overloaded {}, track_cap {}, \
+         fused {:?}; six robots published {:?}; ingest latency p99 (bucket bound) {p99s:?}; \
+         server peak RSS {} MiB",
+        count("rate_limited"),
+        count("overloaded"),
+        count("track_cap"),
+        robots.get("r7"),
+        published,
+        peak_kb / 1024
+    );
+    assert!(
+        count("rate_limited") + count("overloaded") > 0,
+        "the flood met its share"
+    );
+    for (robot, p99) in &p99s {
+        assert!(*p99 < 0.1, "{robot}: p99 {p99} s");
+    }
+    assert!(peak_kb < MEMORY_CAP_KB, "peak RSS {peak_kb} kB");
+    let _ = std::fs::remove_dir_all(&dir);
+}
