@@ -135,7 +135,7 @@ mod tests {
     fn token_from_env_wins_and_is_trimmed() {
         let dir =
             std::env::temp_dir().join(format!("cartomatic-http-token-{}", std::process::id()));
-        std::fs::write(&dir, "from-file\n").unwrap();
+        std::fs::write(&dir, "from-file-0123456789\n").unwrap();
         let cfg = HttpConfig {
             admin_token_file: Some(dir.clone()),
             admin_token_env: "X".into(),
@@ -145,10 +145,13 @@ mod tests {
             move |_| v.map(OsString::from)
         }
         assert_eq!(
-            cfg.load_token_with(env(Some("  env-token \n"))),
-            Ok(Some("env-token".into()))
+            cfg.load_token_with(env(Some("  env-token-0123456789 \n"))),
+            Ok(Some("env-token-0123456789".into()))
         );
-        assert_eq!(cfg.load_token_with(env(None)), Ok(Some("from-file".into())));
+        assert_eq!(
+            cfg.load_token_with(env(None)),
+            Ok(Some("from-file-0123456789".into()))
+        );
         assert!(cfg.load_token_with(env(Some("  "))).is_err());
         std::fs::remove_file(&dir).unwrap();
         assert!(cfg.load_token_with(env(None)).is_err());
