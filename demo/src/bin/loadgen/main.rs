@@ -102,7 +102,8 @@ struct PublishArgs {
     #[arg(long, default_value_t = 8)]
     variants: usize,
     /// First frame_seq of every robot (give a later run a higher one: the server treats a
-    /// repeated (robot_id, frame_seq, object_index) as a duplicate).
+    /// repeated (robot_id, frame_seq, object_index) as a duplicate). Each million is a new
+    /// run of the robots (`session` 1 + seq_start / 1,000,000).
     #[arg(long, default_value_t = 0)]
     seq_start: u64,
     /// Samples kept in each advanced publisher's cache (the agent keeps 10000 per robot; with
@@ -314,7 +315,7 @@ mod tests {
         let mut buf = Vec::new();
         for (k, body) in w.bodies.iter().enumerate() {
             let object = k / w.variants;
-            write_observation(&mut buf, "load-042", 17, 3, 123, &w.poses[object], body);
+            write_observation(&mut buf, "load-042", 1, 17, 3, 123, &w.poses[object], body);
             let o: Observation = serde_json::from_slice(&buf).unwrap();
             assert_eq!(
                 (o.robot_id.as_str(), o.frame_seq, o.object_index),
@@ -349,7 +350,7 @@ mod tests {
         let (mut hit, mut others, mut total) = (0, 0, 0);
         for (k, body) in w.bodies.iter().enumerate() {
             let object = &w.objects[k / w.variants];
-            write_observation(&mut buf, "r", 0, 0, 0, &w.poses[0], body);
+            write_observation(&mut buf, "r", 1, 0, 0, 0, &w.poses[0], body);
             let o: Observation = serde_json::from_slice(&buf).unwrap();
             total += 1;
             for c in o.candidates.iter().filter(|c| c.member) {

@@ -389,6 +389,9 @@ pub(super) fn run_worker(
             }
             let spot = world.walk[(robot.start + robot.frames as usize) % n];
             let frame_seq = seq_start + robot.frames;
+            // A later run (a higher `--seq-start`) is a new run of each robot, as a restarted
+            // agent's is: its frame numbers do not jump within one run (`frame_jump`).
+            let session = 1 + u32::try_from(seq_start / 1_000_000).unwrap_or(u32::MAX - 1);
             let stamp_ns = now_ns();
             let mut bytes = 0u64;
             let mut frame_sent = 0u64;
@@ -400,6 +403,7 @@ pub(super) fn run_worker(
                 write_observation(
                     &mut buf,
                     &robot.id,
+                    session,
                     frame_seq,
                     index as u32,
                     stamp_ns,

@@ -232,9 +232,11 @@ pub(super) fn body(o: &Object, rng: &mut impl Rng) -> Result<Vec<u8>> {
 }
 
 /// Writes one observation: the identity fields, then the spot's pose and the variant's body.
+#[allow(clippy::too_many_arguments)]
 pub(super) fn write_observation(
     out: &mut Vec<u8>,
     robot_id: &str,
+    session: u32,
     frame_seq: u64,
     object_index: u32,
     stamp_ns: u64,
@@ -248,7 +250,7 @@ pub(super) fn write_observation(
     // Writing to a Vec cannot fail.
     let _ = write!(
         out,
-        "\",\"frame_seq\":{frame_seq},\"object_index\":{object_index},\"stamp_ns\":{stamp_ns},"
+        "\",\"session\":{session},\"frame_seq\":{frame_seq},\"object_index\":{object_index},\"stamp_ns\":{stamp_ns},"
     );
     out.extend_from_slice(pose);
     out.push(b',');
