@@ -61,7 +61,7 @@ impl Default for AdmissionConfig {
         Self {
             robot_rate: 2_000.0,
             robot_burst: 20_000.0,
-            queue_bytes: 256 << 20,
+            queue_bytes: 1 << 30,
         }
     }
 }
@@ -107,12 +107,21 @@ impl Admission {
                 "(other)"
             };
             let now = Instant::now();
-            let b = buckets.entry(key.to_owned()).or_insert(Bucket {
-                tokens: cfg.robot_burst,
-                last: now,
-                dropped: 0,
-                last_warn: None,
-            });
+            // The robot id is copied only for a new robot (this runs for every observation).
+            if !buckets.contains_key(key) {
+                buckets.insert(
+                    key.to_owned(),
+                    Bucket {
+                        tokens: cfg.robot_burst,
+                        last: now,
+                        dropped: 0,
+                        last_warn: None,
+                    },
+                );
+            }
+            let Some(b) = buckets.get_mut(key) else {
+                return Admit::Yes;
+            };
             b.tokens = (b.tokens + now.duration_since(b.last).as_secs_f64() * cfg.robot_rate)
                 .min(cfg.robot_burst);
             b.last = now;

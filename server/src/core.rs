@@ -92,7 +92,7 @@ enum LogMsg {
 type AfterFlush = Box<dyn FnOnce(Result<(), String>) + Send>;
 
 /// Batches waiting for the log thread at most.
-const LOG_QUEUE_BATCHES: usize = 16;
+const LOG_QUEUE_BATCHES: usize = 64;
 
 /// The log writer on its own thread: the core thread only hands it entries, in apply order
 /// (the MCAP write with zstd was a third of the core thread in the load benchmark).

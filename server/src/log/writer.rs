@@ -98,6 +98,8 @@ pub struct LogWriter {
     /// [`LogWriter::flush`] fails until a flush on a new file succeeds.
     broken: bool,
     last_sync: Instant,
+    /// The periodic `fsync` running on its own thread, with its file.
+    background_sync: Option<(PathBuf, std::thread::JoinHandle<io::Result<()>>)>,
     /// Files deleted by the retention limit.
     pruned: u64,
 }
@@ -150,6 +152,7 @@ impl LogWriter {
             retry_at: None,
             broken: false,
             last_sync: Instant::now(),
+            background_sync: None,
             pruned,
         })
     }
@@ -239,13 +242,37 @@ impl LogWriter {
         }
     }
 
-    /// [`LogWriter::sync`] if [`LogConfig::fsync_period`] has passed since the last one.
+    /// Once [`LogConfig::fsync_period`] has passed since the last `fsync`: flushes, and
+    /// `fsync`s the file on a thread of its own, so that writing goes on meanwhile (an `fsync`
+    /// of seconds of data stalled the log thread, and the core thread behind it, in the load
+    /// benchmark). The outcome of that `fsync` is returned by the next call.
     pub fn maybe_sync(&mut self) -> Result<(), LogError> {
-        if self.last_sync.elapsed() >= self.cfg.fsync_period {
-            self.sync()
-        } else {
-            Ok(())
+        if self.last_sync.elapsed() < self.cfg.fsync_period {
+            return Ok(());
         }
+        if let Some((path, handle)) = self.background_sync.take() {
+            if !handle.is_finished() {
+                // Still at it (a slow disk): let it finish first.
+                self.background_sync = Some((path, handle));
+                return Ok(());
+            }
+            match handle.join() {
+                Ok(Ok(())) => {}
+                Ok(Err(e)) => return Err(io_error(&path)(e)),
+                Err(_) => return Err(LogError::Unavailable),
+            }
+        }
+        self.flush()?;
+        self.last_sync = Instant::now();
+        if let Some(file) = &self.current {
+            let f = file.sync.try_clone().map_err(io_error(&file.path))?;
+            let handle = std::thread::Builder::new()
+                .name("cartomatic-fsync".into())
+                .spawn(move || f.sync_data())
+                .map_err(io_error(&file.path))?;
+            self.background_sync = Some((file.path.clone(), handle));
+        }
+        Ok(())
     }
 
     /// Files deleted so far by [`LogConfig::max_dir_bytes`].
