@@ -101,26 +101,22 @@ impl Admission {
                 .buckets
                 .lock()
                 .unwrap_or_else(std::sync::PoisonError::into_inner);
-            let key = if buckets.len() < MAX_BUCKETS || buckets.contains_key(robot) {
+            let now = Instant::now();
+            // One lookup for a known robot; its id is copied only for a new one (this runs for
+            // every observation).
+            let key = if buckets.contains_key(robot) || buckets.len() < MAX_BUCKETS {
                 robot
             } else {
                 "(other)"
             };
-            let now = Instant::now();
-            // The robot id is copied only for a new robot (this runs for every observation).
-            if !buckets.contains_key(key) {
-                buckets.insert(
-                    key.to_owned(),
-                    Bucket {
-                        tokens: cfg.robot_burst,
-                        last: now,
-                        dropped: 0,
-                        last_warn: None,
-                    },
-                );
-            }
-            let Some(b) = buckets.get_mut(key) else {
-                return Admit::Yes;
+            let b = match buckets.get_mut(key) {
+                Some(b) => b,
+                None => buckets.entry(key.to_owned()).or_insert(Bucket {
+                    tokens: cfg.robot_burst,
+                    last: now,
+                    dropped: 0,
+                    last_warn: None,
+                }),
             };
             b.tokens = (b.tokens + now.duration_since(b.last).as_secs_f64() * cfg.robot_rate)
                 .min(cfg.robot_burst);
