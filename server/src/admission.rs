@@ -37,10 +37,45 @@ pub enum Admit {
     Overloaded,
 }
 
-#[derive(Debug)]
-struct Bucket {
+/// A token bucket: `rate` tokens a second, at most `burst` held (full at first). The robots'
+/// shares here, and the `/rejected` byte budget of the core thread.
+#[derive(Debug, Clone)]
+pub struct TokenBucket {
+    rate: f64,
+    burst: f64,
     tokens: f64,
     last: Instant,
+}
+
+impl TokenBucket {
+    /// A full bucket.
+    pub fn new(rate: f64, burst: f64) -> Self {
+        Self {
+            rate,
+            burst,
+            tokens: burst,
+            last: Instant::now(),
+        }
+    }
+
+    /// Takes `n` tokens if the bucket holds them.
+    pub fn take(&mut self, n: f64) -> bool {
+        let now = Instant::now();
+        self.tokens =
+            (self.tokens + now.duration_since(self.last).as_secs_f64() * self.rate).min(self.burst);
+        self.last = now;
+        if self.tokens >= n {
+            self.tokens -= n;
+            true
+        } else {
+            false
+        }
+    }
+}
+
+#[derive(Debug)]
+struct Bucket {
+    share: TokenBucket,
     dropped: u64,
     last_warn: Option<Instant>,
 }
@@ -72,6 +107,8 @@ pub struct Admission {
     cfg: Mutex<AdmissionConfig>,
     buckets: Mutex<HashMap<String, Bucket>>,
     queued: AtomicU64,
+    /// When a full queue was last warned of.
+    last_overload_warn: Mutex<Option<Instant>>,
 }
 
 impl Admission {
@@ -101,9 +138,7 @@ impl Admission {
                 .buckets
                 .lock()
                 .unwrap_or_else(std::sync::PoisonError::into_inner);
-            let now = Instant::now();
-            // One lookup for a known robot; its id is copied only for a new one (this runs for
-            // every observation).
+            // The robot id is copied only for a new robot (this runs for every observation).
             let key = if buckets.contains_key(robot) || buckets.len() < MAX_BUCKETS {
                 robot
             } else {
@@ -112,21 +147,17 @@ impl Admission {
             let b = match buckets.get_mut(key) {
                 Some(b) => b,
                 None => buckets.entry(key.to_owned()).or_insert(Bucket {
-                    tokens: cfg.robot_burst,
-                    last: now,
+                    share: TokenBucket::new(cfg.robot_rate, cfg.robot_burst),
                     dropped: 0,
                     last_warn: None,
                 }),
             };
-            b.tokens = (b.tokens + now.duration_since(b.last).as_secs_f64() * cfg.robot_rate)
-                .min(cfg.robot_burst);
-            b.last = now;
-            if b.tokens < 1.0 {
+            if !b.share.take(1.0) {
                 b.dropped += 1;
                 if b.last_warn
                     .is_none_or(|t| t.elapsed() >= Duration::from_secs(10))
                 {
-                    b.last_warn = Some(now);
+                    b.last_warn = Some(Instant::now());
                     tracing::warn!(
                         robot = key,
                         dropped = b.dropped,
@@ -137,7 +168,6 @@ impl Admission {
                 }
                 return Admit::RateLimited;
             }
-            b.tokens -= 1.0;
         }
         self.queued.fetch_add(bytes, Ordering::Relaxed);
         Admit::Yes
@@ -159,8 +189,8 @@ impl Admission {
     }
 
     fn dropped(&self, robot: &str, why: &str) {
-        static LAST: Mutex<Option<Instant>> = Mutex::new(None);
-        let mut last = LAST
+        let mut last = self
+            .last_overload_warn
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner);
         if last.is_none_or(|t| t.elapsed() >= Duration::from_secs(10)) {

@@ -13,6 +13,7 @@
 //! observations a second the stream stays readable); every `snapshot_period` (1 s) it logs the
 //! changed objects on `/objects`, a `foxglove.SceneUpdate` on `/scene`, and flushes the log.
 
+use crate::admission::TokenBucket;
 use crate::log::{Channel, LogError, LogWriter, frame_transform, log_message, scene_update_json};
 use crate::precheck::{check, rejected};
 use crate::queue::Checked;
@@ -221,42 +222,11 @@ struct Core {
     latency: std::collections::HashMap<String, prometheus_client::metrics::histogram::Histogram>,
     last_queue_warn: Instant,
     last_build: Duration,
-    rejected_budget: ByteBudget,
+    /// The `/rejected` byte budget: `rejected_bytes_per_s`, bursts of one second's worth.
+    rejected_budget: TokenBucket,
     /// Rejections not logged since the last warning about them.
     rejected_unlogged: u64,
     last_unlogged_warn: Instant,
-}
-
-/// A token bucket of bytes: `rate` a second, bursts up to one second's worth.
-#[derive(Debug)]
-struct ByteBudget {
-    rate: f64,
-    tokens: f64,
-    last: Instant,
-}
-
-impl ByteBudget {
-    fn new(rate: u64) -> Self {
-        Self {
-            rate: rate as f64,
-            tokens: rate as f64,
-            last: Instant::now(),
-        }
-    }
-
-    /// Takes `bytes` if the budget holds them.
-    fn take(&mut self, bytes: usize) -> bool {
-        let now = Instant::now();
-        let refill = now.duration_since(self.last).as_secs_f64() * self.rate;
-        self.tokens = (self.tokens + refill).min(self.rate);
-        self.last = now;
-        if self.tokens >= bytes as f64 {
-            self.tokens -= bytes as f64;
-            true
-        } else {
-            false
-        }
-    }
 }
 
 impl Core {
@@ -451,7 +421,7 @@ impl Core {
                         }
                         let t = rec.received_ns;
                         let json = serde_json::to_vec(&rec).unwrap_or_default();
-                        if self.rejected_budget.take(json.len()) {
+                        if self.rejected_budget.take(json.len() as f64) {
                             entries.push(Entry::Raw(Channel::Rejected, t, json.into()));
                         } else {
                             shared.metrics.rejected_unlogged.inc();
@@ -720,7 +690,10 @@ pub fn run(
         latency: std::collections::HashMap::new(),
         last_queue_warn: Instant::now(),
         last_build: Duration::ZERO,
-        rejected_budget: ByteBudget::new(opts.rejected_bytes_per_s),
+        rejected_budget: TokenBucket::new(
+            opts.rejected_bytes_per_s as f64,
+            opts.rejected_bytes_per_s as f64,
+        ),
         rejected_unlogged: 0,
         last_unlogged_warn: Instant::now()
             .checked_sub(Duration::from_secs(10))

@@ -95,7 +95,8 @@ pub fn objects_json(shared: &Shared) -> Vec<u8> {
 /// only the queue's bound).
 fn feed(shared: &Shared, limits: &Limits, key: &str, payload: &zenoh::bytes::ZBytes, live: bool) {
     let bytes = payload.len();
-    if let Some(robot) = keys::robot_of(key) {
+    let robot = keys::robot_of(key);
+    if let Some(robot) = robot {
         let reason = match shared.admission.admit(robot, bytes, live) {
             Admit::Yes => None,
             Admit::RateLimited => Some(Reason::RateLimited),
@@ -116,11 +117,8 @@ fn feed(shared: &Shared, limits: &Limits, key: &str, payload: &zenoh::bytes::ZBy
     };
     let input = match crate::precheck::precheck(input, limits) {
         Input::Checked(mut p) => {
-            p.1 = if keys::robot_of(key).is_some() {
-                bytes
-            } else {
-                0
-            };
+            // Admitted bytes only (a bad key was not admitted).
+            p.1 = if robot.is_some() { bytes } else { 0 };
             Input::Checked(p)
         }
         other => other,
