@@ -215,9 +215,8 @@ fn reject(reason: Reason, detail: impl Into<String>) -> Rejection {
 
 /// The robot id in `key`, checked.
 pub fn robot_of_key(key: &str) -> Result<&str, Rejection> {
-    let id = keys::robot_of(key).ok_or_else(|| reject(Reason::BadKey, format!("key {key}")))?;
-    keys::check_robot_id(id).map_err(|e| reject(Reason::BadKey, e.to_string()))?;
-    Ok(id)
+    // `robot_of` checks the id too.
+    keys::robot_of(key).ok_or_else(|| reject(Reason::BadKey, format!("key {key}")))
 }
 
 fn decode<'a, T: Deserialize<'a>>(payload: &'a [u8], limits: &Limits) -> Result<T, Rejection> {

@@ -176,11 +176,11 @@ pub struct World {
     walls: Vec<crate::floorplan::Wall>,
     audits: std::collections::HashMap<String, Audit>,
     /// Object id of each track ([`first_observation_id`]), and back.
-    names: std::collections::HashMap<u64, String>,
+    names: rustc_hash::FxHashMap<u64, String>,
     by_name: std::collections::HashMap<String, u64>,
     /// Tracks seen by one robot alone, with that robot, and how many each robot has
     /// ([`AssociationConfig::max_tracks_per_robot`]).
-    solo: std::collections::HashMap<u64, String>,
+    solo: rustc_hash::FxHashMap<u64, String>,
     solo_tracks: BTreeMap<String, BTreeSet<u64>>,
 }
 
@@ -221,9 +221,9 @@ impl World {
             counts: WorldCounts::default(),
             walls: Vec::new(),
             audits: std::collections::HashMap::new(),
-            names: std::collections::HashMap::new(),
+            names: rustc_hash::FxHashMap::default(),
             by_name: std::collections::HashMap::new(),
-            solo: std::collections::HashMap::new(),
+            solo: rustc_hash::FxHashMap::default(),
             solo_tracks: BTreeMap::new(),
             cfg,
         }
@@ -335,7 +335,8 @@ impl World {
         // At a cap, the expired tracks go first. A sweep that removes nothing changes nothing,
         // and one that removes a track makes room, so the observation is fused and logged:
         // a replay, which sees only what was fused, sweeps at the same points.
-        if !self.may_create(&obs.robot_id) {
+        let mut may_create = self.may_create(&obs.robot_id);
+        if !may_create {
             let solo_full =
                 self.solo_len(&obs.robot_id) >= self.cfg.association.max_tracks_per_robot;
             if solo_full {
@@ -348,8 +349,8 @@ impl World {
                     self.expire(&r, now);
                 }
             }
+            may_create = self.may_create(&obs.robot_id);
         }
-        let may_create = self.may_create(&obs.robot_id);
         let Some(a) = self.tracker.associate(obs, payload, &ll, may_create) else {
             self.counts.track_cap += 1;
             return Ingested::TrackCap;

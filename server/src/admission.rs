@@ -21,6 +21,10 @@
 use std::collections::HashMap;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
+
+/// Robot ids come from outside: a hasher seeded per process (foldhash), not a fixed one, and
+/// faster than SipHash on these short keys (this runs for every observation).
+pub(crate) type RobotMap<V> = HashMap<String, V, foldhash::fast::RandomState>;
 use std::time::{Duration, Instant};
 
 /// Robots with a bucket of their own; further robot ids (an open network's garbage) share one.
@@ -102,32 +106,58 @@ impl Default for AdmissionConfig {
 }
 
 /// Per-robot buckets and the queue's byte count.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct Admission {
-    cfg: Mutex<AdmissionConfig>,
-    buckets: Mutex<HashMap<String, Bucket>>,
+    /// [`AdmissionConfig`] in atomics (read for every observation; set once at start-up):
+    /// `robot_rate` and `robot_burst` as `f64` bits.
+    robot_rate: AtomicU64,
+    robot_burst: AtomicU64,
+    queue_bytes: AtomicU64,
+    buckets: Mutex<RobotMap<Bucket>>,
     queued: AtomicU64,
     /// When a full queue was last warned of.
     last_overload_warn: Mutex<Option<Instant>>,
 }
 
+impl Default for Admission {
+    /// [`AdmissionConfig::default`]'s limits.
+    fn default() -> Self {
+        let a = Self {
+            robot_rate: AtomicU64::new(0),
+            robot_burst: AtomicU64::new(0),
+            queue_bytes: AtomicU64::new(0),
+            buckets: Mutex::default(),
+            queued: AtomicU64::new(0),
+            last_overload_warn: Mutex::new(None),
+        };
+        a.configure(AdmissionConfig::default());
+        a
+    }
+}
+
 impl Admission {
     /// Sets the limits.
     pub fn configure(&self, cfg: AdmissionConfig) {
-        *self
-            .cfg
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner) = cfg;
+        self.robot_rate
+            .store(cfg.robot_rate.to_bits(), Ordering::Relaxed);
+        self.robot_burst
+            .store(cfg.robot_burst.to_bits(), Ordering::Relaxed);
+        self.queue_bytes.store(cfg.queue_bytes, Ordering::Relaxed);
+    }
+
+    fn config(&self) -> AdmissionConfig {
+        AdmissionConfig {
+            robot_rate: f64::from_bits(self.robot_rate.load(Ordering::Relaxed)),
+            robot_burst: f64::from_bits(self.robot_burst.load(Ordering::Relaxed)),
+            queue_bytes: self.queue_bytes.load(Ordering::Relaxed),
+        }
     }
 
     /// Whether an observation of `robot` of `bytes` may be queued; `live` ones (not a cache
     /// refetch) pass the robot's bucket first. Admitted bytes count against the queue until
     /// [`Admission::release`].
     pub fn admit(&self, robot: &str, bytes: usize, live: bool) -> Admit {
-        let cfg = *self
-            .cfg
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        let cfg = self.config();
         let bytes = bytes as u64;
         if self.queued.load(Ordering::Relaxed).saturating_add(bytes) > cfg.queue_bytes {
             self.dropped(robot, "overloaded");
@@ -226,6 +256,13 @@ mod tests {
         assert_eq!(a.queued_bytes(), 70);
         a.release(70);
         assert_eq!(a.queued_bytes(), 0);
+    }
+
+    #[test]
+    fn the_default_limits_are_the_documented_ones() {
+        let a = Admission::default();
+        assert_eq!(a.config(), AdmissionConfig::default());
+        assert_eq!(a.admit("r1", 1 << 20, true), Admit::Yes);
     }
 
     #[test]

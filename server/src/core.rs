@@ -13,7 +13,7 @@
 //! observations a second the stream stays readable); every `snapshot_period` (1 s) it logs the
 //! changed objects on `/objects`, a `foxglove.SceneUpdate` on `/scene`, and flushes the log.
 
-use crate::admission::TokenBucket;
+use crate::admission::{RobotMap, TokenBucket};
 use crate::log::{Channel, LogError, LogWriter, frame_transform, log_message, scene_update_json};
 use crate::precheck::{check, rejected};
 use crate::queue::Checked;
@@ -217,9 +217,9 @@ struct Core {
     /// Tracks by status (tentative, ambiguous, resolved) in the last object list built.
     by_status: [u64; 3],
     /// Per robot, the observations its last status said its cache evicted unseen.
-    evicted: std::collections::HashMap<String, u64>,
+    evicted: RobotMap<u64>,
     /// Per robot, its ingest latency histogram (looked up without allocating).
-    latency: std::collections::HashMap<String, prometheus_client::metrics::histogram::Histogram>,
+    latency: RobotMap<prometheus_client::metrics::histogram::Histogram>,
     last_queue_warn: Instant,
     last_build: Duration,
     /// The `/rejected` byte budget: `rejected_bytes_per_s`, bursts of one second's worth.
@@ -686,8 +686,8 @@ pub fn run(
         last_snapshot: Instant::now(),
         snapshot_made: false,
         by_status: [0; 3],
-        evicted: std::collections::HashMap::new(),
-        latency: std::collections::HashMap::new(),
+        evicted: RobotMap::default(),
+        latency: RobotMap::default(),
         last_queue_warn: Instant::now(),
         last_build: Duration::ZERO,
         rejected_budget: TokenBucket::new(
