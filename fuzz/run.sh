@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Runs the fuzz targets (RELIABILITY.md, "Fuzzing") on the stable toolchain.
 #
-#   fuzz/run.sh [TARGET...]          every target (pcd ply observation mcap_replay) by default
+#   fuzz/run.sh [TARGET...]          every target (pcd ply observation mcap_replay ros_cdr) by default
 #   SECONDS_EACH=600 JOBS=2 fuzz/run.sh
 #
 # libFuzzer through cargo-fuzz, with `--sanitizer none` (AddressSanitizer needs nightly) and
@@ -20,7 +20,7 @@ command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz --locked
 seconds=${SECONDS_EACH:-600}
 jobs=${JOBS:-2}
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(pcd ply observation mcap_replay)
+[ ${#targets[@]} -gt 0 ] || targets=(pcd ply observation mcap_replay ros_cdr)
 cargo fuzz build -s none -a
 mkdir -p logs
 run_one() {

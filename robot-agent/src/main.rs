@@ -53,7 +53,7 @@ enum Command {
     BenchClassify(classify_cli::BenchClassifyArgs),
     /// Run the agent: frames from a source, perception, the model, placement, observations on
     /// Zenoh (`cartomatic/v1/robots/{id}/observations`), status at 1 Hz, a liveliness token.
-    Run(run_cli::RunArgs),
+    Run(Box<run_cli::RunArgs>),
 }
 
 #[derive(Debug, Args)]
@@ -263,7 +263,7 @@ fn main() -> std::process::ExitCode {
         Command::Eval(a) => classify_cli::eval(a),
         Command::Compare(a) => classify_cli::compare(a),
         Command::BenchClassify(a) => classify_cli::bench_classify(a),
-        Command::Run(a) => run_cli::run(a),
+        Command::Run(a) => run_cli::run(*a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -95,6 +95,16 @@ pub enum Source {
         /// Its frames, in order.
         frames: Vec<(crate::record::PoseRecord, PointCloud)>,
     },
+    /// A ROS 2 bag (MCAP): clouds or depth images and their pose from TF or a pose topic
+    /// ([`cartomatic_ros::bag`]); each frame keeps its stamp and its camera mounting.
+    Rosbag {
+        /// The bag's frames, read as they are asked for.
+        frames: Box<cartomatic_ros::bag::BagFrames>,
+        /// Paced by the frames' stamps (a recorder's log times follow them), else unpaced.
+        paced: bool,
+        /// The first frame's stamp and when it was given out.
+        first: Option<(u64, Instant)>,
+    },
 }
 
 /// One frame from a source.
@@ -106,6 +116,12 @@ pub struct SourceFrame {
     pub pose: [f64; 3],
     /// Source time of the frame (s).
     pub time_s: f64,
+    /// The frame's own stamp (ns since the epoch), when the source has one (ROS sources);
+    /// otherwise the agent stamps it from its start time and `time_s`.
+    pub stamp_ns: Option<u64>,
+    /// `base_link ← camera` at this frame, when the source knows it (TF); otherwise the
+    /// configured extrinsic.
+    pub robot_from_camera: Option<nalgebra::Isometry3<f64>>,
 }
 
 /// What a source gives for frame `k`.
@@ -180,6 +196,8 @@ impl Source {
                         f.reported_pose.yaw as f64,
                     ],
                     time_s: t,
+                    stamp_ns: None,
+                    robot_from_camera: None,
                 })
             }
             Source::Pcd { files, poses } => {
@@ -194,6 +212,8 @@ impl Source {
                         cloud,
                         pose,
                         time_s: stamp as f64 * 1e-9,
+                        stamp_ns: None,
+                        robot_from_camera: None,
                     }),
                     Err(e) => {
                         tracing::warn!("{e}");
@@ -206,9 +226,70 @@ impl Source {
                     cloud: cloud.clone(),
                     pose: [p.x, p.y, p.yaw],
                     time_s: p.stamp_ns as f64 * 1e-9,
+                    stamp_ns: None,
+                    robot_from_camera: None,
                 }),
                 None => Next::End,
             },
+            Source::Rosbag {
+                frames,
+                paced,
+                first,
+            } => match frames.next_frame() {
+                Some(Ok(f)) => {
+                    let (t0, started) = *first.get_or_insert((f.stamp_ns, Instant::now()));
+                    if *paced {
+                        let due = Duration::from_nanos(f.stamp_ns.saturating_sub(t0));
+                        if let Some(wait) = due.checked_sub(started.elapsed()) {
+                            std::thread::sleep(wait);
+                        }
+                    }
+                    Next::Frame(SourceFrame {
+                        cloud: f.cloud,
+                        pose: f.pose,
+                        time_s: f.stamp_ns.saturating_sub(t0) as f64 * 1e-9,
+                        stamp_ns: Some(f.stamp_ns),
+                        robot_from_camera: Some(f.robot_from_camera),
+                    })
+                }
+                Some(Err(kind)) => Next::Bad(kind),
+                None => Next::End,
+            },
+        }
+    }
+
+    /// The `rosbag:FILE` source.
+    pub fn rosbag(
+        path: &std::path::Path,
+        frames: cartomatic_ros::frames::FrameConfig,
+        paced: bool,
+    ) -> Result<Self, NodeError> {
+        let frames =
+            cartomatic_ros::bag::BagFrames::open(path, frames).map_err(|e| NodeError::Source {
+                path: path.to_owned(),
+                message: e.to_string(),
+            })?;
+        Ok(Source::Rosbag {
+            frames: Box::new(frames),
+            paced,
+            first: None,
+        })
+    }
+
+    /// Whether the source paces itself (the agent then neither paces nor drops its frames).
+    fn self_paced(&self) -> bool {
+        matches!(self, Source::Rosbag { .. })
+    }
+
+    /// What the source refused, by kind (ROS sources), for the agent's error counters.
+    pub fn refused(&self) -> BTreeMap<String, u64> {
+        match self {
+            Source::Rosbag { frames, .. } => frames
+                .counts()
+                .into_iter()
+                .map(|(k, v)| (k.to_owned(), v))
+                .collect(),
+            _ => BTreeMap::new(),
         }
     }
 }
@@ -424,6 +505,15 @@ impl FrameProcessor {
         })
     }
 
+    /// Sets the camera's mounting (`base_link ← camera`) for the next frames: a ROS source
+    /// gives it per frame from TF.
+    pub fn set_robot_from_camera(&mut self, rc: nalgebra::Isometry3<f64>) {
+        self.robot_from_camera = rc;
+        if matches!(self.floor, FloorMode::Calibrated(_)) {
+            self.floor = FloorMode::Calibrated(rc);
+        }
+    }
+
     /// The observations of one frame, with each object's point indices.
     pub fn process(
         &mut self,
@@ -522,15 +612,18 @@ pub fn run_agent(
     let mut k = 0u64;
     let period = Duration::from_secs_f64(1.0 / config.rate_hz.max(1e-3));
     let base_ns = now_ns();
+    let paced = !config.unpaced && !source.self_paced();
     while !stop.load(Ordering::Relaxed) && config.max_frames.is_none_or(|m| k < m) {
-        if !config.unpaced {
+        if paced {
             // Frame k is due at k periods after the start; sleep until then.
             let due = period.mul_f64(k as f64);
             if let Some(wait) = due.checked_sub(started.elapsed()) {
                 std::thread::sleep(wait);
             }
         }
-        let frame = match source.frame(&mut renderer, k, config.rate_hz) {
+        let next = source.frame(&mut renderer, k, config.rate_hz);
+        stats.errors.extend(source.refused());
+        let frame = match next {
             Next::Frame(f) => f,
             Next::Bad(kind) => {
                 stats.error(kind);
@@ -539,13 +632,18 @@ pub fn run_agent(
             }
             Next::End => break,
         };
+        if let Some(rc) = frame.robot_from_camera {
+            processor.set_robot_from_camera(rc);
+        }
         let t0 = Instant::now();
         if frame.pose.iter().any(|v| !v.is_finite()) {
             stats.error("bad_pose");
         } else if frame.cloud.is_empty() {
             stats.error("bad_frame");
         } else {
-            let stamp = base_ns + (frame.time_s * 1e9) as u64;
+            let stamp = frame
+                .stamp_ns
+                .unwrap_or(base_ns + (frame.time_s * 1e9) as u64);
             if let Some(r) = recorder.as_mut() {
                 let pose = crate::record::PoseRecord {
                     frame_seq: k,
@@ -591,7 +689,7 @@ pub fn run_agent(
         stats.frames_processed += 1;
         stats.record(t0.elapsed().as_secs_f64() * 1e3);
         k += 1;
-        if !config.unpaced {
+        if paced {
             // Frames that came due while this one was processed are dropped, not queued.
             let next = (started.elapsed().as_secs_f64() * config.rate_hz).ceil() as u64;
             if next > k {

@@ -16,10 +16,13 @@ pub struct RunArgs {
     #[arg(long)]
     robot_id: String,
     /// Frame source: `sim` (a robot of a seeded simulated arena), `pcd:DIR` (PCD frames in name
-    /// order, poses from `DIR/poses.csv`: `stamp_ns,x,y,z,qx,qy,qz,qw`) or `mcap:FILE` (a
-    /// recording made with `--record`).
+    /// order, poses from `DIR/poses.csv`: `stamp_ns,x,y,z,qx,qy,qz,qw`), `mcap:FILE` (a
+    /// recording made with `--record`) or `rosbag:FILE` (a ROS 2 bag in MCAP: the `--ros-*`
+    /// topics, paced by the frames' stamps unless `--unpaced`).
     #[arg(long, default_value = "sim")]
     source: String,
+    #[command(flatten)]
+    ros: RosArgs,
     /// Record frames, poses and observations to this MCAP file (replay with `--source mcap:FILE`).
     #[arg(long, value_name = "FILE.mcap")]
     record: Option<PathBuf>,
@@ -56,6 +59,68 @@ pub struct RunArgs {
     config: Option<PathBuf>,
     #[command(flatten)]
     zenoh: ZenohArgs,
+}
+
+/// The ROS 2 topics and frames of the `rosbag:` source.
+#[derive(Debug, Args)]
+pub struct RosArgs {
+    /// `sensor_msgs/msg/PointCloud2` topic of the camera (organized, e.g. depth_image_proc's
+    /// `points`).
+    #[arg(long, value_name = "TOPIC", default_value = "/camera/depth/points")]
+    ros_cloud: String,
+    /// Take registered depth + colour images + the depth `CameraInfo` instead of a cloud:
+    /// `DEPTH,COLOUR,INFO` topics (e.g. `/camera/depth_registered/image_raw,/camera/color/image_raw,/camera/depth_registered/camera_info`).
+    #[arg(long, value_name = "DEPTH,COLOUR,INFO")]
+    ros_images: Option<String>,
+    /// Pose from a `geometry_msgs/msg/PoseWithCovarianceStamped` topic (AMCL's `/amcl_pose`)
+    /// with `--extrinsic`-style mounting from the config file, instead of TF.
+    #[arg(long, value_name = "TOPIC", conflicts_with = "ros_odometry")]
+    ros_pose: Option<String>,
+    /// Pose from a `nav_msgs/msg/Odometry` topic in the map frame, instead of TF.
+    #[arg(long, value_name = "TOPIC")]
+    ros_odometry: Option<String>,
+    /// The map frame (REP-105).
+    #[arg(long, value_name = "FRAME", default_value = "map")]
+    ros_map_frame: String,
+    /// The robot's base frame (REP-105).
+    #[arg(long, value_name = "FRAME", default_value = "base_link")]
+    ros_base_frame: String,
+}
+
+impl RosArgs {
+    fn frames(
+        &self,
+        extrinsic: &cartomatic_perception::geometry::Extrinsic,
+    ) -> Result<cartomatic_ros::frames::FrameConfig> {
+        use cartomatic_ros::frames::{CameraConfig, FrameConfig, PoseConfig};
+        let mut c = FrameConfig::cloud_with_tf(&self.ros_cloud);
+        if let Some(images) = &self.ros_images {
+            let t: Vec<&str> = images.split(',').map(str::trim).collect();
+            let [depth, colour, info] = t.as_slice() else {
+                bail!("--ros-images takes three topics DEPTH,COLOUR,INFO, not {images:?}");
+            };
+            c.camera = CameraConfig::Images {
+                depth: (*depth).to_owned(),
+                colour: (*colour).to_owned(),
+                info: (*info).to_owned(),
+            };
+        }
+        let robot_from_camera = extrinsic.robot_from_camera();
+        if let Some(topic) = &self.ros_pose {
+            c.pose = PoseConfig::PoseTopic {
+                topic: topic.clone(),
+                robot_from_camera,
+            };
+        } else if let Some(topic) = &self.ros_odometry {
+            c.pose = PoseConfig::OdometryTopic {
+                topic: topic.clone(),
+                robot_from_camera,
+            };
+        }
+        c.map_frame = self.ros_map_frame.clone();
+        c.base_frame = self.ros_base_frame.clone();
+        Ok(c)
+    }
 }
 
 /// The agent's TOML configuration file.
@@ -102,6 +167,13 @@ pub fn run(a: RunArgs) -> Result<()> {
         s if s.starts_with("mcap:") => Source::recording(std::path::Path::new(&s[5..]))
             .map_err(anyhow::Error::msg)
             .context("opening the recording")?,
+        s if s.starts_with("rosbag:") => Source::rosbag(
+            std::path::Path::new(&s[7..]),
+            a.ros.frames(&config.extrinsic)?,
+            !a.unpaced,
+        )
+        .map_err(anyhow::Error::msg)
+        .context("opening the ROS 2 bag")?,
         "sim" => {
             let mut cfg = SimConfig::default();
             if let Some(n) = a.sim_robots {
@@ -123,7 +195,7 @@ pub fn run(a: RunArgs) -> Result<()> {
                 start_s: a.start,
             }
         }
-        other => bail!("unknown source {other:?}: expected sim, pcd:DIR or mcap:FILE"),
+        other => bail!("unknown source {other:?}: expected sim, pcd:DIR, mcap:FILE or rosbag:FILE"),
     };
     let session = a.zenoh.open().context("opening the Zenoh session")?;
     let stop = Arc::new(AtomicBool::new(false));

@@ -49,3 +49,26 @@ pub fn wait_connected(session: &zenoh::Session) {
 pub fn connected_pair() -> (zenoh::Session, zenoh::Session) {
     cartomatic_zenoh::loopback::connected_pair().unwrap()
 }
+
+/// The tests' Python venv (`tests/python/setup-venv.sh`; `CARTOMATIC_PY` overrides it).
+pub fn python() -> PathBuf {
+    let p = std::env::var_os("CARTOMATIC_PY")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            PathBuf::from(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../.venv-ci/bin/python"
+            ))
+        });
+    assert!(
+        p.exists(),
+        "no Python venv at {}: run tests/python/setup-venv.sh",
+        p.display()
+    );
+    p
+}
+
+/// A script of `tests/python`.
+pub fn script(name: &str) -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/python")).join(name)
+}

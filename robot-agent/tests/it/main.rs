@@ -9,3 +9,4 @@ mod inputs;
 mod publish;
 mod python;
 mod recovery;
+mod rosbag;

@@ -14,33 +14,13 @@ use cartomatic_zenoh::ZenohArgs;
 use robot_agent::node::{AgentConfig, Source, run_agent};
 use robot_agent::record::Recording;
 use std::io::{BufRead, BufReader};
-use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 use zenoh::Wait;
 
-fn python() -> PathBuf {
-    let p = std::env::var_os("CARTOMATIC_PY")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            PathBuf::from(concat!(
-                env!("CARGO_MANIFEST_DIR"),
-                "/../.venv-ci/bin/python"
-            ))
-        });
-    assert!(
-        p.exists(),
-        "no Python venv at {}: run tests/python/setup-venv.sh",
-        p.display()
-    );
-    p
-}
-
-fn script(name: &str) -> PathBuf {
-    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/python")).join(name)
-}
+use common::{python, script};
 
 #[test]
 fn python_zenoh_client_and_mcap_reader_read_what_the_agent_sends_and_records() {

@@ -7,12 +7,13 @@
 use std::collections::{BTreeMap, BTreeSet};
 
 /// The pure stages: no network, no async runtime, no HTTP.
-const PURE: [&str; 5] = [
+const PURE: [&str; 6] = [
     "cartomatic-proto",
     "cartomatic-perception",
     "cartomatic-classify",
     "cartomatic-sim",
     "cartomatic-fusion",
+    "cartomatic-ros",
 ];
 
 /// Crates that do network or async I/O.

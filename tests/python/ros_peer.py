@@ -1,0 +1,263 @@
+"""ROS 2's own message classes and CDR (rclpy.serialization, ROS 2 Kilted wheels from PyPI), and
+mcap-ros2-support's dynamic encoder and decoder, as a peer of the Rust side (cartomatic-ros).
+
+Run with the tests' venv (tests/python/setup-venv.sh). RMW_IMPLEMENTATION must be unset (or
+rmw_fastrtps_cpp): the wheels hold only Fast DDS's rmw, and rclpy exits at import otherwise.
+
+  encode-cloud RAW W H STAMP_NS FRAME OUT    RAW: per point x, y, z float32 then r, g, b uint8
+                                             (little endian); writes a PointCloud2 in PCL's
+                                             PointXYZRGB layout (point_step 32, rgb at 16)
+  encode-depth RAW W H STAMP_NS FRAME OUTDIR the same points as a 32FC1 depth image, a bgr8 colour
+                                             image and a CameraInfo whose K is fitted to the
+                                             points (depth.cdr, colour.cdr, info.cdr, k.json)
+  encode-misc OUTDIR                         a PoseWithCovarianceStamped, an Odometry, an
+                                             OccupancyGrid (rclpy) and a TFMessage (mcap_ros2's
+                                             encoder: tf2_msgs is not on PyPI), with values.json
+  decode FILE TYPE                           decodes FILE (rclpy for sensor/nav/geometry/
+                                             visualization types, mcap_ros2 for tf2_msgs and
+                                             vision_msgs, given MSGDIR's definitions) and prints
+                                             it as JSON
+  hashes NAME...                             the RIHS01 hash of each type as its installed package
+                                             ships it (share/<pkg>/msg/<Type>.json), or null
+  bag RAWDIR OUT                             a ROS 2 bag (MCAP, mcap_ros2.writer) of the frames
+                                             RAWDIR/frames.json lists: /camera/depth/points and /tf
+"""
+
+import json
+import os
+import sys
+
+import numpy as np
+
+MSGDIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "ros", "msg")
+
+
+def _rclpy():
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    return serialize_message, deserialize_message
+
+
+def _header(stamp_ns, frame):
+    from builtin_interfaces.msg import Time
+    from std_msgs.msg import Header
+
+    return Header(stamp=Time(sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9), frame_id=frame)
+
+
+def _points(raw, w, h):
+    data = np.fromfile(raw, dtype=np.dtype([("xyz", "<f4", 3), ("rgb", "u1", 3)]))
+    assert data.shape[0] == w * h, (data.shape, w, h)
+    return data["xyz"], data["rgb"]
+
+
+def encode_cloud(raw, w, h, stamp_ns, frame, out):
+    from sensor_msgs.msg import PointCloud2, PointField
+
+    serialize, _ = _rclpy()
+    xyz, rgb = _points(raw, w, h)
+    # PCL's PointXYZRGB: x y z, 4 bytes of padding, rgb packed in a float at 16, 12 more bytes.
+    rec = np.zeros(w * h, dtype=np.dtype({"names": ["x", "y", "z", "rgb"],
+                                           "formats": ["<f4", "<f4", "<f4", "<u4"],
+                                           "offsets": [0, 4, 8, 16], "itemsize": 32}))
+    rec["x"], rec["y"], rec["z"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
+    rec["rgb"] = (rgb[:, 0].astype(np.uint32) << 16) | (rgb[:, 1].astype(np.uint32) << 8) | rgb[:, 2]
+    msg = PointCloud2(
+        header=_header(stamp_ns, frame), height=h, width=w, is_bigendian=False,
+        point_step=32, row_step=32 * w, is_dense=bool(np.isfinite(xyz).all()),
+        fields=[PointField(name="x", offset=0, datatype=PointField.FLOAT32, count=1),
+                PointField(name="y", offset=4, datatype=PointField.FLOAT32, count=1),
+                PointField(name="z", offset=8, datatype=PointField.FLOAT32, count=1),
+                PointField(name="rgb", offset=16, datatype=PointField.FLOAT32, count=1)],
+        data=rec.tobytes())
+    with open(out, "wb") as f:
+        f.write(serialize(msg))
+
+
+def encode_depth(raw, w, h, stamp_ns, frame, outdir):
+    from sensor_msgs.msg import CameraInfo, Image
+
+    serialize, _ = _rclpy()
+    xyz, rgb = _points(raw, w, h)
+    u = np.tile(np.arange(w), h).astype(np.float64)
+    v = np.repeat(np.arange(h), w).astype(np.float64)
+    ok = np.isfinite(xyz).all(axis=1) & (xyz[:, 2] > 0)
+    x, y, z = (xyz[ok, i].astype(np.float64) for i in range(3))
+    # u = fx x/z + cx, v = fy y/z + cy: least squares over the valid points.
+    fx, cx = np.polyfit(x / z, u[ok], 1)
+    fy, cy = np.polyfit(y / z, v[ok], 1)
+    depth = np.full(w * h, np.nan, dtype="<f4")
+    depth[ok] = xyz[ok, 2]
+    hdr = _header(stamp_ns, frame)
+    dimg = Image(header=hdr, height=h, width=w, encoding="32FC1", is_bigendian=0, step=4 * w,
+                 data=depth.tobytes())
+    cimg = Image(header=hdr, height=h, width=w, encoding="bgr8", is_bigendian=0, step=3 * w,
+                 data=rgb[:, ::-1].copy().tobytes())
+    info = CameraInfo(header=hdr, height=h, width=w, distortion_model="plumb_bob",
+                      d=[0.0] * 5, k=[fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
+                      r=[1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0],
+                      p=[fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0])
+    for name, msg in (("depth", dimg), ("colour", cimg), ("info", info)):
+        with open(os.path.join(outdir, name + ".cdr"), "wb") as f:
+            f.write(serialize(msg))
+    with open(os.path.join(outdir, "k.json"), "w") as f:
+        json.dump({"fx": fx, "fy": fy, "cx": cx, "cy": cy}, f)
+
+
+def _schema(name):
+    pkg, _, ty = name.split("/")
+    with open(os.path.join(MSGDIR, f"{pkg}__{ty}.msg")) as f:
+        return f.read()
+
+
+def _dynamic_encode(name, value):
+    from mcap_ros2._dynamic import serialize_dynamic
+
+    return serialize_dynamic(name, _schema(name))[name](value)
+
+
+def encode_misc(outdir):
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+    from nav_msgs.msg import OccupancyGrid, Odometry
+
+    serialize, _ = _rclpy()
+    values = {}
+    p = PoseWithCovarianceStamped(header=_header(1_700_000_000_500_000_000, "map"))
+    p.pose.pose.position.x, p.pose.pose.position.y = 3.25, -1.5
+    p.pose.pose.orientation.z, p.pose.pose.orientation.w = 0.6, 0.8
+    p.pose.covariance = [float(i) for i in range(36)]
+    o = Odometry(header=_header(1_700_000_001_000_000_000, "odom"), child_frame_id="base_link")
+    o.pose.pose.position.x = 0.5
+    o.pose.pose.orientation.w = 1.0
+    o.twist.twist.linear.x = 0.2
+    g = OccupancyGrid(header=_header(1_700_000_002_000_000_000, "map"))
+    g.info.resolution, g.info.width, g.info.height = 0.05, 4, 3
+    g.info.origin.position.x, g.info.origin.position.y = -1.0, -2.0
+    g.info.origin.orientation.w = 1.0
+    g.data = [0, 100, -1, 0, 0, 0, 100, 100, -1, -1, 0, 50]
+    for name, msg in (("pose", p), ("odom", o), ("grid", g)):
+        with open(os.path.join(outdir, name + ".cdr"), "wb") as f:
+            f.write(serialize(msg))
+    tf = {"transforms": [
+        {"header": {"stamp": {"sec": 1_700_000_000, "nanosec": 250}, "frame_id": "odom"},
+         "child_frame_id": "base_link",
+         "transform": {"translation": {"x": 1.0, "y": 2.0, "z": 0.0},
+                       "rotation": {"x": 0.0, "y": 0.0, "z": 0.6, "w": 0.8}}},
+        {"header": {"stamp": {"sec": 1_700_000_000, "nanosec": 250}, "frame_id": "base_link"},
+         "child_frame_id": "camera_depth_optical_frame",
+         "transform": {"translation": {"x": 0.1, "y": 0.0, "z": 0.5},
+                       "rotation": {"x": -0.5, "y": 0.5, "z": -0.5, "w": 0.5}}}]}
+    with open(os.path.join(outdir, "tf.cdr"), "wb") as f:
+        f.write(_dynamic_encode("tf2_msgs/msg/TFMessage", tf))
+    values["tf"] = tf
+    with open(os.path.join(outdir, "values.json"), "w") as f:
+        json.dump(values, f)
+
+
+def _plain(m):
+    """A decoded message (rclpy or mcap_ros2) as JSON-able values."""
+    if isinstance(m, (bool, int, float, str)) or m is None:
+        return m
+    if isinstance(m, (bytes, bytearray)):
+        return list(m)
+    if isinstance(m, np.ndarray):
+        return m.tolist()
+    if isinstance(m, (list, tuple)) or type(m).__name__ == "array":
+        return [_plain(x) for x in m]
+    if hasattr(m, "get_fields_and_field_types"):
+        return {k: _plain(getattr(m, k)) for k in m.get_fields_and_field_types()}
+    if hasattr(m, "__slots__"):
+        return {k: _plain(getattr(m, k)) for k in m.__slots__}
+    return {k: _plain(v) for k, v in vars(m).items() if not k.startswith("_")}
+
+
+def decode(path, name):
+    with open(path, "rb") as f:
+        data = f.read()
+    pkg = name.split("/")[0]
+    if pkg in ("tf2_msgs", "vision_msgs"):
+        from mcap_ros2._dynamic import generate_dynamic
+
+        msg = generate_dynamic(name, _schema(name))[name](data)
+    else:
+        import importlib
+
+        _, deserialize = _rclpy()
+        ty = getattr(importlib.import_module(f"{pkg}.msg"), name.split("/")[2])
+        msg = deserialize(data, ty)
+    json.dump(_plain(msg), sys.stdout)
+
+
+def bag(rawdir, out):
+    from mcap_ros2.writer import Writer
+
+    with open(os.path.join(rawdir, "frames.json")) as f:
+        frames = json.load(f)
+    pc_name, tf_name = "sensor_msgs/msg/PointCloud2", "tf2_msgs/msg/TFMessage"
+    with open(out, "wb") as f:
+        w = Writer(f)
+        pc_schema = w.register_msgdef(pc_name, _schema(pc_name))
+        tf_schema = w.register_msgdef(tf_name, _schema(tf_name))
+        for fr in frames:
+            xyz, rgb = _points(fr["raw"], fr["width"], fr["height"])
+            t = fr["stamp_ns"]
+            stamp = {"sec": t // 10**9, "nanosec": t % 10**9}
+            packed = np.zeros(len(xyz), dtype=np.dtype({"names": ["x", "y", "z", "rgb"],
+                                                        "formats": ["<f4", "<f4", "<f4", "<u4"],
+                                                        "offsets": [0, 4, 8, 12], "itemsize": 16}))
+            packed["x"], packed["y"], packed["z"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
+            packed["rgb"] = ((rgb[:, 0].astype(np.uint32) << 16)
+                             | (rgb[:, 1].astype(np.uint32) << 8) | rgb[:, 2])
+            transforms = [{"header": {"stamp": stamp, "frame_id": tr["parent"]},
+                           "child_frame_id": tr["child"],
+                           "transform": {"translation": dict(zip("xyz", tr["xyz"])),
+                                         "rotation": dict(zip("xyzw", tr["quat"]))}}
+                          for tr in fr["transforms"]]
+            w.write_message("/tf", tf_schema, {"transforms": transforms}, log_time=t - 1000,
+                            publish_time=t - 1000)
+            cloud = {"header": {"stamp": stamp, "frame_id": fr["frame"]},
+                     "height": fr["height"], "width": fr["width"],
+                     "fields": [{"name": n, "offset": 4 * i, "datatype": 7, "count": 1}
+                                for i, n in enumerate(["x", "y", "z", "rgb"])],
+                     "is_bigendian": False, "point_step": 16, "row_step": 16 * fr["width"],
+                     "data": packed.tobytes(), "is_dense": False}
+            w.write_message("/camera/depth/points", pc_schema, cloud, log_time=t, publish_time=t)
+            w.write_message("/tf", tf_schema, {"transforms": transforms}, log_time=t + 1000,
+                            publish_time=t + 1000)
+        w.finish()
+
+
+def hashes(names):
+    share = os.path.join(sys.prefix, "share")
+    out = {}
+    for name in names:
+        pkg, _, ty = name.split("/")
+        path = os.path.join(share, pkg, "msg", ty + ".json")
+        if os.path.exists(path):
+            with open(path) as f:
+                out[name] = json.load(f)["type_hashes"][0]["hash_string"]
+        else:
+            out[name] = None
+    json.dump(out, sys.stdout)
+
+
+def main(argv):
+    cmd, args = argv[1], argv[2:]
+    if cmd == "encode-cloud":
+        encode_cloud(args[0], int(args[1]), int(args[2]), int(args[3]), args[4], args[5])
+    elif cmd == "encode-depth":
+        encode_depth(args[0], int(args[1]), int(args[2]), int(args[3]), args[4], args[5])
+    elif cmd == "encode-misc":
+        encode_misc(args[0])
+    elif cmd == "decode":
+        decode(args[0], args[1])
+    elif cmd == "hashes":
+        hashes(args)
+    elif cmd == "bag":
+        bag(args[0], args[1])
+    else:
+        raise SystemExit(f"unknown command {cmd}")
+
+
+if __name__ == "__main__":
+    main(sys.argv)
