@@ -95,6 +95,12 @@ pub enum Source {
         /// Its frames, in order.
         frames: Vec<(crate::record::PoseRecord, PointCloud)>,
     },
+    /// Live from the robot's ROS 2 graph over rmw_zenoh ([`crate::ros2`]): its frames as they
+    /// come; each frame's objects also go out as a `Detection3DArray`.
+    Ros2 {
+        /// The agent's ROS 2 node.
+        node: Box<crate::ros2::Ros2Node>,
+    },
     /// A ROS 2 bag (MCAP): clouds or depth images and their pose from TF or a pose topic
     /// ([`cartomatic_ros::bag`]); each frame keeps its stamp and its camera mounting.
     Rosbag {
@@ -131,6 +137,8 @@ pub enum Next {
     Frame(SourceFrame),
     /// A frame that could not be read (counted by kind; the agent carries on).
     Bad(&'static str),
+    /// No frame yet (a live source): the agent reports its status and asks again.
+    Wait,
     /// No more frames.
     End,
 }
@@ -255,6 +263,16 @@ impl Source {
                 Some(Err(kind)) => Next::Bad(kind),
                 None => Next::End,
             },
+            Source::Ros2 { node } => match node.next_frame(Duration::from_millis(200)) {
+                Some(f) => Next::Frame(SourceFrame {
+                    cloud: f.cloud,
+                    pose: f.pose,
+                    time_s: f.stamp_ns as f64 * 1e-9,
+                    stamp_ns: Some(f.stamp_ns),
+                    robot_from_camera: Some(f.robot_from_camera),
+                }),
+                None => Next::Wait,
+            },
         }
     }
 
@@ -278,7 +296,7 @@ impl Source {
 
     /// Whether the source paces itself (the agent then neither paces nor drops its frames).
     fn self_paced(&self) -> bool {
-        matches!(self, Source::Rosbag { .. })
+        matches!(self, Source::Rosbag { .. } | Source::Ros2 { .. })
     }
 
     /// What the source refused, by kind (ROS sources), for the agent's error counters.
@@ -289,6 +307,7 @@ impl Source {
                 .into_iter()
                 .map(|(k, v)| (k.to_owned(), v))
                 .collect(),
+            Source::Ros2 { node } => node.counts(),
             _ => BTreeMap::new(),
         }
     }
@@ -523,6 +542,22 @@ impl FrameProcessor {
         stamp_ns: u64,
         pose: [f64; 3],
     ) -> Vec<(Observation, Vec<u32>)> {
+        self.process_placed(cloud, robot_id, frame_seq, stamp_ns, pose)
+            .into_iter()
+            .map(|(o, i, _)| (o, i))
+            .collect()
+    }
+
+    /// [`FrameProcessor::process`] with each object's principal axes in `map` (its box's
+    /// orientation).
+    pub fn process_placed(
+        &mut self,
+        cloud: &PointCloud,
+        robot_id: &str,
+        frame_seq: u64,
+        stamp_ns: u64,
+        pose: [f64; 3],
+    ) -> Vec<(Observation, Vec<u32>, [[f64; 3]; 3])> {
         let result = self.perception.process(cloud, &self.floor);
         let m = map_from_robot(pose[0], pose[1], pose[2]);
         let ctx = FrameContext {
@@ -558,7 +593,7 @@ impl FrameProcessor {
                 &prediction.scores,
                 &prediction.members,
             );
-            out.push((obs, o.indices));
+            out.push((obs, o.indices, placed.axes));
         }
         out
     }
@@ -614,6 +649,14 @@ pub fn run_agent(
     let base_ns = now_ns();
     let paced = !config.unpaced && !source.self_paced();
     while !stop.load(Ordering::Relaxed) && config.max_frames.is_none_or(|m| k < m) {
+        maybe_status(
+            config,
+            &mut stats,
+            &processor,
+            &status_pub,
+            (&mut last_status, &mut frames_at_status),
+            &last_pose,
+        );
         if paced {
             // Frame k is due at k periods after the start; sleep until then.
             let due = period.mul_f64(k as f64);
@@ -630,6 +673,8 @@ pub fn run_agent(
                 k += 1;
                 continue;
             }
+            // The status goes out at the top of the loop, also while a live source is quiet.
+            Next::Wait => continue,
             Next::End => break,
         };
         if let Some(rc) = frame.robot_from_camera {
@@ -661,8 +706,17 @@ pub fn run_agent(
                 .matching_status()
                 .wait()
                 .map_or(true, |m| m.matching());
-            for (obs, _) in processor.process(&frame.cloud, &config.robot_id, k, stamp, frame.pose)
-            {
+            let objects =
+                processor.process_placed(&frame.cloud, &config.robot_id, k, stamp, frame.pose);
+            if let Source::Ros2 { node } = &mut source {
+                let placed: Vec<(Observation, [[f64; 3]; 3])> =
+                    objects.iter().map(|(o, _, a)| (o.clone(), *a)).collect();
+                let msg = cartomatic_ros::detections::detection_array(stamp, "map", &placed);
+                if node.publish(&msg).is_err() {
+                    stats.error("publish");
+                }
+            }
+            for (obs, _, _) in objects {
                 if let Some(r) = recorder.as_mut()
                     && r.observation(&obs).is_err()
                 {
@@ -691,25 +745,13 @@ pub fn run_agent(
         k += 1;
         if paced {
             // Frames that came due while this one was processed are dropped, not queued.
-            let next = (started.elapsed().as_secs_f64() * config.rate_hz).ceil() as u64;
+            // Not past the last frame asked for: those were never due.
+            let next = ((started.elapsed().as_secs_f64() * config.rate_hz).ceil() as u64)
+                .min(config.max_frames.unwrap_or(u64::MAX));
             if next > k {
                 stats.frames_dropped += next - k;
                 k = next;
             }
-        }
-        if last_status.elapsed() >= config.status_period {
-            let dt = last_status.elapsed().as_secs_f64();
-            let status = status_of(config, &stats, &processor, last_pose.clone(), {
-                let n = stats.frames_processed - frames_at_status;
-                n as f64 / dt
-            });
-            if let Ok(bytes) = serde_json::to_vec(&status)
-                && status_pub.put(bytes).wait().is_err()
-            {
-                stats.error("publish");
-            }
-            frames_at_status = stats.frames_processed;
-            last_status = Instant::now();
         }
     }
     // A last status, then the token goes: subscribers see the robot leave.
@@ -722,6 +764,32 @@ pub fn run_agent(
         r.finish().map_err(|e| NodeError::Record(e.to_string()))?;
     }
     Ok(stats)
+}
+
+/// Publishes a status when one is due (every `status_period`); `at_last` is when the last one
+/// went and how many frames had been processed then.
+fn maybe_status(
+    config: &AgentConfig,
+    stats: &mut AgentStats,
+    processor: &FrameProcessor,
+    status_pub: &zenoh::pubsub::Publisher<'_>,
+    at_last: (&mut Instant, &mut u64),
+    last_pose: &Option<Pose>,
+) {
+    let (last_status, frames_at_status) = at_last;
+    if last_status.elapsed() < config.status_period {
+        return;
+    }
+    let dt = last_status.elapsed().as_secs_f64();
+    let n = stats.frames_processed - *frames_at_status;
+    let status = status_of(config, stats, processor, last_pose.clone(), n as f64 / dt);
+    if let Ok(bytes) = serde_json::to_vec(&status)
+        && status_pub.put(bytes).wait().is_err()
+    {
+        stats.error("publish");
+    }
+    *frames_at_status = stats.frames_processed;
+    *last_status = Instant::now();
 }
 
 fn status_of(

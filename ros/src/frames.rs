@@ -96,6 +96,32 @@ impl FrameConfig {
         }
     }
 
+    /// The same configuration with every topic name passed through `f` (to resolve relative
+    /// names in a node's namespace).
+    pub fn map_topics<E>(mut self, f: impl Fn(&str) -> Result<String, E>) -> Result<Self, E> {
+        match &mut self.camera {
+            CameraConfig::Cloud(t) => *t = f(t)?,
+            CameraConfig::Images {
+                depth,
+                colour,
+                info,
+            } => {
+                *depth = f(depth)?;
+                *colour = f(colour)?;
+                *info = f(info)?;
+            }
+        }
+        match &mut self.pose {
+            PoseConfig::Tf => {}
+            PoseConfig::PoseTopic { topic, .. } | PoseConfig::OdometryTopic { topic, .. } => {
+                *topic = f(topic)?;
+            }
+        }
+        self.tf_topic = f(&self.tf_topic)?;
+        self.tf_static_topic = f(&self.tf_static_topic)?;
+        Ok(self)
+    }
+
     /// The topics the assembler reads, with their types.
     pub fn topics(&self) -> Vec<(String, &'static crate::types::MsgType)> {
         use crate::types::*;

@@ -15,6 +15,7 @@ pub mod bag;
 pub mod cdr;
 pub mod cloud;
 pub mod depth;
+pub mod detections;
 pub mod frames;
 pub mod msg;
 pub mod rmw;

@@ -19,6 +19,13 @@ rmw_fastrtps_cpp): the wheels hold only Fast DDS's rmw, and rclpy exits at impor
                                              it as JSON
   hashes NAME...                             the RIHS01 hash of each type as its installed package
                                              ships it (share/<pkg>/msg/<Type>.json), or null
+  publish ENDPOINT RAWDIR                     a ROS 2 robot over rmw_zenoh (eclipse-zenoh): waits for
+                                             the agent's node and subscription in the graph
+                                             (@ros2_lv liveliness), then publishes each frame of
+                                             RAWDIR/frames.json (rclpy's PointCloud2, /tf from
+                                             mcap_ros2) with rmw_zenoh's attachment, and waits for
+                                             the agent's Detection3DArray (decoded by mcap_ros2)
+                                             before the next; prints GRAPH and DETECTIONS lines
   bag RAWDIR OUT                             a ROS 2 bag (MCAP, mcap_ros2.writer) of the frames
                                              RAWDIR/frames.json lists: /camera/depth/points and /tf
 """
@@ -241,6 +248,112 @@ def hashes(names):
     json.dump(out, sys.stdout)
 
 
+PC_DDS = "sensor_msgs::msg::dds_::PointCloud2_"
+TF_DDS = "tf2_msgs::msg::dds_::TFMessage_"
+DET_DDS = "vision_msgs::msg::dds_::Detection3DArray_"
+HASH = {PC_DDS: "RIHS01_9198cabf7da3796ae6fe19c4cb3bdd3525492988c70522628af5daa124bae2b5",
+        TF_DDS: "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087"}
+
+
+def _pointcloud2(fr):
+    from sensor_msgs.msg import PointCloud2, PointField
+
+    xyz, rgb = _points(fr["raw"], fr["width"], fr["height"])
+    rec = np.zeros(len(xyz), dtype=np.dtype({"names": ["x", "y", "z", "rgb"],
+                                             "formats": ["<f4", "<f4", "<f4", "<u4"],
+                                             "offsets": [0, 4, 8, 16], "itemsize": 32}))
+    rec["x"], rec["y"], rec["z"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
+    rec["rgb"] = (rgb[:, 0].astype(np.uint32) << 16) | (rgb[:, 1].astype(np.uint32) << 8) | rgb[:, 2]
+    return PointCloud2(
+        header=_header(fr["stamp_ns"], fr["frame"]), height=fr["height"], width=fr["width"],
+        is_bigendian=False, point_step=32, row_step=32 * fr["width"], is_dense=False,
+        fields=[PointField(name=n, offset=o, datatype=PointField.FLOAT32, count=1)
+                for n, o in (("x", 0), ("y", 4), ("z", 8), ("rgb", 16))],
+        data=rec.tobytes())
+
+
+def publish(endpoint, rawdir):
+    import hashlib
+    import struct
+    import threading
+    import time
+
+    import zenoh
+    from mcap_ros2._dynamic import generate_dynamic
+
+    serialize, _ = _rclpy()
+    with open(os.path.join(rawdir, "frames.json")) as f:
+        frames = json.load(f)
+    conf = zenoh.Config()
+    conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    det_name = "vision_msgs/msg/Detection3DArray"
+    decode_det = generate_dynamic(det_name, _schema(det_name))[det_name]
+    got = []
+    cond = threading.Condition()
+
+    def on_detections(sample):
+        att = sample.attachment.to_bytes() if sample.attachment is not None else b""
+        msg = decode_det(sample.payload.to_bytes())
+        with cond:
+            got.append({"key": str(sample.key_expr), "attachment": len(att),
+                        "sequence": struct.unpack_from("<q", att)[0] if len(att) == 33 else None,
+                        "stamp_ns": msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec,
+                        "frame_id": msg.header.frame_id,
+                        "ids": [d.id for d in msg.detections],
+                        "classes": [[h.hypothesis.class_id for h in d.results] for d in msg.detections],
+                        "positions": [[d.bbox.center.position.x, d.bbox.center.position.y,
+                                       d.bbox.center.position.z] for d in msg.detections]})
+            cond.notify_all()
+
+    with zenoh.open(conf) as session:
+        # The agent in the graph: its node and its subscription to the cloud topic.
+        graph = []
+        deadline = time.time() + 60
+        while time.time() < deadline:
+            graph = [str(r.ok.key_expr) for r in session.liveliness().get("@ros2_lv/0/**")
+                     if r.ok is not None]
+            if any("/MS/" in t and "%camera%depth%points" in t for t in graph):
+                break
+            time.sleep(0.2)
+        print("GRAPH " + json.dumps(sorted(graph)), flush=True)
+        sub = session.declare_subscriber(f"0/detections/{DET_DDS}/*", on_detections)
+        gid = hashlib.sha256(b"ros_peer").digest()[:16]
+        cloud_key = f"0/camera/depth/points/{PC_DDS}/{HASH[PC_DDS]}"
+        tf_key = f"0/tf/{TF_DDS}/{HASH[TF_DDS]}"
+        tf_name = "tf2_msgs/msg/TFMessage"
+        encode_tf = __import__("mcap_ros2._dynamic", fromlist=["x"]).serialize_dynamic(
+            tf_name, _schema(tf_name))[tf_name]
+        seq = {"cloud": 0, "tf": 0}
+
+        def put(key, which, data):
+            seq[which] += 1
+            att = struct.pack("<qqB", seq[which], time.time_ns(), 16) + gid
+            session.put(key, data, attachment=att)
+
+        for fr in frames:
+            t = fr["stamp_ns"]
+            for dt in (-1000, 1000):
+                stamp = {"sec": (t + dt) // 10**9, "nanosec": (t + dt) % 10**9}
+                tfm = {"transforms": [{"header": {"stamp": stamp, "frame_id": tr["parent"]},
+                                       "child_frame_id": tr["child"],
+                                       "transform": {"translation": dict(zip("xyz", tr["xyz"])),
+                                                     "rotation": dict(zip("xyzw", tr["quat"]))}}
+                                      for tr in fr["transforms"]]}
+                if dt < 0:
+                    put(tf_key, "tf", encode_tf(tfm))
+                    with cond:
+                        before = len(got)
+                    put(cloud_key, "cloud", bytes(serialize(_pointcloud2(fr))))
+                else:
+                    put(tf_key, "tf", encode_tf(tfm))
+            with cond:
+                cond.wait_for(lambda: len(got) > before, timeout=60)
+        time.sleep(0.2)
+        sub.undeclare()
+    print("DETECTIONS " + json.dumps(got), flush=True)
+
+
 def main(argv):
     cmd, args = argv[1], argv[2:]
     if cmd == "encode-cloud":
@@ -253,6 +366,8 @@ def main(argv):
         decode(args[0], args[1])
     elif cmd == "hashes":
         hashes(args)
+    elif cmd == "publish":
+        publish(args[0], args[1])
     elif cmd == "bag":
         bag(args[0], args[1])
     else:

@@ -17,8 +17,10 @@ pub struct RunArgs {
     robot_id: String,
     /// Frame source: `sim` (a robot of a seeded simulated arena), `pcd:DIR` (PCD frames in name
     /// order, poses from `DIR/poses.csv`: `stamp_ns,x,y,z,qx,qy,qz,qw`), `mcap:FILE` (a
-    /// recording made with `--record`) or `rosbag:FILE` (a ROS 2 bag in MCAP: the `--ros-*`
-    /// topics, paced by the frames' stamps unless `--unpaced`).
+    /// recording made with `--record`), `rosbag:FILE` (a ROS 2 bag in MCAP: the `--ros-*`
+    /// topics, paced by the frames' stamps unless `--unpaced`) or `ros2` (live, the robot's ROS 2
+    /// graph over rmw_zenoh: the same topics; the agent joins as node `--ros-node` and publishes
+    /// its detections on `<namespace>/detections`).
     #[arg(long, default_value = "sim")]
     source: String,
     #[command(flatten)]
@@ -85,6 +87,20 @@ pub struct RosArgs {
     /// The robot's base frame (REP-105).
     #[arg(long, value_name = "FRAME", default_value = "base_link")]
     ros_base_frame: String,
+    /// `ros2` source: the ROS domain (rmw_zenoh's first key chunk).
+    #[arg(long, value_name = "ID", env = "ROS_DOMAIN_ID", default_value_t = 0)]
+    ros_domain: u32,
+    /// `ros2` source: the agent node's namespace (relative topics resolve in it).
+    #[arg(long, value_name = "NS", default_value = "/")]
+    ros_namespace: String,
+    /// `ros2` source: the agent node's name.
+    #[arg(long, value_name = "NAME", default_value = "cartomatic_agent")]
+    ros_node: String,
+    /// `ros2` source: reach the robot's ROS 2 graph through this Zenoh endpoint (its rmw_zenoh
+    /// router, `tcp/localhost:7447`) on a session of its own; without it, through the agent's
+    /// session (`--connect`).
+    #[arg(long, value_name = "ENDPOINT")]
+    ros_connect: Vec<String>,
 }
 
 impl RosArgs {
@@ -160,6 +176,31 @@ pub fn run(a: RunArgs) -> Result<()> {
     config.max_frames = a.frames;
     config.record = a.record.clone();
     config.unpaced = a.unpaced;
+    let session = a.zenoh.open().context("opening the Zenoh session")?;
+    // The `ros2` source's own session, when the robot's graph is reached elsewhere.
+    let ros_session = if a.source == "ros2" && !a.ros.ros_connect.is_empty() {
+        Some(
+            ZenohArgs::endpoints(&[], &a.ros.ros_connect)
+                .open()
+                .context("opening the Zenoh session to the robot's ROS 2 graph")?,
+        )
+    } else {
+        None
+    };
+    let join_ros2 = |a: &RunArgs, config: &AgentConfig| -> Result<robot_agent::ros2::Ros2Node> {
+        let graph = cartomatic_ros::rmw::Graph::new(
+            a.ros.ros_domain,
+            &a.ros.ros_namespace,
+            &a.ros.ros_node,
+        )?;
+        robot_agent::ros2::Ros2Node::join(
+            ros_session.as_ref().unwrap_or(&session),
+            graph,
+            a.ros.frames(&config.extrinsic)?,
+        )
+        .map_err(anyhow::Error::msg)
+        .context("joining the robot's ROS 2 graph")
+    };
     let source = match a.source.as_str() {
         s if s.starts_with("pcd:") => Source::pcd_folder(std::path::Path::new(&s[4..]))
             .map_err(anyhow::Error::msg)
@@ -174,6 +215,9 @@ pub fn run(a: RunArgs) -> Result<()> {
         )
         .map_err(anyhow::Error::msg)
         .context("opening the ROS 2 bag")?,
+        "ros2" => Source::Ros2 {
+            node: Box::new(join_ros2(&a, &config)?),
+        },
         "sim" => {
             let mut cfg = SimConfig::default();
             if let Some(n) = a.sim_robots {
@@ -195,9 +239,10 @@ pub fn run(a: RunArgs) -> Result<()> {
                 start_s: a.start,
             }
         }
-        other => bail!("unknown source {other:?}: expected sim, pcd:DIR, mcap:FILE or rosbag:FILE"),
+        other => {
+            bail!("unknown source {other:?}: expected sim, pcd:DIR, mcap:FILE, rosbag:FILE or ros2")
+        }
     };
-    let session = a.zenoh.open().context("opening the Zenoh session")?;
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = stop.clone();

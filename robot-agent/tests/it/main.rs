@@ -9,4 +9,5 @@ mod inputs;
 mod publish;
 mod python;
 mod recovery;
+mod ros2;
 mod rosbag;

@@ -8,6 +8,7 @@ use cartomatic_perception::geometry::Extrinsic;
 use cartomatic_ros::frames::FrameConfig;
 use cartomatic_sim::Renderer;
 use robot_agent::node::{AgentConfig, FrameProcessor, Next, Source};
+use std::path::PathBuf;
 use std::process::Command;
 
 const FRAMES: [&str; 3] = [
@@ -17,7 +18,10 @@ const FRAMES: [&str; 3] = [
 ];
 
 /// All observations of `source`, through one processor, with the frames' stamps.
-fn observe(mut source: Source, config: &AgentConfig) -> Vec<cartomatic_proto::Observation> {
+pub(crate) fn observe(
+    mut source: Source,
+    config: &AgentConfig,
+) -> Vec<cartomatic_proto::Observation> {
     let mut p = FrameProcessor::new(common::sim_model(), config).unwrap();
     p.session = 1;
     let mut renderer = Renderer::default();
@@ -36,6 +40,7 @@ fn observe(mut source: Source, config: &AgentConfig) -> Vec<cartomatic_proto::Ob
                 );
             }
             Next::Bad(kind) => panic!("frame {k}: {kind}"),
+            Next::Wait => panic!("files do not wait"),
             Next::End => break,
         }
     }
@@ -43,9 +48,10 @@ fn observe(mut source: Source, config: &AgentConfig) -> Vec<cartomatic_proto::Ob
     out
 }
 
-#[test]
-fn a_ros2_bag_of_real_frames_and_tf_gives_the_pcd_sources_observations() {
-    let dir = std::env::temp_dir().join(format!("cartomatic-rosbag-{}", std::process::id()));
+/// The test frames in `dir`: `pcd/` (the files and their `poses.csv`, for the `pcd:` source),
+/// their raw points and `frames.json` (for ros_peer.py), and the camera's extrinsic.
+pub(crate) fn prepare(name: &str) -> (PathBuf, PathBuf, Extrinsic) {
+    let dir = std::env::temp_dir().join(format!("cartomatic-{name}-{}", std::process::id()));
     let pcd_dir = dir.join("pcd");
     std::fs::create_dir_all(&pcd_dir).unwrap();
     // The camera 0.71 m above the floor, looking down 30°, on a robot driving along x.
@@ -94,6 +100,12 @@ fn a_ros2_bag_of_real_frames_and_tf_gives_the_pcd_sources_observations() {
         serde_json::to_vec(&frames).unwrap(),
     )
     .unwrap();
+    (dir, pcd_dir, extrinsic)
+}
+
+#[test]
+fn a_ros2_bag_of_real_frames_and_tf_gives_the_pcd_sources_observations() {
+    let (dir, pcd_dir, extrinsic) = prepare("rosbag");
     let bag = dir.join("bag.mcap");
     let out = Command::new(common::python())
         .arg(common::script("ros_peer.py"))
@@ -120,9 +132,18 @@ fn a_ros2_bag_of_real_frames_and_tf_gives_the_pcd_sources_observations() {
         .unwrap(),
         &config,
     );
-    assert!(from_pcd.len() >= 3, "{} observations", from_pcd.len());
-    assert_eq!(from_bag.len(), from_pcd.len());
-    for (a, b) in from_bag.iter().zip(&from_pcd) {
+    same_observations(&from_bag, &from_pcd);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The same objects, positions to 1 mm and the same candidate sets.
+pub(crate) fn same_observations(
+    got: &[cartomatic_proto::Observation],
+    want: &[cartomatic_proto::Observation],
+) {
+    assert!(want.len() >= 3, "{} observations", want.len());
+    assert_eq!(got.len(), want.len());
+    for (a, b) in got.iter().zip(want) {
         assert_eq!((a.frame_seq, a.object_index), (b.frame_seq, b.object_index));
         for k in 0..3 {
             assert!(
@@ -141,5 +162,4 @@ fn a_ros2_bag_of_real_frames_and_tf_gives_the_pcd_sources_observations() {
         };
         assert_eq!(set(a), set(b));
     }
-    std::fs::remove_dir_all(&dir).ok();
 }

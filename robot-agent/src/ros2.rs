@@ -1,0 +1,206 @@
+//! The agent as a node of its robot's ROS 2 graph, natively over rmw_zenoh (ROS 2 Kilted's
+//! Tier-1 middleware): no ROS installed, no bridge. The conventions (keys, attachments, tokens)
+//! are [`cartomatic_ros::rmw`]'s; this module puts them on a Zenoh session.
+//!
+//! - **In**: one subscriber per topic of the [`FrameConfig`] on its data key with any type hash
+//!   (`<domain>/<topic>/<type>/*`), into an [`Assembler`]; finished frames go to the agent's loop
+//!   through a queue of one: a frame that comes while the last is still waiting is dropped and
+//!   counted (`ros_frames_dropped`), never queued, as the agent does for every source.
+//! - **Out**: each frame's objects as a `vision_msgs/msg/Detection3DArray` on
+//!   `<namespace>/detections` (in `map`), with rmw_zenoh's attachment (sequence number, source
+//!   time, the publisher's GID).
+//! - **Graph**: liveliness tokens for the node, its subscriptions and its publication, so that
+//!   `ros2 node list` and `ros2 topic list` on the robot show the agent.
+
+use crate::node::NodeError;
+use cartomatic_ros::frames::{Assembler, FrameConfig, RosFrame};
+use cartomatic_ros::rmw::{Attachment, Entity, Graph, Qos, gid};
+use cartomatic_ros::types::{self, MsgType};
+use std::collections::BTreeMap;
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
+use std::sync::{Arc, Mutex, PoisonError};
+use std::time::Duration;
+use zenoh::Wait;
+
+/// The topic the agent's detections go out on (relative: in the node's namespace).
+pub const DETECTIONS_TOPIC: &str = "detections";
+
+fn zerr(e: impl std::fmt::Display) -> NodeError {
+    NodeError::Zenoh(e.to_string())
+}
+
+/// The agent's ROS 2 side: its subscriptions, its publication and its tokens.
+pub struct Ros2Node {
+    graph: Graph,
+    frames: Receiver<RosFrame>,
+    assembler: Arc<Mutex<Assembler>>,
+    dropped: Arc<Mutex<u64>>,
+    publisher: zenoh::pubsub::Publisher<'static>,
+    publisher_gid: [u8; 16],
+    sequence: i64,
+    _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+    _tokens: Vec<zenoh::liveliness::LivelinessToken>,
+}
+
+impl std::fmt::Debug for Ros2Node {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Ros2Node")
+            .field("graph", &self.graph)
+            .field("sequence", &self.sequence)
+            .finish_non_exhaustive()
+    }
+}
+
+fn name_err(e: cartomatic_ros::rmw::BadName) -> NodeError {
+    NodeError::Zenoh(e.to_string())
+}
+
+impl Ros2Node {
+    /// Joins the ROS 2 graph on `session` as `graph`'s node, reading `frames`' topics.
+    pub fn join(
+        session: &zenoh::Session,
+        graph: Graph,
+        frames: FrameConfig,
+    ) -> Result<Self, NodeError> {
+        let zid = session.zid().to_string();
+        let frames = frames.map_topics(|t| graph.resolve(t)).map_err(name_err)?;
+        let assembler = Arc::new(Mutex::new(Assembler::new(frames.clone())));
+        let dropped = Arc::new(Mutex::new(0u64));
+        let (tx, rx): (SyncSender<RosFrame>, Receiver<RosFrame>) = sync_channel(1);
+        let node_id = 0;
+        let mut tokens = vec![
+            session
+                .liveliness()
+                .declare_token(graph.node_token(&zid, node_id))
+                .wait()
+                .map_err(zerr)?,
+        ];
+        let mut subscribers = Vec::new();
+        let mut entity = 1;
+        for (topic, ty) in frames.topics() {
+            let fq = topic;
+            let key = graph.topic_key_any_hash(&fq, ty).map_err(name_err)?;
+            let (assembler, tx, dropped, name) =
+                (assembler.clone(), tx.clone(), dropped.clone(), fq.clone());
+            let sub = session
+                .declare_subscriber(key)
+                .callback(move |sample| {
+                    let payload = sample.payload().to_bytes();
+                    let out = assembler
+                        .lock()
+                        .unwrap_or_else(PoisonError::into_inner)
+                        .push(&name, &payload);
+                    for f in out {
+                        if let Err(TrySendError::Full(_)) = tx.try_send(f) {
+                            *dropped.lock().unwrap_or_else(PoisonError::into_inner) += 1;
+                        }
+                    }
+                })
+                .wait()
+                .map_err(zerr)?;
+            subscribers.push(sub);
+            let qos = if fq == frames.tf_static_topic {
+                Qos::LATCHED
+            } else if ty == &types::TF_MESSAGE {
+                Qos::DEFAULT
+            } else {
+                Qos::SENSOR_DATA
+            };
+            let token = graph
+                .entity_token(&zid, node_id, entity, Entity::Subscription, &fq, ty, &qos)
+                .map_err(name_err)?;
+            tokens.push(
+                session
+                    .liveliness()
+                    .declare_token(token)
+                    .wait()
+                    .map_err(zerr)?,
+            );
+            entity += 1;
+        }
+        let out_ty: &MsgType = &types::DETECTION3D_ARRAY;
+        let pub_token = graph
+            .entity_token(
+                &zid,
+                node_id,
+                entity,
+                Entity::Publisher,
+                DETECTIONS_TOPIC,
+                out_ty,
+                &Qos::DEFAULT,
+            )
+            .map_err(name_err)?;
+        let publisher = session
+            .declare_publisher(
+                graph
+                    .topic_key(DETECTIONS_TOPIC, out_ty)
+                    .map_err(name_err)?,
+            )
+            .wait()
+            .map_err(zerr)?;
+        tokens.push(
+            session
+                .liveliness()
+                .declare_token(pub_token.clone())
+                .wait()
+                .map_err(zerr)?,
+        );
+        tracing::info!(
+            node = %graph.node,
+            namespace = %graph.namespace,
+            domain = graph.domain,
+            "joined the ROS 2 graph (rmw_zenoh)"
+        );
+        Ok(Self {
+            graph,
+            frames: rx,
+            assembler,
+            dropped,
+            publisher,
+            publisher_gid: gid(&pub_token),
+            sequence: 0,
+            _subscribers: subscribers,
+            _tokens: tokens,
+        })
+    }
+
+    /// The next frame, waiting at most `wait`.
+    pub fn next_frame(&self, wait: Duration) -> Option<RosFrame> {
+        self.frames.recv_timeout(wait).ok()
+    }
+
+    /// What was refused, by kind, and the frames dropped while the agent was busy.
+    pub fn counts(&self) -> BTreeMap<String, u64> {
+        let mut c: BTreeMap<String, u64> = self
+            .assembler
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .counts()
+            .iter()
+            .map(|(k, v)| ((*k).to_owned(), *v))
+            .collect();
+        let dropped = *self.dropped.lock().unwrap_or_else(PoisonError::into_inner);
+        if dropped > 0 {
+            c.insert("ros_frames_dropped".into(), dropped);
+        }
+        c
+    }
+
+    /// Publishes one frame's detections (CDR with rmw_zenoh's attachment).
+    pub fn publish(
+        &mut self,
+        detections: &cartomatic_ros::msg::Detection3DArray<'_>,
+    ) -> Result<(), NodeError> {
+        self.sequence += 1;
+        let attachment = Attachment {
+            sequence: self.sequence,
+            source_ns: i64::try_from(crate::node::now_ns()).unwrap_or(i64::MAX),
+            gid: self.publisher_gid,
+        };
+        self.publisher
+            .put(cartomatic_ros::cdr::encode(detections))
+            .attachment(attachment.encode().to_vec())
+            .wait()
+            .map_err(zerr)
+    }
+}

@@ -1,0 +1,148 @@
+//! Issue #17: the agent as a ROS 2 node over rmw_zenoh. A robot played by ROS 2's own code
+//! (rclpy's `PointCloud2` of real Kinect frames, `/tf` from mcap-ros2-support's encoder, put by
+//! the eclipse-zenoh Python client on rmw_zenoh's keys with its attachment) gives the agent the
+//! `pcd:` source's observations; the agent's node, subscription and publication are in the
+//! ROS graph (`@ros2_lv` liveliness, what `ros2 node list` reads); its `Detection3DArray`s
+//! decode with mcap-ros2-support given the vision_msgs definitions.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use crate::common;
+use crate::rosbag::{observe, prepare, same_observations};
+use cartomatic_ros::frames::FrameConfig;
+use cartomatic_ros::rmw::Graph;
+use cartomatic_zenoh::ZenohArgs;
+use robot_agent::node::{AgentConfig, Source, run_agent};
+use robot_agent::record::Recording;
+use robot_agent::ros2::Ros2Node;
+use std::io::{BufRead, BufReader};
+use std::process::{Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+#[test]
+fn a_ros2_robot_over_rmw_zenoh_gives_the_pcd_sources_observations() {
+    let (dir, pcd_dir, extrinsic) = prepare("ros2-live");
+    let endpoint = common::loopback_endpoint();
+    let session = ZenohArgs::endpoints(std::slice::from_ref(&endpoint), &[])
+        .open()
+        .unwrap();
+    let mut config = AgentConfig::new("r1");
+    config.extrinsic = extrinsic;
+    config.publish_unrecognised = true;
+    config.max_frames = Some(3);
+    config.record = Some(dir.join("run.mcap"));
+    let graph = Graph::new(0, "/", "cartomatic_agent").unwrap();
+    let node = Ros2Node::join(
+        &session,
+        graph,
+        FrameConfig::cloud_with_tf("/camera/depth/points"),
+    )
+    .unwrap();
+    let agent = {
+        let config = config.clone();
+        std::thread::spawn(move || {
+            let stats = run_agent(
+                &session,
+                common::sim_model(),
+                Source::Ros2 {
+                    node: Box::new(node),
+                },
+                &config,
+                Arc::new(AtomicBool::new(false)),
+            );
+            (stats, session)
+        })
+    };
+    let mut child = Command::new(common::python())
+        .arg(common::script("ros_peer.py"))
+        .args(["publish".as_ref(), endpoint.as_ref(), dir.as_os_str()])
+        .env_remove("RMW_IMPLEMENTATION")
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let lines: Vec<String> = BufReader::new(child.stdout.take().unwrap())
+        .lines()
+        .map_while(Result::ok)
+        .collect();
+    assert!(child.wait().unwrap().success(), "{lines:?}");
+    let (stats, _session) = agent.join().unwrap();
+    let stats = stats.unwrap();
+    assert_eq!(stats.frames_processed, 3, "{stats:?}");
+
+    // The graph as rmw_zenoh's graph cache reads it.
+    let graph: Vec<String> = serde_json::from_str(
+        lines
+            .iter()
+            .find_map(|l| l.strip_prefix("GRAPH "))
+            .expect("GRAPH line"),
+    )
+    .unwrap();
+    let has = |kind: &str, needle: &str| {
+        graph
+            .iter()
+            .any(|t| t.starts_with("@ros2_lv/0/") && t.contains(kind) && t.contains(needle))
+    };
+    assert!(has("/NN/%/%/cartomatic_agent", ""), "{graph:?}");
+    assert!(
+        has(
+            "/MS/%/%/cartomatic_agent/%camera%depth%points/sensor_msgs::msg::dds_::PointCloud2_/RIHS01_",
+            "/2::,5:,:,:,,"
+        ),
+        "{graph:?}"
+    );
+    assert!(
+        has("/MS/", "/%tf_static/tf2_msgs::msg::dds_::TFMessage_/"),
+        "{graph:?}"
+    );
+    assert!(
+        has(
+            "/MP/",
+            "/%detections/vision_msgs::msg::dds_::Detection3DArray_/RIHS01_793f5eab"
+        ),
+        "{graph:?}"
+    );
+
+    // The observations equal the pcd: source's for the same files, poses and extrinsic.
+    let recorded = Recording::read(&dir.join("run.mcap")).unwrap();
+    let from_pcd = observe(Source::pcd_folder(&pcd_dir).unwrap(), &config);
+    same_observations(&recorded.observations, &from_pcd);
+
+    // The detections, decoded by mcap-ros2-support: one array per frame, every object, in map.
+    let dets: Vec<serde_json::Value> = serde_json::from_str(
+        lines
+            .iter()
+            .find_map(|l| l.strip_prefix("DETECTIONS "))
+            .expect("DETECTIONS line"),
+    )
+    .unwrap();
+    assert_eq!(dets.len(), 3, "{dets:?}");
+    let mut n = 0;
+    for (k, d) in dets.iter().enumerate() {
+        assert_eq!(d["attachment"], 33);
+        assert_eq!(d["sequence"], k as u64 + 1);
+        assert_eq!(d["frame_id"], "map");
+        let ids = d["ids"].as_array().unwrap();
+        for (i, id) in ids.iter().enumerate() {
+            let o = &recorded.observations[n + i];
+            assert_eq!(
+                id.as_str(),
+                Some(format!("r1-{:08x}-{k}-{i}", o.session).as_str())
+            );
+            let p = &d["positions"][i];
+            for c in 0..3 {
+                assert!((p[c].as_f64().unwrap() - o.position[c]).abs() < 1e-9);
+            }
+            let classes: Vec<&str> = o.candidates.iter().map(|c| c.class.as_str()).collect();
+            let got: Vec<&str> = d["classes"][i]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|c| c.as_str().unwrap())
+                .collect();
+            assert_eq!(got, classes);
+        }
+        n += ids.len();
+    }
+    assert_eq!(n, recorded.observations.len());
+    std::fs::remove_dir_all(&dir).ok();
+}
