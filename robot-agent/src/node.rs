@@ -113,6 +113,17 @@ pub enum Source {
     },
 }
 
+/// A ROS source's cloud as the pipeline's (the same vectors, moved).
+fn point_cloud(c: cartomatic_ros::cloud::Cloud) -> PointCloud {
+    PointCloud {
+        width: c.width,
+        height: c.height,
+        xyz: c.xyz,
+        rgb: c.rgb,
+        labels: None,
+    }
+}
+
 /// One frame from a source.
 #[derive(Debug)]
 pub struct SourceFrame {
@@ -253,7 +264,7 @@ impl Source {
                         }
                     }
                     Next::Frame(SourceFrame {
-                        cloud: f.cloud,
+                        cloud: point_cloud(f.cloud),
                         pose: f.pose,
                         time_s: f.stamp_ns.saturating_sub(t0) as f64 * 1e-9,
                         stamp_ns: Some(f.stamp_ns),
@@ -265,7 +276,7 @@ impl Source {
             },
             Source::Ros2 { node } => match node.next_frame(Duration::from_millis(200)) {
                 Some(f) => Next::Frame(SourceFrame {
-                    cloud: f.cloud,
+                    cloud: point_cloud(f.cloud),
                     pose: f.pose,
                     time_s: f.stamp_ns as f64 * 1e-9,
                     stamp_ns: Some(f.stamp_ns),

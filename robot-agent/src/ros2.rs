@@ -191,12 +191,11 @@ impl Ros2Node {
         &mut self,
         detections: &cartomatic_ros::msg::Detection3DArray<'_>,
     ) -> Result<(), NodeError> {
-        self.sequence += 1;
-        let attachment = Attachment {
-            sequence: self.sequence,
-            source_ns: i64::try_from(crate::node::now_ns()).unwrap_or(i64::MAX),
-            gid: self.publisher_gid,
-        };
+        let attachment = Attachment::next(
+            &mut self.sequence,
+            crate::node::now_ns(),
+            self.publisher_gid,
+        );
         self.publisher
             .put(cartomatic_ros::cdr::encode(detections))
             .attachment(attachment.encode().to_vec())

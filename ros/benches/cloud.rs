@@ -77,7 +77,15 @@ fn bench(c: &mut Criterion) {
     g.bench_function("frame/pointcloud2", |b| {
         b.iter(|| {
             let m: PointCloud2<'_> = cdr::decode(black_box(&ros)).unwrap();
-            let cloud = cloud::to_point_cloud(&m).unwrap();
+            let c = cloud::to_point_cloud(&m).unwrap();
+            // Into the pipeline's type: the vectors move, as in the agent.
+            let cloud = cartomatic_perception::PointCloud {
+                width: c.width,
+                height: c.height,
+                xyz: c.xyz,
+                rgb: c.rgb,
+                labels: None,
+            };
             perception.process(&cloud, &FloorMode::Auto).objects.len()
         })
     });

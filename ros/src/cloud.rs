@@ -1,4 +1,4 @@
-//! `sensor_msgs/msg/PointCloud2` into the pipeline's [`PointCloud`].
+//! `sensor_msgs/msg/PointCloud2` into a [`Cloud`] (the pipeline's point cloud layout).
 //!
 //! The layout is read from the message, as ROS's own `sensor_msgs::PointCloud2Iterator` does:
 //! fields by name and offset, any `point_step` and `row_step` padding, either byte order.
@@ -12,7 +12,41 @@
 //! no real point lies at the camera's centre.
 
 use crate::msg::{PointCloud2, PointField, datatype};
-use cartomatic_perception::PointCloud;
+
+/// A camera frame's points as the pipeline takes them (`cartomatic_perception::PointCloud`'s
+/// layout, moved into one without a copy): row-major when `height > 1`, coordinates in metres
+/// with all three NaN for a missing point, 8-bit RGB. This crate links no perception code.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Cloud {
+    /// Columns.
+    pub width: usize,
+    /// Rows (1 when unorganized).
+    pub height: usize,
+    /// Coordinates (m).
+    pub xyz: Vec<[f32; 3]>,
+    /// Colours.
+    pub rgb: Vec<[u8; 3]>,
+}
+
+impl Cloud {
+    /// Points, missing ones included.
+    pub fn len(&self) -> usize {
+        self.xyz.len()
+    }
+
+    /// True when there is no point.
+    pub fn is_empty(&self) -> bool {
+        self.xyz.is_empty()
+    }
+
+    /// Points with three finite coordinates.
+    pub fn finite_count(&self) -> usize {
+        self.xyz
+            .iter()
+            .filter(|p| p.iter().all(|v| v.is_finite()))
+            .count()
+    }
+}
 
 /// Most points in one cloud (4096 × 4096): past it a message is refused, not allocated.
 pub const MAX_POINTS: usize = 1 << 24;
@@ -117,7 +151,7 @@ fn scalar(f: &PointField<'_>, allowed: &[u8], point_step: usize) -> Result<Scala
 const COORDINATE: &[u8] = &[datatype::FLOAT32, datatype::FLOAT64];
 
 /// Converts `msg` into a cloud (organized when `height > 1`).
-pub fn to_point_cloud(msg: &PointCloud2<'_>) -> Result<PointCloud, CloudError> {
+pub fn to_point_cloud(msg: &PointCloud2<'_>) -> Result<Cloud, CloudError> {
     let (width, height) = (msg.width as usize, msg.height as usize);
     let points = u64::from(msg.width) * u64::from(msg.height);
     if points == 0 {
@@ -172,12 +206,11 @@ pub fn to_point_cloud(msg: &PointCloud2<'_>) -> Result<PointCloud, CloudError> {
             want,
         });
     }
-    let mut cloud = PointCloud {
+    let mut cloud = Cloud {
         width,
         height,
         xyz: Vec::with_capacity(width * height),
         rgb: Vec::with_capacity(width * height),
-        labels: None,
     };
     if msg.is_bigendian {
         fill::<true>(&mut cloud, &msg.data, row_step, point_step, xyz, colour);
@@ -226,7 +259,7 @@ fn channel<const BE: bool>(p: &[u8], s: Scalar) -> u8 {
 }
 
 fn fill<const BE: bool>(
-    cloud: &mut PointCloud,
+    cloud: &mut Cloud,
     data: &[u8],
     row_step: usize,
     point_step: usize,
@@ -271,7 +304,7 @@ fn fill<const BE: bool>(
 /// `rgb` `FLOAT32` (PCL's `PointXYZRGB` layout, 16 bytes a point), little endian. What the
 /// agent writes into its recordings and the tests' peer reads.
 pub fn from_point_cloud<'a>(
-    cloud: &PointCloud,
+    cloud: &Cloud,
     frame_id: &'a str,
     stamp: crate::msg::Time,
 ) -> PointCloud2<'a> {

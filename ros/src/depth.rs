@@ -9,8 +9,8 @@
 //! are `CameraInfo.k` (the rectified `p` when `k` is all zero), scaled when the calibration was
 //! made at another resolution than the depth image's.
 
+use crate::cloud::Cloud;
 use crate::msg::{CameraInfo, Image};
-use cartomatic_perception::PointCloud;
 
 /// Why the three messages were not turned into a cloud; [`DepthError::kind`] labels it.
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -85,7 +85,7 @@ pub fn to_point_cloud(
     depth: &Image<'_>,
     colour: &Image<'_>,
     info: &CameraInfo<'_>,
-) -> Result<PointCloud, DepthError> {
+) -> Result<Cloud, DepthError> {
     let millimetres = match depth.encoding.as_ref() {
         "16UC1" | "mono16" => true,
         "32FC1" => false,
@@ -141,12 +141,11 @@ pub fn to_point_cloud(
     }
     let (cw, ch) = (colour.width as usize, colour.height as usize);
     let big = depth.is_bigendian != 0;
-    let mut cloud = PointCloud {
+    let mut cloud = Cloud {
         width: w,
         height: h,
         xyz: Vec::with_capacity(w * h),
         rgb: Vec::with_capacity(w * h),
-        labels: None,
     };
     let (dstep, cstep) = (depth.step as usize, colour.step as usize);
     for v in 0..h {

@@ -34,6 +34,15 @@ pub fn axes_orientation(axes: &[[f64; 3]; 3]) -> Quaternion {
     }
 }
 
+/// A position covariance as a pose's 6×6 one: the position block; rotation unknown (0).
+pub fn pose_covariance(position: &[[f64; 3]; 3]) -> crate::msg::Fixed<36> {
+    let mut covariance = [0.0; 36];
+    for (i, row) in position.iter().enumerate() {
+        covariance[6 * i..6 * i + 3].copy_from_slice(row);
+    }
+    crate::msg::Fixed(covariance)
+}
+
 /// One observation, with its principal axes in `map`.
 pub fn detection<'a>(
     obs: &'a Observation,
@@ -48,15 +57,9 @@ pub fn detection<'a>(
         },
         orientation: axes_orientation(axes),
     };
-    let mut covariance = [0.0; 36];
-    for i in 0..3 {
-        for j in 0..3 {
-            covariance[6 * i + j] = obs.position_covariance[i][j];
-        }
-    }
     let pose = PoseWithCovariance {
         pose: center,
-        covariance: crate::msg::Fixed(covariance),
+        covariance: pose_covariance(&obs.position_covariance),
     };
     Detection3D {
         header: Header {

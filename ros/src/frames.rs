@@ -16,10 +16,10 @@
 //!
 //! Every refusal is counted by kind ([`Assembler::counts`]); nothing here panics on input.
 
+use crate::cloud::Cloud;
 use crate::msg::{CameraInfo, Image, Odometry, PointCloud2, PoseWithCovarianceStamped, TfMessage};
 use crate::tf::{TfBuffer, TfError};
 use crate::{cdr, cloud, depth};
-use cartomatic_perception::PointCloud;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use std::collections::{BTreeMap, VecDeque};
 
@@ -155,7 +155,7 @@ impl FrameConfig {
 #[derive(Debug, Clone)]
 pub struct RosFrame {
     /// The organized cloud in the camera's optical frame.
-    pub cloud: PointCloud,
+    pub cloud: Cloud,
     /// The frame's stamp (ns since the epoch).
     pub stamp_ns: u64,
     /// The robot's pose in the map: x, y (m), yaw (rad).
@@ -169,7 +169,7 @@ type Placed = ([f64; 3], Isometry3<f64>);
 
 #[derive(Debug)]
 struct Pending {
-    cloud: PointCloud,
+    cloud: Cloud,
     stamp_ns: u64,
     frame_id: String,
 }
@@ -381,7 +381,7 @@ impl Assembler {
         }
     }
 
-    fn camera_frame(&mut self, cloud: PointCloud, stamp_ns: u64, frame_id: String) {
+    fn camera_frame(&mut self, cloud: Cloud, stamp_ns: u64, frame_id: String) {
         let newest = self.pending.back().map_or(self.last_out_ns, |p| p.stamp_ns);
         if stamp_ns <= newest {
             self.count("stamp_out_of_order");

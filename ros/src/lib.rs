@@ -2,7 +2,8 @@
 //!
 //! - [`msg`]: the ROS 2 messages of the data flow as serde types, and [`cdr`] their wire form;
 //! - [`cloud`] and [`depth`]: `sensor_msgs` clouds, and depth + colour + calibration, into the
-//!   pipeline's organized [`cartomatic_perception::PointCloud`];
+//!   organized [`cloud::Cloud`] the pipeline takes (its layout; the crate links no perception
+//!   code, so the server can use it too);
 //! - [`frames`] and [`bag`]: camera frames with their pose, from live topics or a ROS 2 bag;
 //! - [`tf`]: a TF buffer for the camera's pose in `map`;
 //! - [`types`] and [`rmw`]: the message types' names and hashes, and rmw_zenoh's keys,
@@ -17,6 +18,7 @@ pub mod cloud;
 pub mod depth;
 pub mod detections;
 pub mod frames;
+pub mod markers;
 pub mod msg;
 pub mod rmw;
 pub mod tf;

@@ -249,6 +249,17 @@ pub struct Attachment {
 pub struct BadAttachment(pub usize);
 
 impl Attachment {
+    /// The attachment of a publisher's next sample: `sequence` incremented first, the source
+    /// time `now_ns`.
+    pub fn next(sequence: &mut i64, now_ns: u64, gid: [u8; 16]) -> Self {
+        *sequence += 1;
+        Self {
+            sequence: *sequence,
+            source_ns: i64::try_from(now_ns).unwrap_or(i64::MAX),
+            gid,
+        }
+    }
+
     /// Its 33 bytes.
     pub fn encode(&self) -> [u8; 33] {
         let mut out = [0; 33];

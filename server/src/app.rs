@@ -62,6 +62,7 @@ pub struct Running {
     /// What the start-up replay found.
     pub replayed: ReplayReport,
     zenoh: ZenohIngest,
+    ros2: Option<crate::ros2::Ros2Output>,
     core: std::thread::JoinHandle<CoreReport>,
     http: tokio::task::JoinHandle<std::io::Result<()>>,
     stop_http: tokio::sync::oneshot::Sender<()>,
@@ -84,6 +85,9 @@ impl Running {
 
     /// Stops Zenoh, drains the queue into the log, finishes it and stops HTTP.
     pub async fn shutdown(self) -> CoreReport {
+        if let Some(r) = self.ros2 {
+            r.stop();
+        }
         self.zenoh.close().await;
         let _ = self.shared.input.send_async(Input::Shutdown).await;
         let core = self.core;
@@ -220,6 +224,19 @@ pub async fn start(opts: ServeOptions) -> Result<Running, StartError> {
     let zenoh = ingest::start(Arc::clone(&shared), session, cfg.limits(&classes), resync)
         .await
         .map_err(|e| StartError::Zenoh(e.to_string()))?;
+    let ros2 = if cfg.ros2.enabled {
+        let out = crate::ros2::start(Arc::clone(&shared), &zenoh.session, &cfg.ros2)
+            .await
+            .map_err(|e| StartError::Zenoh(e.to_string()))?;
+        tracing::info!(
+            namespace = %cfg.ros2.namespace,
+            domain = cfg.ros2.domain,
+            "publishing the map to ROS 2 (markers, objects)"
+        );
+        Some(out)
+    } else {
+        None
+    };
     shared.set_ready(true);
     tracing::info!("ready: zenoh session {}", zenoh.session.zid());
     Ok(Running {
@@ -227,6 +244,7 @@ pub async fn start(opts: ServeOptions) -> Result<Running, StartError> {
         http_addr,
         replayed,
         zenoh,
+        ros2,
         core,
         http,
         stop_http,

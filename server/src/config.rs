@@ -93,6 +93,8 @@ pub struct ServerConfig {
     pub http: HttpConfig,
     /// The class list (empty: the loaded models' classes, else the thesis's ten).
     pub classes: ClassesConfig,
+    /// The map for ROS 2 over rmw_zenoh (off by default).
+    pub ros2: crate::ros2::Ros2Config,
 }
 
 /// The `[classes]` table: the names the server accepts, in this order. Empty (the default):

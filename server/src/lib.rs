@@ -24,4 +24,5 @@ pub mod metrics;
 pub mod precheck;
 pub mod queue;
 pub mod replay;
+pub mod ros2;
 pub mod service;

@@ -81,13 +81,12 @@ proptest::proptest! {
 
 #[test]
 fn every_cut_of_a_real_cloud_goes_through_the_fuzz_body() {
-    use cartomatic_perception::PointCloud;
+    use cartomatic_ros::cloud::Cloud as PointCloud;
     let c = PointCloud {
         width: 3,
         height: 2,
         xyz: vec![[1.0, 2.0, 3.0]; 6],
         rgb: vec![[1, 2, 3]; 6],
-        labels: None,
     };
     let bytes = cdr::encode(&cartomatic_ros::cloud::from_point_cloud(
         &c,

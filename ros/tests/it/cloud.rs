@@ -1,6 +1,6 @@
 //! PointCloud2 layouts and bad clouds.
 
-use cartomatic_perception::PointCloud;
+use cartomatic_ros::cloud::Cloud as PointCloud;
 use cartomatic_ros::cloud::{CloudError, from_point_cloud, to_point_cloud};
 use cartomatic_ros::msg::{PointCloud2, PointField, Time, datatype};
 

@@ -1,7 +1,7 @@
 //! The frame assembler: clouds or images with their pose from TF or a pose topic.
 
-use cartomatic_perception::PointCloud;
 use cartomatic_ros::cdr;
+use cartomatic_ros::cloud::Cloud as PointCloud;
 use cartomatic_ros::cloud::from_point_cloud;
 use cartomatic_ros::frames::{Assembler, CameraConfig, FrameConfig, PoseConfig};
 use cartomatic_ros::msg::{

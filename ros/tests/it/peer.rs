@@ -2,8 +2,8 @@
 //! classes and CDR for the sensor, geometry, nav and visualization messages, mcap-ros2-support's
 //! dynamic encoder and decoder for tf2_msgs and vision_msgs (not on PyPI), on a real Kinect frame.
 
-use cartomatic_perception::PointCloud;
 use cartomatic_perception::io::read_pcd;
+use cartomatic_ros::cloud::Cloud as PointCloud;
 use cartomatic_ros::msg::{self, Detection3DArray, Image, MarkerArray, PointCloud2, Time};
 use cartomatic_ros::{cdr, cloud, depth, tf, types};
 use std::path::{Path, PathBuf};
@@ -48,7 +48,13 @@ fn peer(args: &[&str]) -> String {
 fn frame() -> PointCloud {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../shared/data/real/scenes/grabber_frame_20121214T142255.814212.pcd");
-    read_pcd(&path).expect("a real Kinect frame")
+    let c = read_pcd(&path).expect("a real Kinect frame");
+    PointCloud {
+        width: c.width,
+        height: c.height,
+        xyz: c.xyz,
+        rgb: c.rgb,
+    }
 }
 
 /// The cloud as the peer reads it: x, y, z float32 then r, g, b per point.
@@ -250,7 +256,6 @@ fn rclpy_and_mcap_ros2_decode_what_this_crate_encodes() {
         height: 8,
         xyz: full.xyz[from..from + rows].to_vec(),
         rgb: full.rgb[from..from + rows].to_vec(),
-        labels: None,
     };
     let path = dir.join("ours.cdr");
     std::fs::write(

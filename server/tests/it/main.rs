@@ -12,4 +12,5 @@ mod hostile;
 mod http;
 mod log;
 mod recovery;
+mod ros2;
 mod server_zenoh;
