@@ -3,7 +3,10 @@
 //! are [`cartomatic_ros::rmw`]'s; this module puts them on a Zenoh session.
 //!
 //! - **In**: one subscriber per topic of the [`FrameConfig`] on its data key with any type hash
-//!   (`<domain>/<topic>/<type>/*`), into an [`Assembler`]; finished frames go to the agent's loop
+//!   (`<domain>/<topic>/<type>/*`), into an [`Assembler`]; `/tf_static` (TRANSIENT_LOCAL in ROS)
+//!   through a zenoh-ext advanced subscriber with history, as rmw_zenoh's own subscribers, so
+//!   that static transforms sent before the agent started are fetched from their publisher's
+//!   cache; finished frames go to the agent's loop
 //!   through a queue of one: a frame that comes while the last is still waiting is dropped and
 //!   counted (`ros_frames_dropped`), never queued, as the agent does for every source.
 //! - **Out**: each frame's objects as a `vision_msgs/msg/Detection3DArray` on
@@ -39,6 +42,7 @@ pub struct Ros2Node {
     publisher_gid: [u8; 16],
     sequence: i64,
     _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+    _latched: Vec<zenoh_ext::AdvancedSubscriber<()>>,
     _tokens: Vec<zenoh::liveliness::LivelinessToken>,
 }
 
@@ -76,29 +80,46 @@ impl Ros2Node {
                 .map_err(zerr)?,
         ];
         let mut subscribers = Vec::new();
+        let mut latched = Vec::new();
         let mut entity = 1;
         for (topic, ty) in frames.topics() {
             let fq = topic;
             let key = graph.topic_key_any_hash(&fq, ty).map_err(name_err)?;
             let (assembler, tx, dropped, name) =
                 (assembler.clone(), tx.clone(), dropped.clone(), fq.clone());
-            let sub = session
-                .declare_subscriber(key)
-                .callback(move |sample| {
-                    let payload = sample.payload().to_bytes();
-                    let out = assembler
-                        .lock()
-                        .unwrap_or_else(PoisonError::into_inner)
-                        .push(&name, &payload);
-                    for f in out {
-                        if let Err(TrySendError::Full(_)) = tx.try_send(f) {
-                            *dropped.lock().unwrap_or_else(PoisonError::into_inner) += 1;
-                        }
+            let callback = move |sample: zenoh::sample::Sample| {
+                let payload = sample.payload().to_bytes();
+                let out = assembler
+                    .lock()
+                    .unwrap_or_else(PoisonError::into_inner)
+                    .push(&name, &payload);
+                for f in out {
+                    if let Err(TrySendError::Full(_)) = tx.try_send(f) {
+                        *dropped.lock().unwrap_or_else(PoisonError::into_inner) += 1;
                     }
-                })
-                .wait()
-                .map_err(zerr)?;
-            subscribers.push(sub);
+                }
+            };
+            if fq == frames.tf_static_topic {
+                // TRANSIENT_LOCAL in ROS: rmw_zenoh's publisher keeps it in a zenoh-ext cache,
+                // which a late subscriber's history query fetches (robot_state_publisher sends
+                // the static transforms once, at its start).
+                use zenoh_ext::AdvancedSubscriberBuilderExt;
+                let sub = session
+                    .declare_subscriber(key)
+                    .history(cartomatic_zenoh::presets::history())
+                    .subscriber_detection()
+                    .callback(callback)
+                    .wait()
+                    .map_err(zerr)?;
+                latched.push(sub);
+            } else {
+                let sub = session
+                    .declare_subscriber(key)
+                    .callback(callback)
+                    .wait()
+                    .map_err(zerr)?;
+                subscribers.push(sub);
+            }
             let qos = if fq == frames.tf_static_topic {
                 Qos::LATCHED
             } else if ty == &types::TF_MESSAGE {
@@ -160,6 +181,7 @@ impl Ros2Node {
             publisher_gid: gid(&pub_token),
             sequence: 0,
             _subscribers: subscribers,
+            _latched: latched,
             _tokens: tokens,
         })
     }

@@ -18,6 +18,7 @@ use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
+use zenoh::Wait;
 
 #[test]
 fn a_ros2_robot_over_rmw_zenoh_gives_the_pcd_sources_observations() {
@@ -145,4 +146,89 @@ fn a_ros2_robot_over_rmw_zenoh_gives_the_pcd_sources_observations() {
     }
     assert_eq!(n, recorded.observations.len());
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `/tf_static` is TRANSIENT_LOCAL in ROS: rmw_zenoh's publisher (robot_state_publisher's, sent
+/// once at its start) keeps it in a zenoh-ext cache. An agent that joins later fetches it.
+#[test]
+fn static_transforms_published_before_the_agent_joins_still_place_its_frames() {
+    use cartomatic_ros::msg::{
+        Header, Quaternion, TfMessage, Time, Transform, TransformStamped, Vector3,
+    };
+    use cartomatic_ros::types;
+    use zenoh_ext::AdvancedPublisherBuilderExt;
+    let robot = common::loopback_endpoint();
+    let robot_session = ZenohArgs::endpoints(std::slice::from_ref(&robot), &[])
+        .open()
+        .unwrap();
+    let graph = Graph::new(0, "/", "cartomatic_agent").unwrap();
+    let stat = |parent: &str, child: &str, x: f64| TransformStamped {
+        header: Header {
+            stamp: Time::default(),
+            frame_id: parent.to_owned().into(),
+        },
+        child_frame_id: child.to_owned().into(),
+        transform: Transform {
+            translation: Vector3 { x, y: 0.0, z: 0.0 },
+            rotation: Quaternion::default(),
+        },
+    };
+    // As rmw_zenoh declares a RELIABLE TRANSIENT_LOCAL publisher: a cache of `depth` samples,
+    // sample-miss detection with heartbeats, publisher detection.
+    let tf_static = robot_session
+        .declare_publisher(graph.topic_key("/tf_static", &types::TF_MESSAGE).unwrap())
+        .cache(zenoh_ext::CacheConfig::default().max_samples(1))
+        .sample_miss_detection(cartomatic_zenoh::presets::miss_detection())
+        .publisher_detection()
+        .wait()
+        .unwrap();
+    let msg = TfMessage {
+        transforms: vec![
+            stat("map", "base_link", 2.5),
+            stat("base_link", "camera_optical", 0.2),
+        ],
+    };
+    tf_static
+        .put(cartomatic_ros::cdr::encode(&msg))
+        .wait()
+        .unwrap();
+
+    // The agent comes later.
+    let agent_session = ZenohArgs::endpoints(&[], std::slice::from_ref(&robot))
+        .open()
+        .unwrap();
+    common::wait_connected(&agent_session);
+    let node = Ros2Node::join(
+        &agent_session,
+        graph.clone(),
+        FrameConfig::cloud_with_tf("/camera/depth/points"),
+    )
+    .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    let cloud = cartomatic_ros::cloud::Cloud {
+        width: 2,
+        height: 2,
+        xyz: vec![[0.0, 0.0, 1.0]; 4],
+        rgb: vec![[1, 2, 3]; 4],
+    };
+    let payload = cartomatic_ros::cdr::encode(&cartomatic_ros::cloud::from_point_cloud(
+        &cloud,
+        "camera_optical",
+        Time::from_ns(1_700_000_000_000_000_000),
+    ));
+    robot_session
+        .put(
+            graph
+                .topic_key("/camera/depth/points", &types::POINT_CLOUD2)
+                .unwrap(),
+            payload,
+        )
+        .wait()
+        .unwrap();
+    let f = node
+        .next_frame(std::time::Duration::from_secs(10))
+        .expect("a frame with its pose");
+    assert_eq!(f.pose[0], 2.5);
+    assert!((f.robot_from_camera.translation.x - 0.2).abs() < 1e-12);
+    assert!(node.counts().is_empty(), "{:?}", node.counts());
 }
