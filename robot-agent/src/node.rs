@@ -720,9 +720,11 @@ pub fn run_agent(
             let objects =
                 processor.process_placed(&frame.cloud, &config.robot_id, k, stamp, frame.pose);
             if let Source::Ros2 { node } = &mut source {
-                let placed: Vec<(Observation, [[f64; 3]; 3])> =
-                    objects.iter().map(|(o, _, a)| (o.clone(), *a)).collect();
-                let msg = cartomatic_ros::detections::detection_array(stamp, "map", &placed);
+                let msg = cartomatic_ros::detections::detection_array(
+                    stamp,
+                    "map",
+                    objects.iter().map(|(o, _, a)| (o, a)),
+                );
                 if node.publish(&msg).is_err() {
                     stats.error("publish");
                 }

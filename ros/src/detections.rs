@@ -93,11 +93,12 @@ pub fn detection<'a>(
     }
 }
 
-/// A frame's detections at `stamp_ns` in `frame_id` (`map`).
+/// A frame's detections at `stamp_ns` in `frame_id` (`map`): each observation with its
+/// principal axes.
 pub fn detection_array<'a>(
     stamp_ns: u64,
     frame_id: &'a str,
-    objects: &'a [(Observation, [[f64; 3]; 3])],
+    objects: impl IntoIterator<Item = (&'a Observation, &'a [[f64; 3]; 3])>,
 ) -> Detection3DArray<'a> {
     Detection3DArray {
         header: Header {
@@ -105,7 +106,7 @@ pub fn detection_array<'a>(
             frame_id: frame_id.into(),
         },
         detections: objects
-            .iter()
+            .into_iter()
             .map(|(o, axes)| detection(o, axes, frame_id))
             .collect(),
     }

@@ -295,17 +295,23 @@ impl Assembler {
                     info,
                 },
             ) => {
-                let slot = if topic == depth {
-                    &mut self.depth
+                // A payload that does not decode is counted and not kept.
+                let (slot, decoded) = if topic == depth {
+                    (&mut self.depth, cdr::decode::<Image<'_>>(payload).err())
                 } else if topic == colour {
-                    &mut self.colour
+                    (&mut self.colour, cdr::decode::<Image<'_>>(payload).err())
                 } else if topic == info {
-                    &mut self.info
+                    (&mut self.info, cdr::decode::<CameraInfo<'_>>(payload).err())
                 } else {
                     return Vec::new();
                 };
-                *slot = Some(payload.to_vec());
-                self.try_images();
+                match decoded {
+                    Some(e) => self.count(e.kind()),
+                    None => {
+                        *slot = Some(payload.to_vec());
+                        self.try_images();
+                    }
+                }
             }
             _ => return Vec::new(),
         }
@@ -332,30 +338,9 @@ impl Assembler {
         }
     }
 
-    /// Depth, colour and calibration of one stamp into a frame.
+    /// Depth, colour and calibration of one stamp into a frame (each payload decoded when it
+    /// came).
     fn try_images(&mut self) {
-        // A payload that does not decode is dropped (and counted); the others wait.
-        let bad = [
-            self.depth
-                .as_deref()
-                .map(|b| cdr::decode::<Image<'_>>(b).err()),
-            self.colour
-                .as_deref()
-                .map(|b| cdr::decode::<Image<'_>>(b).err()),
-            self.info
-                .as_deref()
-                .map(|b| cdr::decode::<CameraInfo<'_>>(b).err()),
-        ];
-        for (k, e) in bad.into_iter().enumerate() {
-            if let Some(Some(e)) = e {
-                self.count(e.kind());
-                match k {
-                    0 => self.depth = None,
-                    1 => self.colour = None,
-                    _ => self.info = None,
-                }
-            }
-        }
         let (Some(d), Some(c), Some(i)) = (&self.depth, &self.colour, &self.info) else {
             return;
         };

@@ -113,35 +113,28 @@ pub async fn start(
             .await
             .map_err(z)?,
     ];
-    let mut outputs = Vec::new();
-    for (entity, (topic, ty)) in [
-        (MARKERS_TOPIC, &types::MARKER_ARRAY),
-        (OBJECTS_TOPIC, &types::DETECTION3D_ARRAY),
-    ]
-    .into_iter()
-    .enumerate()
-    {
-        let ty: &MsgType = ty;
-        let token = graph.entity_token(
-            &zid,
-            0,
-            entity as u32 + 1,
-            Entity::Publisher,
-            topic,
-            ty,
-            &Qos::DEFAULT,
-        )?;
+    let mut publication = async |entity: u32, topic: &str, ty: &MsgType| {
+        let token =
+            graph.entity_token(&zid, 0, entity, Entity::Publisher, topic, ty, &Qos::DEFAULT)?;
         let publisher = session
             .declare_publisher(graph.topic_key(topic, ty)?)
             .await
             .map_err(z)?;
-        outputs.push(Output {
+        tokens.push(
+            session
+                .liveliness()
+                .declare_token(token.clone())
+                .await
+                .map_err(z)?,
+        );
+        Ok::<_, Ros2Error>(Output {
             publisher,
             gid: gid(&token),
             sequence: 0,
-        });
-        tokens.push(session.liveliness().declare_token(token).await.map_err(z)?);
-    }
+        })
+    };
+    let mut markers = publication(1, MARKERS_TOPIC, &types::MARKER_ARRAY).await?;
+    let mut detections = publication(2, OBJECTS_TOPIC, &types::DETECTION3D_ARRAY).await?;
     let (period, frame_id) = (
         Duration::from_millis(cfg.period_ms.max(10)),
         cfg.frame_id.clone(),
@@ -149,9 +142,6 @@ pub async fn start(
     let task = tokio::spawn(async move {
         let mut last: BTreeSet<String> = BTreeSet::new();
         let mut tick = tokio::time::interval(period);
-        let [markers, detections] = &mut outputs[..] else {
-            return;
-        };
         loop {
             tick.tick().await;
             let objects = match shared.snapshot(crate::service::SNAPSHOT_MAX_AGE) {

@@ -59,24 +59,8 @@ def _points(raw, w, h):
 
 
 def encode_cloud(raw, w, h, stamp_ns, frame, out):
-    from sensor_msgs.msg import PointCloud2, PointField
-
     serialize, _ = _rclpy()
-    xyz, rgb = _points(raw, w, h)
-    # PCL's PointXYZRGB: x y z, 4 bytes of padding, rgb packed in a float at 16, 12 more bytes.
-    rec = np.zeros(w * h, dtype=np.dtype({"names": ["x", "y", "z", "rgb"],
-                                           "formats": ["<f4", "<f4", "<f4", "<u4"],
-                                           "offsets": [0, 4, 8, 16], "itemsize": 32}))
-    rec["x"], rec["y"], rec["z"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
-    rec["rgb"] = (rgb[:, 0].astype(np.uint32) << 16) | (rgb[:, 1].astype(np.uint32) << 8) | rgb[:, 2]
-    msg = PointCloud2(
-        header=_header(stamp_ns, frame), height=h, width=w, is_bigendian=False,
-        point_step=32, row_step=32 * w, is_dense=bool(np.isfinite(xyz).all()),
-        fields=[PointField(name="x", offset=0, datatype=PointField.FLOAT32, count=1),
-                PointField(name="y", offset=4, datatype=PointField.FLOAT32, count=1),
-                PointField(name="z", offset=8, datatype=PointField.FLOAT32, count=1),
-                PointField(name="rgb", offset=16, datatype=PointField.FLOAT32, count=1)],
-        data=rec.tobytes())
+    msg = _pointcloud2({"raw": raw, "width": w, "height": h, "stamp_ns": stamp_ns, "frame": frame})
     with open(out, "wb") as f:
         f.write(serialize(msg))
 
@@ -195,6 +179,16 @@ def decode(path, name):
     json.dump(_plain(msg), sys.stdout)
 
 
+def _tf(fr, t):
+    """The frame's transforms as a TFMessage value (mcap_ros2's dict form) stamped `t` ns."""
+    stamp = {"sec": t // 10**9, "nanosec": t % 10**9}
+    return {"transforms": [{"header": {"stamp": stamp, "frame_id": tr["parent"]},
+                            "child_frame_id": tr["child"],
+                            "transform": {"translation": dict(zip("xyz", tr["xyz"])),
+                                          "rotation": dict(zip("xyzw", tr["quat"]))}}
+                           for tr in fr["transforms"]]}
+
+
 def bag(rawdir, out):
     from mcap_ros2.writer import Writer
 
@@ -215,12 +209,7 @@ def bag(rawdir, out):
             packed["x"], packed["y"], packed["z"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
             packed["rgb"] = ((rgb[:, 0].astype(np.uint32) << 16)
                              | (rgb[:, 1].astype(np.uint32) << 8) | rgb[:, 2])
-            transforms = [{"header": {"stamp": stamp, "frame_id": tr["parent"]},
-                           "child_frame_id": tr["child"],
-                           "transform": {"translation": dict(zip("xyz", tr["xyz"])),
-                                         "rotation": dict(zip("xyzw", tr["quat"]))}}
-                          for tr in fr["transforms"]]
-            w.write_message("/tf", tf_schema, {"transforms": transforms}, log_time=t - 1000,
+            w.write_message("/tf", tf_schema, _tf(fr, t - 1000), log_time=t - 1000,
                             publish_time=t - 1000)
             cloud = {"header": {"stamp": stamp, "frame_id": fr["frame"]},
                      "height": fr["height"], "width": fr["width"],
@@ -229,7 +218,7 @@ def bag(rawdir, out):
                      "is_bigendian": False, "point_step": 16, "row_step": 16 * fr["width"],
                      "data": packed.tobytes(), "is_dense": False}
             w.write_message("/camera/depth/points", pc_schema, cloud, log_time=t, publish_time=t)
-            w.write_message("/tf", tf_schema, {"transforms": transforms}, log_time=t + 1000,
+            w.write_message("/tf", tf_schema, _tf(fr, t + 1000), log_time=t + 1000,
                             publish_time=t + 1000)
         w.finish()
 
@@ -266,7 +255,8 @@ def _pointcloud2(fr):
     rec["rgb"] = (rgb[:, 0].astype(np.uint32) << 16) | (rgb[:, 1].astype(np.uint32) << 8) | rgb[:, 2]
     return PointCloud2(
         header=_header(fr["stamp_ns"], fr["frame"]), height=fr["height"], width=fr["width"],
-        is_bigendian=False, point_step=32, row_step=32 * fr["width"], is_dense=False,
+        is_bigendian=False, point_step=32, row_step=32 * fr["width"],
+        is_dense=bool(np.isfinite(xyz).all()),
         fields=[PointField(name=n, offset=o, datatype=PointField.FLOAT32, count=1)
                 for n, o in (("x", 0), ("y", 4), ("z", 8), ("rgb", 16))],
         data=rec.tobytes())
@@ -333,20 +323,12 @@ def publish(endpoint, rawdir):
 
         for fr in frames:
             t = fr["stamp_ns"]
-            for dt in (-1000, 1000):
-                stamp = {"sec": (t + dt) // 10**9, "nanosec": (t + dt) % 10**9}
-                tfm = {"transforms": [{"header": {"stamp": stamp, "frame_id": tr["parent"]},
-                                       "child_frame_id": tr["child"],
-                                       "transform": {"translation": dict(zip("xyz", tr["xyz"])),
-                                                     "rotation": dict(zip("xyzw", tr["quat"]))}}
-                                      for tr in fr["transforms"]]}
-                if dt < 0:
-                    put(tf_key, "tf", encode_tf(tfm))
-                    with cond:
-                        before = len(got)
-                    put(cloud_key, "cloud", bytes(serialize(_pointcloud2(fr))))
-                else:
-                    put(tf_key, "tf", encode_tf(tfm))
+            # TF just before and just after the cloud, so that its stamp is covered.
+            put(tf_key, "tf", encode_tf(_tf(fr, t - 1000)))
+            with cond:
+                before = len(got)
+            put(cloud_key, "cloud", bytes(serialize(_pointcloud2(fr))))
+            put(tf_key, "tf", encode_tf(_tf(fr, t + 1000)))
             with cond:
                 cond.wait_for(lambda: len(got) > before, timeout=60)
         time.sleep(0.2)

@@ -339,3 +339,21 @@ pub fn stop_gracefully(child: &mut std::process::Child) {
     let _ = child.kill();
     panic!("server did not stop on SIGTERM");
 }
+
+/// The tests' Python venv (`tests/python/setup-venv.sh`; `CARTOMATIC_PY` overrides it).
+pub fn python() -> std::path::PathBuf {
+    let p = std::env::var_os("CARTOMATIC_PY")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| {
+            std::path::PathBuf::from(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../.venv-ci/bin/python"
+            ))
+        });
+    assert!(
+        p.exists(),
+        "no Python venv at {}: run tests/python/setup-venv.sh",
+        p.display()
+    );
+    p
+}

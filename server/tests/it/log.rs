@@ -866,23 +866,6 @@ fn foxglove_builders() {
     assert!(!jsonschema::is_valid(&log_schema, &bad));
 }
 
-fn python() -> PathBuf {
-    let p = std::env::var_os("CARTOMATIC_PY")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            PathBuf::from(concat!(
-                env!("CARGO_MANIFEST_DIR"),
-                "/../.venv-ci/bin/python"
-            ))
-        });
-    assert!(
-        p.exists(),
-        "no Python venv at {}: run tests/python/setup-venv.sh",
-        p.display()
-    );
-    p
-}
-
 #[test]
 fn python_mcap_reader_opens_a_server_log() {
     let tmp = TempDir::new("python");
@@ -906,7 +889,7 @@ fn python_mcap_reader_opens_a_server_log() {
         env!("CARGO_MANIFEST_DIR"),
         "/../tests/python/read_server_log.py"
     ));
-    let out = Command::new(python())
+    let out = Command::new(crate::common::python())
         .arg(&script)
         .arg(&path)
         .output()

@@ -6,25 +6,18 @@
 
 use crate::common;
 use cartomatic_proto::{FusedObject, keys};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
 use zenoh::Wait;
 
 const TOKEN: &str = "ros2-test-admin-token";
 
-fn python() -> PathBuf {
-    PathBuf::from(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../.venv-ci/bin/python"
-    ))
-}
-
 /// ros_peer.py's decoding of `payload` as `ty`.
 fn decode(dir: &Path, payload: &[u8], ty: &str) -> serde_json::Value {
     let file = dir.join("msg.cdr");
     std::fs::write(&file, payload).unwrap();
-    let out = Command::new(python())
+    let out = Command::new(common::python())
         .arg(concat!(
             env!("CARGO_MANIFEST_DIR"),
             "/../tests/python/ros_peer.py"
