@@ -712,11 +712,6 @@ pub fn run_agent(
                     stats.error("record");
                 }
             }
-            // Whether a subscriber (the server) is there to take this frame's observations.
-            let matched = publisher
-                .matching_status()
-                .wait()
-                .map_or(true, |m| m.matching());
             let objects =
                 processor.process_placed(&frame.cloud, &config.robot_id, k, stamp, frame.pose);
             if let Source::Ros2 { node } = &mut source {
@@ -736,13 +731,23 @@ pub fn run_agent(
                     stats.error("record");
                 }
                 match serde_json::to_vec(&obs) {
-                    Ok(bytes) => match publisher.put(bytes).wait() {
-                        Ok(()) => {
-                            stats.observations_published += 1;
-                            cache_watch.published(matched);
+                    Ok(bytes) => {
+                        // Whether a subscriber (the server) took this observation: matched both
+                        // just before and just after the put. An observation put as a server
+                        // appears may have reached it live or through the cache; in doubt it is
+                        // counted unmatched, so that the loss reported is never less than the
+                        // loss (the server's audit then never asks again for what is gone).
+                        let before = matching(&publisher);
+                        let put = publisher.put(bytes).wait();
+                        let matched = before && matching(&publisher);
+                        match put {
+                            Ok(()) => {
+                                stats.observations_published += 1;
+                                cache_watch.published(matched);
+                            }
+                            Err(_) => stats.error("publish"),
                         }
-                        Err(_) => stats.error("publish"),
-                    },
+                    }
                     Err(_) => stats.error("encode"),
                 }
             }
@@ -781,6 +786,15 @@ pub fn run_agent(
 
 /// Publishes a status when one is due (every `status_period`); `at_last` is when the last one
 /// went and how many frames had been processed then.
+/// Whether a subscriber matches the observation publisher now (true when Zenoh cannot say: the
+/// session is closing, and the put fails and is counted as an error anyway).
+fn matching(publisher: &zenoh_ext::AdvancedPublisher<'_>) -> bool {
+    publisher
+        .matching_status()
+        .wait()
+        .map_or(true, |m| m.matching())
+}
+
 fn maybe_status(
     config: &AgentConfig,
     stats: &mut AgentStats,

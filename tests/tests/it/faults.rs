@@ -411,11 +411,17 @@ async fn a_long_outage_is_recorded_as_lost_and_not_asked_for_again() {
         0,
         "the audit did not ask for the lost"
     );
+    // Everything else arrived. The one observation put at the instant the server appeared may
+    // have reached it live, or not: the agent counts it lost in doubt (RELIABILITY.md), so the
+    // count may exceed the loss by that one, never fall short of it.
     let c = server.shared.world().counts();
-    assert_eq!(
-        c.fused + c.on_wall + stats.observations_evicted,
+    let recoverable = stats.observations_published - stats.observations_evicted;
+    let arrived = c.fused + c.on_wall;
+    assert!(
+        (recoverable..=recoverable + 1).contains(&arrived),
+        "{arrived} arrived of {} published, {} counted evicted",
         stats.observations_published,
-        "everything else arrived"
+        stats.observations_evicted
     );
     server.shutdown().await;
 }
