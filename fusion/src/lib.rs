@@ -10,7 +10,8 @@
 //! 4. [`associate`]: which object an observation belongs to, by map position and class
 //!    affinity (Mahalanobis gating, information-form position).
 //! 5. [`world`]: the objects and robots, deterministic in the order of its calls, so that a
-//!    log replay rebuilds the same state; [`floorplan`] masks observations on walls;
+//!    log replay rebuilds the same state; [`floorplan`] masks observations on walls, and
+//!    [`wallgrid`] on the walls of the mapping team's live occupancy map;
 //!    [`records`] are the server's own log records (rejections, admin actions).
 //!
 //! The server's runtime (`cartomatic-server`) feeds it from Zenoh and serves it over HTTP.
@@ -22,6 +23,7 @@ pub mod floorplan;
 pub mod fusion;
 pub mod records;
 pub mod validate;
+pub mod wallgrid;
 pub mod world;
 
 /// A configuration value out of range, named by its `server.toml` key.

@@ -174,6 +174,9 @@ pub struct World {
     removed: Vec<String>,
     counts: WorldCounts,
     walls: Vec<crate::floorplan::Wall>,
+    /// The live occupancy map's wall mask, and how a grid becomes one.
+    grid: Option<crate::wallgrid::WallGrid>,
+    grid_params: crate::wallgrid::GridParams,
     audits: std::collections::HashMap<String, Audit>,
     /// Object id of each track ([`first_observation_id`]), and back.
     names: rustc_hash::FxHashMap<u64, String>,
@@ -220,6 +223,8 @@ impl World {
             removed: Vec::new(),
             counts: WorldCounts::default(),
             walls: Vec::new(),
+            grid: None,
+            grid_params: crate::wallgrid::GridParams::default(),
             audits: std::collections::HashMap::new(),
             names: rustc_hash::FxHashMap::default(),
             by_name: std::collections::HashMap::new(),
@@ -251,13 +256,42 @@ impl World {
         self.walls = walls;
     }
 
-    /// Whether `xy` lies within the wall margin of a wall's surface.
+    /// How an occupancy grid becomes a wall mask ([`World::set_occupancy`]). Set before
+    /// replaying a log, as for [`World::set_walls`].
+    pub fn set_grid_params(&mut self, params: crate::wallgrid::GridParams) {
+        self.grid_params = params;
+    }
+
+    /// The mapping team's live occupancy map (issue #17): its walls, with the wall margin,
+    /// refuse observations from now on ([`Ingested::OnWall`]), beside the floor plan's. Each
+    /// map replaces the last; a refused map leaves the last in place. The server logs each
+    /// map it applies, in order with the observations, so that a replay decides the same.
+    pub fn set_occupancy(
+        &mut self,
+        grid: &crate::wallgrid::Occupancy<'_>,
+    ) -> Result<&crate::wallgrid::WallGrid, crate::wallgrid::GridError> {
+        let g = crate::wallgrid::WallGrid::new(
+            grid,
+            &self.grid_params,
+            self.cfg.association.wall_margin_m,
+        )?;
+        Ok(self.grid.insert(g))
+    }
+
+    /// The wall mask of the last occupancy map applied, if any.
+    pub fn wall_grid(&self) -> Option<&crate::wallgrid::WallGrid> {
+        self.grid.as_ref()
+    }
+
+    /// Whether `xy` lies within the wall margin of a wall's surface (the floor plan's) or of a
+    /// wall of the occupancy map.
     fn on_wall(&self, xy: [f64; 2]) -> bool {
         let margin = self.cfg.association.wall_margin_m;
-        margin > 0.0
+        (margin > 0.0
             && self.walls.iter().any(|w| {
                 crate::floorplan::distance_to_centreline(xy, w) - w.thickness / 2.0 < margin
-            })
+            }))
+            || self.grid.as_ref().is_some_and(|g| g.contains(xy))
     }
 
     fn robot_entry(&mut self, id: &str) -> &mut RobotInfo {

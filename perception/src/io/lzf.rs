@@ -17,12 +17,17 @@
 //!
 //! # Why hand-written
 //!
-//! The decoder is under a hundred lines, so it does not justify a new dependency, and binding
-//! the C liblzf would bring a C toolchain into the build and `unsafe` FFI, which this workspace
-//! forbids. More importantly, the input comes from files: every literal run and back-reference
-//! here is checked against both the remaining input and the declared output size, so a corrupt
-//! file yields an [`LzfError`] instead of a panic or an out-of-bounds read. The fast paths
-//! (fixed-size wild copies into the not-yet-written tail of the buffer) stay in safe slice code.
+//! Speed, and what the reader does with the output. The `lzf` crate (a pure-Rust port of
+//! liblzf, the maintained choice) decodes these payloads at 0.75 GiB/s beside this decoder's
+//! 1.01 GiB/s into a `Vec` and 1.16 GiB/s streaming (`cargo bench -p cartomatic-perception
+//! --bench lzf`, BENCHMARKS.md), and it can only fill one whole buffer. [`decompress_to`]
+//! hands the output on block by block from an L2-sized window, so the PCD reader writes the
+//! points as they come and the 6 MB of field-major data never exist whole: that took the read
+//! of a compressed Kinect frame from 16.3 to 6.1 ms. Binding the C liblzf would bring `unsafe`
+//! FFI, which this workspace forbids. The input comes from files: every literal run and
+//! back-reference is checked against the remaining input and the declared output size, so a
+//! corrupt file yields an [`LzfError`] instead of a panic or an out-of-bounds read. The fast
+//! paths (fixed-size copies into the window's unwritten part) stay in safe slice code.
 
 use std::fmt;
 
@@ -33,21 +38,42 @@ const MAX_EXPANSION: usize = 88;
 
 /// Why an LZF stream could not be decoded.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub(crate) enum LzfError {
+pub enum LzfError {
     /// The declared output size cannot come from this much input.
-    ImpossibleSize { input: usize, output: usize },
+    ImpossibleSize {
+        /// Compressed bytes.
+        input: usize,
+        /// Declared uncompressed bytes.
+        output: usize,
+    },
     /// A token needs more input bytes than remain.
-    InputEnds { at: usize },
+    InputEnds {
+        /// Offset of the token in the input.
+        at: usize,
+    },
     /// A literal run or back-reference would write past the declared output size.
-    OutputOverflow { at: usize, declared: usize },
+    OutputOverflow {
+        /// Offset of the token in the input.
+        at: usize,
+        /// Declared uncompressed bytes.
+        declared: usize,
+    },
     /// A back-reference points before the start of the output.
     BadReference {
+        /// Offset of the token in the input.
         at: usize,
+        /// How far back it reaches.
         distance: usize,
+        /// Bytes produced so far.
         produced: usize,
     },
     /// The stream ended before producing the declared number of bytes.
-    OutputShort { produced: usize, declared: usize },
+    OutputShort {
+        /// Bytes produced.
+        produced: usize,
+        /// Declared uncompressed bytes.
+        declared: usize,
+    },
 }
 
 impl fmt::Display for LzfError {
@@ -82,47 +108,63 @@ impl fmt::Display for LzfError {
     }
 }
 
+impl std::error::Error for LzfError {}
+
 /// Decompresses `input`, which must decode to exactly `out_len` bytes.
 ///
 /// The output buffer is reserved up front only after checking that `out_len` is achievable from
 /// `input.len()` bytes, so a corrupt size cannot trigger a huge allocation.
-pub(crate) fn decompress(input: &[u8], out_len: usize) -> Result<Vec<u8>, LzfError> {
-    if out_len > input.len().saturating_mul(MAX_EXPANSION) {
-        return Err(LzfError::ImpossibleSize {
-            input: input.len(),
-            output: out_len,
-        });
-    }
-    // Zero-filled up front (cheap: fresh pages from the allocator) so that every copy below is a
-    // slice-to-slice memcpy rather than a per-byte push.
-    let mut out = vec![0u8; out_len];
-    let mut op = 0usize; // bytes produced so far
+pub fn decompress(input: &[u8], out_len: usize) -> Result<Vec<u8>, LzfError> {
+    check_size(input, out_len)?;
+    let mut out = Vec::with_capacity(out_len);
+    decompress_to(input, out_len, |block| out.extend_from_slice(block))?;
+    Ok(out)
+}
+
+/// Decompresses `input` (exactly `out_len` bytes) block by block: `sink` gets the output in
+/// order, in pieces of about [`BLOCK`] bytes (the first up to 8 KB more), and nothing holds
+/// the whole of it. A PCD
+/// reader turns each piece into points at once, so the decompressed file never exists in
+/// memory (issue #17: it was 6 MB per Kinect frame written, faulted in and read again).
+///
+/// On an error, `sink` has had the output up to some point; the caller discards it.
+pub fn decompress_to(
+    input: &[u8],
+    out_len: usize,
+    mut sink: impl FnMut(&[u8]),
+) -> Result<(), LzfError> {
+    check_size(input, out_len)?;
+    // The window: the last HISTORY bytes (as far as a reference reaches), the block being
+    // produced, and slack for the fixed-size copies' overshoot, so that no copy below needs
+    // an end-of-buffer test.
+    let mut win = vec![0u8; HISTORY + BLOCK + SLACK];
+    let mut base = 0usize; // bytes produced before win[0]
+    let mut op = 0usize; // write position in win
+    let mut flushed = 0usize; // win[..flushed] has gone to the sink
     let mut ip = 0usize;
     while let Some(&ctrl) = input.get(ip) {
         let at = ip;
         ip += 1;
         let ctrl = usize::from(ctrl);
+        let produced = base + op;
         if ctrl < 32 {
             let len = ctrl + 1;
-            if ip + len > input.len() {
-                return Err(LzfError::InputEnds { at });
-            }
-            if op + len > out_len {
+            if produced + len > out_len {
                 return Err(LzfError::OutputOverflow {
                     at,
                     declared: out_len,
                 });
             }
-            if let (Some(src), Some(dst)) = (input.get(ip..ip + 32), out.get_mut(op..op + 32)) {
-                // Fast path: a fixed 32-byte copy compiles to a few vector moves instead of a
-                // memcpy call. Bytes past `len` land in the not-yet-produced tail and are
-                // overwritten by later tokens (the final `op == out_len` check guarantees that
-                // every byte is eventually produced for real).
+            if let (Some(src), Some(dst)) = (input.get(ip..ip + 32), win.get_mut(op..op + 32)) {
+                // A fixed 32-byte copy is a few vector moves instead of a memcpy call; the
+                // bytes past `len` land in the part of the window not produced yet.
                 dst.copy_from_slice(src);
             } else if let (Some(src), Some(dst)) =
-                (input.get(ip..ip + len), out.get_mut(op..op + len))
+                (input.get(ip..ip + len), win.get_mut(op..op + len))
             {
                 dst.copy_from_slice(src);
+            } else {
+                return Err(LzfError::InputEnds { at });
             }
             ip += len;
             op += len;
@@ -136,49 +178,94 @@ pub(crate) fn decompress(input: &[u8], out_len: usize) -> Result<Vec<u8>, LzfErr
             let low = usize::from(*input.get(ip).ok_or(LzfError::InputEnds { at })?);
             ip += 1;
             let distance = ((ctrl & 0x1f) << 8) + low + 1;
-            let start = op.checked_sub(distance).ok_or(LzfError::BadReference {
-                at,
-                distance,
-                produced: op,
-            })?;
-            if op + len > out_len {
+            if distance > produced {
+                return Err(LzfError::BadReference {
+                    at,
+                    distance,
+                    produced,
+                });
+            }
+            if produced + len > out_len {
                 return Err(LzfError::OutputOverflow {
                     at,
                     declared: out_len,
                 });
             }
-            let rounded = len.next_multiple_of(16);
-            if distance >= 16 && op + rounded <= out_len {
-                // Fast path: fixed 16-byte moves. With distance ≥ 16 every chunk reads only bytes
-                // already produced; the overshoot past `len` is overwritten by later tokens.
-                for k in (0..rounded).step_by(16) {
-                    out.copy_within(start + k..start + k + 16, op + k);
-                }
-            } else if distance >= len {
-                // Source and destination are disjoint: one copy.
-                out.copy_within(start..start + len, op);
-            } else {
-                // Overlapping: the output repeats the last `distance` bytes. Everything from
-                // `start` to the write position has that period, so each pass may copy as much
-                // as has been written since `start` (keeping `done` a multiple of `distance`),
-                // which doubles the chunk each time instead of copying byte by byte.
-                let mut done = 0usize;
-                while done < len {
-                    let chunk = (len - done).min(distance + done);
-                    out.copy_within(start..start + chunk, op + done);
-                    done += chunk;
-                }
-            }
+            copy_back(&mut win, op, distance, len);
             op += len;
         }
+        if op >= HISTORY + BLOCK {
+            sink(win.get(flushed..op).unwrap_or_default());
+            win.copy_within(op - HISTORY..op, 0);
+            base += op - HISTORY;
+            op = HISTORY;
+            flushed = HISTORY;
+        }
     }
-    if op == out_len {
-        Ok(out)
-    } else {
-        Err(LzfError::OutputShort {
-            produced: op,
+    if base + op != out_len {
+        return Err(LzfError::OutputShort {
+            produced: base + op,
             declared: out_len,
-        })
+        });
+    }
+    sink(win.get(flushed..op).unwrap_or_default());
+    Ok(())
+}
+
+/// How far back a reference reaches (bytes).
+const HISTORY: usize = 8192;
+/// Most bytes [`decompress_to`] hands its sink at once: with the history, the window stays in
+/// the core's L2 cache.
+pub const BLOCK: usize = 56 * 1024;
+/// Room past a block for one token (264 bytes) and a copy's overshoot (32).
+const SLACK: usize = 512;
+
+/// Refuses a declared size no stream of `input.len()` bytes can produce.
+fn check_size(input: &[u8], out_len: usize) -> Result<(), LzfError> {
+    if out_len > input.len().saturating_mul(MAX_EXPANSION) {
+        return Err(LzfError::ImpossibleSize {
+            input: input.len(),
+            output: out_len,
+        });
+    }
+    Ok(())
+}
+
+/// Copies `len` bytes from `distance` back to `op` in the window (`op ≥ distance`, and room
+/// for the overshoot, both checked by the caller), the LZ way: where the two overlap, the
+/// output repeats the last `distance` bytes.
+///
+/// Most references of a Kinect cloud are short (3 to 8 bytes) and near (4 to 64 bytes back),
+/// so the copy moves fixed-size chunks (16 or 8 bytes, inlined as one load and one store each)
+/// rather than calling `memmove` for a few bytes. A chunk may run past `len` into the part of
+/// the window not produced yet; later tokens overwrite it. A chunk reads only bytes already
+/// produced: its source ends at least `step` bytes before its destination ends. For a period
+/// shorter than 8 the copy reads from a whole number of periods back (`step`, 8 to 14 bytes),
+/// which holds the same bytes once the first `step − distance` of them are written one by one.
+#[inline(always)]
+fn copy_back(win: &mut [u8], op: usize, distance: usize, len: usize) {
+    let start = op - distance;
+    if distance >= 16 {
+        let mut k = 0;
+        while k < len {
+            win.copy_within(start + k..start + k + 16, op + k);
+            k += 16;
+        }
+        return;
+    }
+    let step = if distance >= 8 {
+        distance
+    } else {
+        distance * 8usize.div_ceil(distance)
+    };
+    let head = (step - distance).min(len);
+    for k in 0..head {
+        win[op + k] = win[start + k];
+    }
+    let mut k = head;
+    while k < len {
+        win.copy_within(op + k - step..op + k - step + 8, op + k);
+        k += 8;
     }
 }
 
@@ -359,45 +446,74 @@ mod tests {
         Some(out)
     }
 
+    /// A random valid stream of `tokens` tokens mixing every kind and distance.
+    fn random_stream(tokens: usize, state: &mut u32) -> (Vec<u8>, usize) {
+        let mut rnd = |m: usize| {
+            *state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (*state >> 8) as usize % m
+        };
+        let mut stream = Vec::new();
+        let mut produced = 0usize;
+        for _ in 0..tokens {
+            if produced == 0 || rnd(3) == 0 {
+                let len = rnd(32) + 1;
+                stream.push((len - 1) as u8);
+                for _ in 0..len {
+                    stream.push(rnd(4) as u8);
+                }
+                produced += len;
+            } else {
+                let d = match rnd(3) {
+                    0 => rnd(produced.min(16)) + 1,
+                    _ => rnd(produced.min(8192)) + 1,
+                };
+                let len = if rnd(2) == 0 {
+                    rnd(7) + 1
+                } else {
+                    7 + rnd(256)
+                };
+                let code = len.min(7);
+                stream.push(((code << 5) | ((d - 1) >> 8)) as u8);
+                if code == 7 {
+                    stream.push((len - 7) as u8);
+                }
+                stream.push(((d - 1) & 0xff) as u8);
+                produced += len + 2;
+            }
+        }
+        (stream, produced)
+    }
+
+    #[test]
+    fn long_streams_match_the_reference_across_blocks() {
+        // Several windows' worth: references reach back across every block boundary.
+        let mut state = 0x5eed_u32;
+        for tokens in [5000, 9001] {
+            let (stream, produced) = random_stream(tokens, &mut state);
+            assert!(produced > 3 * BLOCK, "{produced}");
+            let want = reference(&stream).unwrap();
+            let mut pieces = Vec::new();
+            let mut got = Vec::new();
+            decompress_to(&stream, produced, |b| {
+                pieces.push(b.len());
+                got.extend_from_slice(b);
+            })
+            .unwrap();
+            assert!(
+                pieces.iter().all(|&n| n <= HISTORY + BLOCK + 264),
+                "{pieces:?}"
+            );
+            assert!(pieces.len() > 3);
+            assert_eq!(got, want);
+        }
+    }
+
     #[test]
     fn random_valid_streams_match_the_reference() {
-        // Random token sequences mixing all token kinds and distances (1 to far), including
-        // ones ending right at the output's end so the no-slack fallbacks run too.
+        // Short streams, many of them ending right at the output's end.
         let mut state = 0xdead_beef_u32;
-        let mut rnd = |m: usize| {
-            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-            (state >> 8) as usize % m
-        };
-        for _ in 0..300 {
-            let mut stream = Vec::new();
-            let mut produced = 0usize;
-            for _ in 0..rnd(60) + 1 {
-                if produced == 0 || rnd(3) == 0 {
-                    let len = rnd(32) + 1;
-                    stream.push((len - 1) as u8);
-                    for _ in 0..len {
-                        stream.push(rnd(4) as u8); // few symbols: plenty of repeats
-                    }
-                    produced += len;
-                } else {
-                    let d = match rnd(3) {
-                        0 => rnd(produced.min(16)) + 1,
-                        _ => rnd(produced.min(8192)) + 1,
-                    };
-                    let len = if rnd(2) == 0 {
-                        rnd(7) + 1
-                    } else {
-                        7 + rnd(256)
-                    };
-                    let code = len.min(7);
-                    stream.push(((code << 5) | ((d - 1) >> 8)) as u8);
-                    if code == 7 {
-                        stream.push((len - 7) as u8);
-                    }
-                    stream.push(((d - 1) & 0xff) as u8);
-                    produced += len + 2;
-                }
-            }
+        for k in 0..300 {
+            let (stream, produced) = random_stream(k % 60 + 1, &mut state);
             let want = reference(&stream).unwrap();
             assert_eq!(want.len(), produced);
             assert_eq!(decompress(&stream, produced).unwrap(), want);

@@ -11,7 +11,7 @@
 //! - [`write_pcd`] / [`encode_pcd`] write `binary` PCD that PCL and [`parse_pcd`] read back.
 //! - [`read_ply`] / [`parse_ply`] read the vertices of `ascii` and `binary_little_endian` PLY.
 
-mod lzf;
+pub mod lzf;
 pub mod pcd;
 pub mod ply;
 

@@ -685,42 +685,207 @@ fn decode_compressed(body: &[u8], h: &Header, layout: Layout) -> Result<Decoded,
         expected: compressed,
         found: payload.len(),
     })?;
-    let buf =
-        lzf::decompress(payload, need).map_err(|e| Kind::CorruptCompression(e.to_string()))?;
+    // Streamed: each decompressed block goes straight into the points (see `Columns`).
+    let mut columns = Columns::new(h, layout);
+    lzf::decompress_to(payload, need, |block| columns.feed(block))
+        .map_err(|e| Kind::CorruptCompression(e.to_string()))?;
+    columns.finish()
+}
 
-    // Field i's values for all points are contiguous, in FIELDS order.
-    let mut ranges = Vec::with_capacity(h.fields.len());
-    let mut off = 0usize;
-    for f in &h.fields {
-        let len = f.bytes * h.points; // Σ len = need, which did not overflow
-        ranges.push(off..off + len);
-        off += len;
+/// What one column of a `binary_compressed` block becomes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Target {
+    Coord(usize),
+    Rgb,
+    Label,
+    Skip,
+}
+
+/// The points of a `binary_compressed` block, filled column by column as the LZF stream is
+/// decompressed, block by block ([`lzf::decompress_to`]): the field-major data is never held
+/// whole. The stream's bytes are each field's values for every point, in FIELDS order; a value
+/// cut by a block boundary waits in `carry` for the rest of its bytes.
+struct Columns<'h> {
+    /// Per field: what it becomes, its type, and its column's length in bytes.
+    fields: Vec<(Target, Scalar, usize, &'h str)>,
+    /// Bytes of one value of each field (a skipped field's COUNT values count as one).
+    widths: Vec<usize>,
+    field: usize,
+    in_field: usize,
+    carry: [u8; 8],
+    carry_len: usize,
+    xyz: Vec<[f32; 3]>,
+    rgb: Vec<[u8; 3]>,
+    labels: Option<Vec<u32>>,
+    /// The first label that did not convert.
+    bad: Option<Kind>,
+}
+
+impl<'h> Columns<'h> {
+    fn new(h: &'h Header, layout: Layout) -> Self {
+        let n = h.points;
+        let target = |i: usize| {
+            if i == layout.x {
+                Target::Coord(0)
+            } else if i == layout.y {
+                Target::Coord(1)
+            } else if i == layout.z {
+                Target::Coord(2)
+            } else if Some(i) == layout.rgb {
+                Target::Rgb
+            } else if Some(i) == layout.label {
+                Target::Label
+            } else {
+                Target::Skip
+            }
+        };
+        let fields: Vec<_> = h
+            .fields
+            .iter()
+            .enumerate()
+            .map(|(i, f)| (target(i), f.scalar, f.bytes * n, f.name.as_str()))
+            .collect();
+        Self {
+            widths: h.fields.iter().map(|f| f.bytes).collect(),
+            fields,
+            field: 0,
+            in_field: 0,
+            carry: [0; 8],
+            carry_len: 0,
+            // Sizes from the header, already checked against the stream's declared size.
+            xyz: vec![[f32::NAN; 3]; n],
+            rgb: vec![[0; 3]; n],
+            labels: layout.label.map(|_| vec![0; n]),
+            bad: None,
+        }
     }
-    let col = |i: usize| -> Result<Column<'_>, Kind> {
-        let f = h.fields.get(i).ok_or_else(|| internal("field index"))?;
-        let range = ranges
-            .get(i)
-            .cloned()
-            .ok_or_else(|| internal("field range"))?;
-        let data = buf.get(range).ok_or_else(|| internal("column range"))?;
-        Ok(Column {
-            data,
-            stride: f.bytes,
-            offset: 0,
-            scalar: f.scalar,
-        })
-    };
-    decode_columns(
-        h.points,
-        col(layout.x)?,
-        col(layout.y)?,
-        col(layout.z)?,
-        layout.rgb.map(col).transpose()?,
-        layout
-            .label
-            .map(|i| col(i).map(|c| (c, "label")))
-            .transpose()?,
-    )
+
+    /// The next bytes of the stream.
+    fn feed(&mut self, mut block: &[u8]) {
+        while !block.is_empty() {
+            let (Some(&(target, scalar, len, name)), Some(&width)) =
+                (self.fields.get(self.field), self.widths.get(self.field))
+            else {
+                return; // past the last field: the stream's size check reports it
+            };
+            let take = block.len().min(len - self.in_field);
+            let (part, rest) = block.split_at(take);
+            if target != Target::Skip {
+                self.values(target, scalar, width, name, part);
+            }
+            self.in_field += take;
+            if self.in_field == len {
+                self.field += 1;
+                self.in_field = 0;
+                self.carry_len = 0;
+            }
+            block = rest;
+        }
+    }
+
+    /// `part`, the column's bytes from `self.in_field` on, into the points.
+    fn values(&mut self, target: Target, scalar: Scalar, width: usize, name: &str, part: &[u8]) {
+        let mut point = self.in_field / width.max(1);
+        let mut part = part;
+        if self.carry_len > 0 {
+            // The rest of a value the last block cut.
+            let need = (width - self.carry_len).min(part.len());
+            let (head, rest) = part.split_at(need);
+            if let Some(dst) = self.carry.get_mut(self.carry_len..self.carry_len + need) {
+                dst.copy_from_slice(head);
+            }
+            self.carry_len += need;
+            part = rest;
+            if self.carry_len < width {
+                return;
+            }
+            let value = self.carry;
+            self.write(
+                target,
+                scalar,
+                name,
+                point,
+                value.get(..width).unwrap_or_default(),
+            );
+            self.carry_len = 0;
+            point += 1;
+        }
+        let whole = part.len() / width.max(1) * width;
+        let (bulk, tail) = part.split_at(whole);
+        self.write(target, scalar, name, point, bulk);
+        if let Some(dst) = self.carry.get_mut(..tail.len()) {
+            dst.copy_from_slice(tail);
+            self.carry_len = tail.len();
+        }
+    }
+
+    /// Whole values `bytes` of one column, from point `first` on.
+    fn write(&mut self, target: Target, scalar: Scalar, name: &str, first: usize, bytes: &[u8]) {
+        let width = scalar.size();
+        match target {
+            Target::Coord(axis) => {
+                let dst = self.xyz.get_mut(first..).unwrap_or_default();
+                if scalar == Scalar::F32 {
+                    // The usual case: its own loop, without the per-value type dispatch.
+                    for (p, b) in dst.iter_mut().zip(bytes.chunks_exact(4)) {
+                        if let (Some(v), Some(c)) = (super::arr(b), p.get_mut(axis)) {
+                            *c = f32::from_le_bytes(v);
+                        }
+                    }
+                } else {
+                    for (p, b) in dst.iter_mut().zip(bytes.chunks_exact(width)) {
+                        if let Some(c) = p.get_mut(axis) {
+                            *c = scalar.read_f32(b).unwrap_or(f32::NAN);
+                        }
+                    }
+                }
+            }
+            Target::Rgb => {
+                let dst = self.rgb.get_mut(first..).unwrap_or_default();
+                for (p, b) in dst.iter_mut().zip(bytes.chunks_exact(4)) {
+                    // Packed colour is the raw 32-bit pattern whether typed F or U.
+                    *p = unpack_rgb(u32::from_le_bytes(super::arr(b).unwrap_or_default()));
+                }
+            }
+            Target::Label => {
+                let Some(labels) = self.labels.as_mut() else {
+                    return;
+                };
+                let dst = labels.get_mut(first..).unwrap_or_default();
+                if scalar == Scalar::U32 {
+                    for (p, b) in dst.iter_mut().zip(bytes.chunks_exact(4)) {
+                        *p = u32::from_le_bytes(super::arr(b).unwrap_or_default());
+                    }
+                } else {
+                    for (i, (p, b)) in dst.iter_mut().zip(bytes.chunks_exact(width)).enumerate() {
+                        match scalar.read_label(b) {
+                            Ok(v) => *p = v,
+                            Err(reason) => {
+                                if self.bad.is_none() {
+                                    self.bad = Some(Kind::BadValue {
+                                        point: first + i,
+                                        field: name.to_string(),
+                                        reason,
+                                    });
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            Target::Skip => {}
+        }
+    }
+
+    fn finish(mut self) -> Result<Decoded, Kind> {
+        if let Some(bad) = self.bad {
+            return Err(bad);
+        }
+        for p in &mut self.xyz {
+            *p = normalise_missing(*p);
+        }
+        Ok((self.xyz, self.rgb, self.labels))
+    }
 }
 
 /// What one ascii value is used for.
