@@ -109,6 +109,7 @@ pub fn world_of(cfg: &ServerConfig) -> Result<World, StartError> {
     let models = cfg.load_models().map_err(StartError::Config)?;
     let classes = cfg.class_list(&models).map_err(StartError::Config)?;
     let mut world = World::new(cfg.core(&classes));
+    world.set_grid_params(cfg.ros2.wall_map.params());
     for (model, path) in models.iter().zip(&cfg.fusion.models) {
         world
             .add_model(model)

@@ -208,6 +208,28 @@ impl ServerConfig {
         if !(self.arena.margin_m.is_finite() && self.arena.margin_m >= 0.0) {
             return Err(bad("arena.margin_m", self.arena.margin_m, "must be ≥ 0"));
         }
+        let wm = &self.ros2.wall_map;
+        if wm.enabled && !self.ros2.enabled {
+            return Err(bad(
+                "ros2.wall_map.enabled",
+                true,
+                "needs ros2.enabled (the map comes through the server's ROS 2 node)",
+            ));
+        }
+        if !(1..=100).contains(&wm.occupied) {
+            return Err(bad(
+                "ros2.wall_map.occupied",
+                wm.occupied,
+                "must be in 1..=100",
+            ));
+        }
+        if !(wm.min_wall_m.is_finite() && wm.min_wall_m >= 0.0) {
+            return Err(bad(
+                "ros2.wall_map.min_wall_m",
+                wm.min_wall_m,
+                "must be ≥ 0",
+            ));
+        }
         if !self.classes.names.is_empty() {
             ClassList::new(&self.classes.names)
                 .map_err(|e| bad("classes.names", format!("{:?}", self.classes.names), &e))?;

@@ -345,7 +345,7 @@ impl Core {
                                     ),
                                     _ => (
                                         Reason::OnWall,
-                                        "centroid on a wall of the floor plan".to_owned(),
+                                        "centroid on a wall of the floor plan or of the occupancy map".to_owned(),
                                     ),
                                 };
                                 self.report.rejected += 1;
@@ -484,6 +484,35 @@ impl Core {
                             Err(e) => tracing::info!(%actor, ?action, "admin action refused: {e}"),
                         }
                         replies.push((reply, result));
+                    }
+                    Checked::WallMap(record, received_ns) => {
+                        match world.set_occupancy(&record.occupancy()) {
+                            Ok(grid) => {
+                                shared.metrics.wall_maps.inc();
+                                let (w, h) = grid.size();
+                                let text = format!(
+                                    "occupancy map {w}×{h} at {} m applied as the wall mask: \
+                                     {} wall cells",
+                                    record.resolution,
+                                    grid.wall_cells()
+                                );
+                                tracing::info!("{text}");
+                                entries.push(Entry::Json(
+                                    Channel::WallMap,
+                                    received_ns,
+                                    serde_json::to_value(&*record).unwrap_or_default(),
+                                ));
+                                entries.push(Entry::Json(
+                                    Channel::Log,
+                                    received_ns,
+                                    log_message(2, "wall_map", &text, received_ns),
+                                ));
+                            }
+                            Err(e) => {
+                                tracing::warn!("occupancy map refused: {e}");
+                                shared.metrics.refuse_wall_map(e.kind());
+                            }
+                        }
                     }
                     Checked::Flush(done) => flushes.push(done),
                     Checked::Shutdown => {

@@ -90,6 +90,10 @@ pub struct Metrics {
     pub observations_lost: Counter,
     /// Cache refetches the loss audit asked for (a shortfall against a robot's status).
     pub audit_refetches: Counter,
+    /// Occupancy maps applied as the wall mask (`[ros2.wall_map]`).
+    pub wall_maps: Counter,
+    /// Occupancy maps refused, by `reason` (`cdr`, `frame`, `size`, `data`, `geometry`).
+    pub wall_maps_refused: Family<ReasonLabel, Counter>,
     /// 1 while the log is durable, 0 from a write or flush error until a flush works again.
     pub log_durable: Gauge,
     /// Messages waiting in the ingest queue.
@@ -135,6 +139,8 @@ impl Metrics {
         let log_durable = Gauge::default();
         let observations_lost = Counter::default();
         let audit_refetches = Counter::default();
+        let wall_maps = Counter::default();
+        let wall_maps_refused = Family::<ReasonLabel, Counter>::default();
         log_durable.set(1);
         let http_refused = Family::<LimitLabel, Counter>::default();
         for limit in ["requests", "event_streams"] {
@@ -205,6 +211,16 @@ impl Metrics {
             audit_refetches.clone(),
         );
         registry.register(
+            "wall_maps",
+            "Occupancy maps applied as the wall mask ([ros2.wall_map])",
+            wall_maps.clone(),
+        );
+        registry.register(
+            "wall_maps_refused",
+            "Occupancy maps refused (bad CDR, another frame, bad size or geometry); the mask in place stays",
+            wall_maps_refused.clone(),
+        );
+        registry.register(
             "log_durable",
             "1 while the MCAP log is durable; 0 after a write or flush error until a flush works",
             log_durable.clone(),
@@ -273,12 +289,23 @@ impl Metrics {
             log_durable,
             observations_lost,
             audit_refetches,
+            wall_maps,
+            wall_maps_refused,
             http_refused,
             queue_depth,
             robots_online,
             samples_missed,
             cache_refetches,
         }
+    }
+
+    /// Counts an occupancy map refused for `reason`.
+    pub fn refuse_wall_map(&self, reason: &str) {
+        self.wall_maps_refused
+            .get_or_create(&ReasonLabel {
+                reason: reason.to_owned(),
+            })
+            .inc();
     }
 
     /// Counts a rejection.

@@ -65,6 +65,10 @@ pub(crate) fn check(input: Input, limits: &Limits) -> Checked {
             actor,
             reply,
         } => Checked::Admin(action, actor, reply),
+        Input::WallMap {
+            record,
+            received_ns,
+        } => Checked::WallMap(record, received_ns),
         Input::Flush { done } => Checked::Flush(done),
         Input::Checked(p) => p.0,
         Input::Shutdown => Checked::Shutdown,

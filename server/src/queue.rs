@@ -2,7 +2,7 @@
 //! admin routes) and what the checks made of it ([`Prechecked`], [`crate::precheck`]). Shared
 //! by the producers and the core thread, it imports neither.
 
-use cartomatic_fusion::records::{AdminAction, RejectedRecord};
+use cartomatic_fusion::records::{AdminAction, RejectedRecord, WallMapRecord};
 use cartomatic_fusion::validate::Reason;
 use cartomatic_fusion::world::AdminError;
 use cartomatic_proto::{FusedObject, Observation, RobotStatus};
@@ -47,6 +47,13 @@ pub enum Input {
         /// Where the result goes.
         reply: tokio::sync::oneshot::Sender<Result<Option<FusedObject>, AdminError>>,
     },
+    /// An occupancy map from `[ros2.wall_map]`, decoded and checked where it arrived.
+    WallMap {
+        /// The grid.
+        record: Box<WallMapRecord>,
+        /// Receive time (ns since the Unix epoch).
+        received_ns: u64,
+    },
     /// Write the pending changes and flush the log now (tests, shutdown).
     Flush {
         /// Signalled when done.
@@ -75,6 +82,7 @@ pub(crate) enum Checked {
         String,
         tokio::sync::oneshot::Sender<Result<Option<FusedObject>, AdminError>>,
     ),
+    WallMap(Box<WallMapRecord>, u64),
     Flush(tokio::sync::oneshot::Sender<()>),
     Shutdown,
 }

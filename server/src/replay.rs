@@ -2,14 +2,14 @@
 //! (`server replay FILES...`).
 //!
 //! The log holds every input that changed the world, in the order it was applied:
-//! `/observations` (the payloads as received), `/admin` (hand corrections) and
-//! `/robots/status`. Applying them again in file order through the same [`World`] functions
+//! `/observations` (the payloads as received), `/admin` (hand corrections), `/robots/status`
+//! and `/wall_map` (occupancy maps applied as the wall mask). Applying them again in file order through the same [`World`] functions
 //! gives the same objects, ids included. A file cut short by a crash is read up to its last
 //! complete chunk; what the chunk lost, the agents' publication caches re-send after restart
 //! and de-duplication keeps the rest exactly once.
 
 use crate::log::{Channel, LogError, ReplayRecord, log_files, read_file};
-use cartomatic_fusion::records::AdminRecord;
+use cartomatic_fusion::records::{AdminRecord, WallMapRecord};
 use cartomatic_fusion::world::World;
 use cartomatic_proto::{Observation, RobotStatus};
 use serde::Serialize;
@@ -28,6 +28,8 @@ pub struct ReplayReport {
     pub admin_actions: u64,
     /// Status reports applied.
     pub statuses: u64,
+    /// Occupancy maps applied as the wall mask.
+    pub wall_maps: u64,
     /// Records that did not decode or apply (counted, skipped).
     pub bad_records: u64,
     /// Files that could not be read at all (not MCAP: a file of zeros after a power loss, a
@@ -72,6 +74,13 @@ pub fn apply(world: &mut World, rec: &ReplayRecord, report: &mut ReplayReport) {
                 world.robot_status(s);
                 report.statuses += 1;
             }
+            Err(_) => report.bad_records += 1,
+        },
+        Channel::WallMap => match serde_json::from_slice::<WallMapRecord>(&rec.data) {
+            Ok(m) => match world.set_occupancy(&m.occupancy()) {
+                Ok(_) => report.wall_maps += 1,
+                Err(_) => report.bad_records += 1,
+            },
             Err(_) => report.bad_records += 1,
         },
         _ => {}

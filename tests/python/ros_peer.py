@@ -13,6 +13,9 @@ rmw_fastrtps_cpp): the wheels hold only Fast DDS's rmw, and rclpy exits at impor
   encode-misc OUTDIR                         a PoseWithCovarianceStamped, an Odometry, an
                                              OccupancyGrid (rclpy) and a TFMessage (mcap_ros2's
                                              encoder: tf2_msgs is not on PyPI), with values.json
+  encode-grid SPEC OUT                       an OccupancyGrid (rclpy) from SPEC (JSON: frame,
+                                             resolution, width, height, origin [x, y], and
+                                             occupied [[col, row], ...] at 100, the rest 0)
   decode FILE TYPE                           decodes FILE (rclpy for sensor/nav/geometry/
                                              visualization types, mcap_ros2 for tf2_msgs and
                                              vision_msgs, given MSGDIR's definitions) and prints
@@ -143,6 +146,25 @@ def encode_misc(outdir):
     values["tf"] = tf
     with open(os.path.join(outdir, "values.json"), "w") as f:
         json.dump(values, f)
+
+
+def encode_grid(spec_path, out):
+    from nav_msgs.msg import OccupancyGrid
+
+    serialize, _ = _rclpy()
+    with open(spec_path) as f:
+        spec = json.load(f)
+    g = OccupancyGrid(header=_header(1_700_000_003_000_000_000, spec["frame"]))
+    g.info.resolution = float(spec["resolution"])
+    g.info.width, g.info.height = spec["width"], spec["height"]
+    g.info.origin.position.x, g.info.origin.position.y = map(float, spec["origin"])
+    g.info.origin.orientation.w = 1.0
+    data = [0] * (spec["width"] * spec["height"])
+    for c, r in spec["occupied"]:
+        data[r * spec["width"] + c] = 100
+    g.data = data
+    with open(out, "wb") as f:
+        f.write(serialize(g))
 
 
 def _plain(m):
@@ -344,6 +366,8 @@ def main(argv):
         encode_depth(args[0], int(args[1]), int(args[2]), int(args[3]), args[4], args[5])
     elif cmd == "encode-misc":
         encode_misc(args[0])
+    elif cmd == "encode-grid":
+        encode_grid(args[0], args[1])
     elif cmd == "decode":
         decode(args[0], args[1])
     elif cmd == "hashes":

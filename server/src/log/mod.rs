@@ -190,6 +190,9 @@ fn deserialize_millis<'de, D: Deserializer<'de>>(d: D) -> Result<Duration, D::Er
     u64::deserialize(d).map(Duration::from_millis)
 }
 
+/// How many channels the log has.
+pub const CHANNELS: usize = 9;
+
 /// The channels of the log.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Channel {
@@ -209,11 +212,13 @@ pub enum Channel {
     Tf,
     /// `/log`: `foxglove.Log` server messages (see [`log_message`]).
     Log,
+    /// `/wall_map`: each occupancy map applied as the wall mask (`WallMapRecord`).
+    WallMap,
 }
 
 impl Channel {
     /// Every channel, in declaration order.
-    pub const ALL: [Channel; 8] = [
+    pub const ALL: [Channel; CHANNELS] = [
         Channel::Observations,
         Channel::Rejected,
         Channel::Objects,
@@ -222,6 +227,7 @@ impl Channel {
         Channel::Scene,
         Channel::Tf,
         Channel::Log,
+        Channel::WallMap,
     ];
 
     /// The MCAP topic.
@@ -235,6 +241,7 @@ impl Channel {
             Channel::Scene => "/scene",
             Channel::Tf => "/tf",
             Channel::Log => "/log",
+            Channel::WallMap => "/wall_map",
         }
     }
 
@@ -254,6 +261,7 @@ impl Channel {
             Channel::Scene => "foxglove.SceneUpdate",
             Channel::Tf => "foxglove.FrameTransform",
             Channel::Log => "foxglove.Log",
+            Channel::WallMap => "cartomatic.WallMapRecord",
         }
     }
 
@@ -277,6 +285,7 @@ impl Channel {
             Channel::Scene => Ok(schemas::scene_update()),
             Channel::Tf => Ok(schemas::frame_transform()),
             Channel::Log => Ok(schemas::log()),
+            Channel::WallMap => find(cartomatic_fusion::records::schemas(), "wall_map"),
         }
     }
 

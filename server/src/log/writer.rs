@@ -10,7 +10,7 @@ pub(super) struct OpenLog {
     /// Bytes handed to the file so far (shared with the [`CountingFile`] inside `writer`).
     bytes: Arc<AtomicU64>,
     /// MCAP channel id of each [`Channel`] once registered in this file.
-    ids: [Option<u16>; 8],
+    ids: [Option<u16>; CHANNELS],
     /// A second handle on the file, for `fsync` while the writer owns the first.
     sync: File,
 }
@@ -80,12 +80,12 @@ impl Seek for CountingFile {
 pub struct LogWriter {
     cfg: LogConfig,
     /// Serialised schema of each channel, by [`Channel::index`].
-    schemas: [Vec<u8>; 8],
+    schemas: [Vec<u8>; CHANNELS],
     current: Option<OpenLog>,
     /// Path of the current (or, after an error, the last) file.
     path: PathBuf,
     /// Next sequence number of each channel (continues across files).
-    sequences: [u32; 8],
+    sequences: [u32; CHANNELS],
     last_flush: Instant,
     /// Messages written since the last flush.
     dirty: bool,
@@ -127,7 +127,7 @@ impl LogWriter {
                 cfg.chunk_size
             )));
         }
-        let mut schemas: [Vec<u8>; 8] = Default::default();
+        let mut schemas: [Vec<u8>; CHANNELS] = Default::default();
         for channel in Channel::ALL {
             schemas[channel.index()] =
                 serde_json::to_vec(&channel.schema()?).map_err(|source| LogError::Schema {
@@ -143,7 +143,7 @@ impl LogWriter {
             schemas,
             path: current.path.clone(),
             current: Some(current),
-            sequences: [0; 8],
+            sequences: [0; CHANNELS],
             last_flush: Instant::now(),
             dirty: false,
             bytes_done: 0,
@@ -444,7 +444,7 @@ pub(super) fn open_log(cfg: &LogConfig) -> Result<OpenLog, LogError> {
         writer,
         path,
         bytes,
-        ids: [None; 8],
+        ids: [None; CHANNELS],
         sync,
     })
 }

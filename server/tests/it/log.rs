@@ -184,6 +184,17 @@ fn sample(channel: Channel, i: u64) -> Vec<u8> {
         ),
         Channel::Tf => log::frame_transform("r1", &pose, stamp),
         Channel::Log => log::log_message(2, "server", &format!("message {i}"), stamp),
+        Channel::WallMap => serde_json::to_value(cartomatic_fusion::records::WallMapRecord {
+            stamp_ns: stamp,
+            frame_id: "map".into(),
+            origin: [-1.0, 2.5],
+            yaw: 0.0,
+            resolution: 0.05,
+            width: 3,
+            height: 2,
+            data: vec![0, 100, 255, 0, 50, i as u8],
+        })
+        .unwrap(),
     };
     serde_json::to_vec(&value).unwrap()
 }
@@ -207,7 +218,8 @@ fn channels_topics_and_schema_names() {
             "/admin",
             "/scene",
             "/tf",
-            "/log"
+            "/log",
+            "/wall_map"
         ]
     );
     for c in Channel::ALL {
@@ -275,7 +287,7 @@ fn every_channel_round_trips() {
             });
         }
     }
-    assert_eq!(w.messages_written(), 24);
+    assert_eq!(w.messages_written(), 27);
     let path = w.path().to_path_buf();
     w.finish().unwrap();
     assert_eq!(log_files(&dir).unwrap(), vec![path.clone()]);
@@ -285,7 +297,7 @@ fn every_channel_round_trips() {
         report,
         FileReport {
             path,
-            messages: 24,
+            messages: 27,
             skipped: 0,
             truncated: false,
             error: None
@@ -719,6 +731,7 @@ fn the_file_holds_the_proto_schemas_and_messages_match_them() {
         Channel::RobotStatus => named(cartomatic_proto::schemas(), "robot_status"),
         Channel::Rejected => named(cartomatic_fusion::records::schemas(), "rejected"),
         Channel::Admin => named(cartomatic_fusion::records::schemas(), "admin"),
+        Channel::WallMap => named(cartomatic_fusion::records::schemas(), "wall_map"),
         other => other.schema().unwrap(),
     };
     let mut seen = BTreeMap::new();
@@ -740,13 +753,13 @@ fn the_file_holds_the_proto_schemas_and_messages_match_them() {
         assert!(errors.is_empty(), "{channel:?}: {errors:?}");
         *seen.entry(channel).or_insert(0) += 1;
     }
-    assert_eq!(seen.len(), 8);
+    assert_eq!(seen.len(), Channel::ALL.len());
     assert!(seen.values().all(|n| *n == 2));
     let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
     let stats = summary.stats.unwrap();
-    assert_eq!((stats.message_count, stats.channel_count), (16, 8));
+    assert_eq!((stats.message_count, stats.channel_count), (18, 9));
     // The summary repeats every schema.
-    assert_eq!(summary.schemas.len(), 8);
+    assert_eq!(summary.schemas.len(), Channel::ALL.len());
 }
 
 #[test]
