@@ -22,11 +22,13 @@ rmw_fastrtps_cpp): the wheels hold only Fast DDS's rmw, and rclpy exits at impor
                                              it as JSON
   hashes NAME...                             the RIHS01 hash of each type as its installed package
                                              ships it (share/<pkg>/msg/<Type>.json), or null
-  publish ENDPOINT RAWDIR                     a ROS 2 robot over rmw_zenoh (eclipse-zenoh): waits for
+  publish ENDPOINT RAWDIR [images]            a ROS 2 robot over rmw_zenoh (eclipse-zenoh): waits for
                                              the agent's node and subscription in the graph
                                              (@ros2_lv liveliness), then publishes each frame of
                                              RAWDIR/frames.json (rclpy's PointCloud2, /tf from
-                                             mcap_ros2) with rmw_zenoh's attachment, and waits for
+                                             mcap_ros2; with `images`, depth + colour + CameraInfo
+                                             as encode-depth makes them) with rmw_zenoh's
+                                             attachment, and waits for
                                              the agent's Detection3DArray (decoded by mcap_ros2)
                                              before the next; prints GRAPH and DETECTIONS lines
   bag RAWDIR OUT                             a ROS 2 bag (MCAP, mcap_ros2.writer) of the frames
@@ -68,10 +70,11 @@ def encode_cloud(raw, w, h, stamp_ns, frame, out):
         f.write(serialize(msg))
 
 
-def encode_depth(raw, w, h, stamp_ns, frame, outdir):
+def _depth_images(raw, w, h, stamp_ns, frame):
+    """The points of RAW as a 32FC1 depth image, a bgr8 colour image and a CameraInfo whose K
+    is fitted to them (least squares), and K."""
     from sensor_msgs.msg import CameraInfo, Image
 
-    serialize, _ = _rclpy()
     xyz, rgb = _points(raw, w, h)
     u = np.tile(np.arange(w), h).astype(np.float64)
     v = np.repeat(np.arange(h), w).astype(np.float64)
@@ -91,6 +94,12 @@ def encode_depth(raw, w, h, stamp_ns, frame, outdir):
                       d=[0.0] * 5, k=[fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
                       r=[1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0],
                       p=[fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0])
+    return dimg, cimg, info, (fx, fy, cx, cy)
+
+
+def encode_depth(raw, w, h, stamp_ns, frame, outdir):
+    serialize, _ = _rclpy()
+    dimg, cimg, info, (fx, fy, cx, cy) = _depth_images(raw, w, h, stamp_ns, frame)
     for name, msg in (("depth", dimg), ("colour", cimg), ("info", info)):
         with open(os.path.join(outdir, name + ".cdr"), "wb") as f:
             f.write(serialize(msg))
@@ -284,7 +293,7 @@ def _pointcloud2(fr):
         data=rec.tobytes())
 
 
-def publish(endpoint, rawdir):
+def publish(endpoint, rawdir, mode="cloud"):
     import hashlib
     import struct
     import threading
@@ -325,7 +334,8 @@ def publish(endpoint, rawdir):
         while time.time() < deadline:
             graph = [str(r.ok.key_expr) for r in session.liveliness().get("@ros2_lv/0/**")
                      if r.ok is not None]
-            if any("/MS/" in t and "%camera%depth%points" in t for t in graph):
+            wanted = "%camera%depth%points" if mode == "cloud" else "%camera%depth%image_rect_raw"
+            if any("/MS/" in t and wanted in t for t in graph):
                 break
             time.sleep(0.2)
         print("GRAPH " + json.dumps(sorted(graph)), flush=True)
@@ -336,7 +346,19 @@ def publish(endpoint, rawdir):
         tf_name = "tf2_msgs/msg/TFMessage"
         encode_tf = __import__("mcap_ros2._dynamic", fromlist=["x"]).serialize_dynamic(
             tf_name, _schema(tf_name))[tf_name]
-        seq = {"cloud": 0, "tf": 0}
+        seq = {"cloud": 0, "tf": 0, "depth": 0, "colour": 0, "info": 0}
+        img_dds, info_dds = "sensor_msgs::msg::dds_::Image_", "sensor_msgs::msg::dds_::CameraInfo_"
+        share = os.path.join(sys.prefix, "share", "sensor_msgs", "msg")
+
+        def rihs(ty):
+            with open(os.path.join(share, ty + ".json")) as f:
+                return json.load(f)["type_hashes"][0]["hash_string"]
+
+        image_keys = {
+            "depth": f"0/camera/depth/image_rect_raw/{img_dds}/{rihs('Image')}",
+            "colour": f"0/camera/color/image_raw/{img_dds}/{rihs('Image')}",
+            "info": f"0/camera/depth/camera_info/{info_dds}/{rihs('CameraInfo')}",
+        }
 
         def put(key, which, data):
             seq[which] += 1
@@ -349,7 +371,13 @@ def publish(endpoint, rawdir):
             put(tf_key, "tf", encode_tf(_tf(fr, t - 1000)))
             with cond:
                 before = len(got)
-            put(cloud_key, "cloud", bytes(serialize(_pointcloud2(fr))))
+            if mode == "cloud":
+                put(cloud_key, "cloud", bytes(serialize(_pointcloud2(fr))))
+            else:
+                dimg, cimg, info, _ = _depth_images(fr["raw"], fr["width"], fr["height"], t,
+                                                    fr["frame"])
+                for which, msg in (("info", info), ("colour", cimg), ("depth", dimg)):
+                    put(image_keys[which], which, bytes(serialize(msg)))
             put(tf_key, "tf", encode_tf(_tf(fr, t + 1000)))
             with cond:
                 cond.wait_for(lambda: len(got) > before, timeout=60)
@@ -373,7 +401,7 @@ def main(argv):
     elif cmd == "hashes":
         hashes(args)
     elif cmd == "publish":
-        publish(args[0], args[1])
+        publish(*args)
     elif cmd == "bag":
         bag(args[0], args[1])
     else:

@@ -22,7 +22,19 @@ use zenoh::Wait;
 
 #[test]
 fn a_ros2_robot_over_rmw_zenoh_gives_the_pcd_sources_observations() {
-    let (dir, pcd_dir, extrinsic) = prepare("ros2-live");
+    live(false);
+}
+
+/// The same frames as most current drivers publish them: registered depth (`32FC1`), colour
+/// (`bgr8`) and the depth camera's `CameraInfo` (K fitted to the Kinect's points), built with
+/// sensor_msgs' classes; the agent projects them back into the organized cloud.
+#[test]
+fn a_ros2_robot_publishing_depth_and_colour_gives_the_pcd_sources_observations() {
+    live(true);
+}
+
+fn live(images: bool) {
+    let (dir, pcd_dir, extrinsic) = prepare(if images { "ros2-images" } else { "ros2-live" });
     let endpoint = common::loopback_endpoint();
     let session = ZenohArgs::endpoints(std::slice::from_ref(&endpoint), &[])
         .open()
@@ -33,12 +45,15 @@ fn a_ros2_robot_over_rmw_zenoh_gives_the_pcd_sources_observations() {
     config.max_frames = Some(3);
     config.record = Some(dir.join("run.mcap"));
     let graph = Graph::new(0, "/", "cartomatic_agent").unwrap();
-    let node = Ros2Node::join(
-        &session,
-        graph,
-        FrameConfig::cloud_with_tf("/camera/depth/points"),
-    )
-    .unwrap();
+    let mut frames = FrameConfig::cloud_with_tf("/camera/depth/points");
+    if images {
+        frames.camera = cartomatic_ros::frames::CameraConfig::Images {
+            depth: "/camera/depth/image_rect_raw".into(),
+            colour: "/camera/color/image_raw".into(),
+            info: "/camera/depth/camera_info".into(),
+        };
+    }
+    let node = Ros2Node::join(&session, graph, frames).unwrap();
     let agent = {
         let config = config.clone();
         std::thread::spawn(move || {
@@ -57,6 +72,7 @@ fn a_ros2_robot_over_rmw_zenoh_gives_the_pcd_sources_observations() {
     let mut child = Command::new(common::python())
         .arg(common::script("ros_peer.py"))
         .args(["publish".as_ref(), endpoint.as_ref(), dir.as_os_str()])
+        .args(images.then_some("images"))
         .env_remove("RMW_IMPLEMENTATION")
         .stdout(Stdio::piped())
         .spawn()
@@ -84,13 +100,12 @@ fn a_ros2_robot_over_rmw_zenoh_gives_the_pcd_sources_observations() {
             .any(|t| t.starts_with("@ros2_lv/0/") && t.contains(kind) && t.contains(needle))
     };
     assert!(has("/NN/%/%/cartomatic_agent", ""), "{graph:?}");
-    assert!(
-        has(
-            "/MS/%/%/cartomatic_agent/%camera%depth%points/sensor_msgs::msg::dds_::PointCloud2_/RIHS01_",
-            "/2::,5:,:,:,,"
-        ),
-        "{graph:?}"
-    );
+    let camera = if images {
+        "/MS/%/%/cartomatic_agent/%camera%depth%image_rect_raw/sensor_msgs::msg::dds_::Image_/RIHS01_"
+    } else {
+        "/MS/%/%/cartomatic_agent/%camera%depth%points/sensor_msgs::msg::dds_::PointCloud2_/RIHS01_"
+    };
+    assert!(has(camera, "/2::,5:,:,:,,"), "{graph:?}");
     assert!(
         has("/MS/", "/%tf_static/tf2_msgs::msg::dds_::TFMessage_/"),
         "{graph:?}"
