@@ -16,6 +16,10 @@ use std::path::PathBuf;
 #[derive(Debug, Parser)]
 #[command(name = "cartomatic-demo", version, about, long_about = None)]
 struct DemoArgs {
+    /// Log format on stderr: text (coloured only on a terminal) or JSON lines for log
+    /// shippers. The level is `RUST_LOG`'s.
+    #[arg(long, value_enum, default_value_t)]
+    log_format: cartomatic_zenoh::logging::LogFormat,
     /// Simulated robots (r1 … rN), 1 to 64.
     #[arg(long, default_value_t = 7)]
     robots: usize,
@@ -128,14 +132,8 @@ async fn demo(a: DemoArgs) -> Result<()> {
 }
 
 fn main() -> std::process::ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
     let args = DemoArgs::parse();
+    cartomatic_zenoh::logging::init(args.log_format, "info");
     let result = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()

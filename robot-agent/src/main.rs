@@ -23,6 +23,10 @@ mod run_cli;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Log format on stderr: text (coloured only on a terminal) or JSON lines for log
+    /// shippers. The level is `RUST_LOG`'s.
+    #[arg(long, global = true, value_enum, default_value_t)]
+    log_format: cartomatic_zenoh::logging::LogFormat,
 }
 
 #[derive(Debug, Subcommand)]
@@ -244,14 +248,9 @@ struct BenchArgs {
 }
 
 fn main() -> std::process::ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
     let cli = Cli::parse();
+    let log_format = cli.log_format;
+    cartomatic_zenoh::logging::init(log_format, "info");
     let result = match cli.command {
         Command::Inspect(a) => inspect(a),
         Command::EvalSeg(a) => eval_seg(a),
@@ -268,7 +267,7 @@ fn main() -> std::process::ExitCode {
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            cartomatic_zenoh::logging::fatal(log_format, &format_args!("{e:#}"));
             std::process::ExitCode::FAILURE
         }
     }

@@ -22,6 +22,10 @@ use std::path::PathBuf;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Log format on stderr: text (coloured only on a terminal) or JSON lines for log
+    /// shippers. The level is `RUST_LOG`'s.
+    #[arg(long, global = true, value_enum, default_value_t)]
+    log_format: cartomatic_zenoh::logging::LogFormat,
 }
 
 #[derive(Debug, Subcommand)]
@@ -146,7 +150,8 @@ async fn serve(a: ServeArgs, mut cfg: ServerConfig) -> Result<()> {
     })
     .await
     .context("starting the server")?;
-    eprintln!(
+    tracing::info!(
+        http = %running.http_addr,
         "server ready: HTTP on http://{}  (Ctrl-C to stop)",
         running.http_addr
     );
@@ -271,14 +276,9 @@ fn replay(a: ReplayArgs) -> Result<()> {
 }
 
 fn main() -> std::process::ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
     let cli = Cli::parse();
+    let log_format = cli.log_format;
+    cartomatic_zenoh::logging::init(log_format, "info");
     let result = match cli.command {
         // The configuration first: the runtime's threads take `[http] thread_nice` as they
         // start.
@@ -299,7 +299,7 @@ fn main() -> std::process::ExitCode {
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            cartomatic_zenoh::logging::fatal(log_format, &format_args!("{e:#}"));
             std::process::ExitCode::FAILURE
         }
     }

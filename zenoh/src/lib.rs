@@ -148,6 +148,8 @@ pub fn now_ns() -> u64 {
 
 /// The advanced publisher and subscriber settings of the observation stream (zenoh-ext), in one
 /// place so that the agent, the server and the load tools cannot drift apart.
+pub mod logging;
+
 pub mod presets {
     use std::time::Duration;
     use zenoh_ext::{CacheConfig, HistoryConfig, MissDetectionConfig, RecoveryConfig};

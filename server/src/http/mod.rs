@@ -82,8 +82,9 @@ pub const DEFAULT_ADMIN_TOKEN_ENV: &str = "CARTOMATIC_ADMIN_TOKEN";
 /// Interval of the keep-alive comments on `GET /api/v1/events`.
 pub const SSE_KEEP_ALIVE: Duration = Duration::from_secs(15);
 
-/// Content type of `GET /metrics` (Prometheus text exposition format).
-pub const METRICS_CONTENT_TYPE: &str = "text/plain; version=0.0.4; charset=utf-8";
+/// Content type of `GET /metrics`: what prometheus-client writes is the OpenMetrics text
+/// format (`# EOF`, `_total` counters, `# UNIT`), which Prometheus reads when it is labelled so.
+pub const METRICS_CONTENT_TYPE: &str = "application/openmetrics-text; version=1.0.0; charset=utf-8";
 
 /// Content type of the CSV report.
 pub const CSV_CONTENT_TYPE: &str = "text/csv; charset=utf-8";

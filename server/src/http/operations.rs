@@ -91,7 +91,7 @@ pub(super) async fn openapi_json(Extension(doc): Extension<OpenApiJson>) -> Resp
     path = "/metrics",
     tag = "operations",
     responses((status = 200, description = "Prometheus text exposition format", body = String,
-        content_type = "text/plain; version=0.0.4; charset=utf-8"))
+        content_type = "application/openmetrics-text; version=1.0.0; charset=utf-8"))
 )]
 pub(super) async fn metrics(State(shared): State<Arc<Shared>>) -> Response {
     // The core's tick sets the track gauges from the list it builds; only without a current

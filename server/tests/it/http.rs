@@ -478,7 +478,8 @@ async fn metrics_text() {
     let a = get(&f.app, "/metrics").await;
     assert_eq!(a.status, StatusCode::OK);
     assert!(
-        a.content_type().starts_with("text/plain; version=0.0.4"),
+        a.content_type()
+            .starts_with("application/openmetrics-text; version=1.0.0"),
         "{}",
         a.content_type()
     );

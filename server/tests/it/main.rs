@@ -11,6 +11,7 @@ mod hardening;
 mod hostile;
 mod http;
 mod log;
+mod logging;
 mod recovery;
 mod ros2;
 mod server_zenoh;

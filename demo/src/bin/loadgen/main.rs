@@ -54,6 +54,10 @@ use world::*;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Log format on stderr: text (coloured only on a terminal) or JSON lines for log
+    /// shippers. The level is `RUST_LOG`'s.
+    #[arg(long, global = true, value_enum, default_value_t)]
+    log_format: cartomatic_zenoh::logging::LogFormat,
 }
 
 #[derive(Debug, Subcommand)]
@@ -212,8 +216,8 @@ struct MetricsArgs {
 }
 
 fn main() {
-    init_tracing();
     let cli = Cli::parse();
+    cartomatic_zenoh::logging::init(cli.log_format, "warn,cartomatic_loadgen=info");
     let result = match cli.command {
         Command::Publish(a) => publish(&a),
         Command::Sink(a) => sink(&a),
@@ -224,17 +228,6 @@ fn main() {
         eprintln!("cartomatic-loadgen: error: {e:#}");
         std::process::exit(1);
     }
-}
-
-fn init_tracing() {
-    use tracing_subscriber::EnvFilter;
-    let filter = EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| EnvFilter::new("warn,cartomatic_loadgen=info"));
-    tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .with_writer(std::io::stderr)
-        .init();
 }
 
 /// Prints `value` as one JSON line on stdout.
