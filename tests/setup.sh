@@ -6,7 +6,9 @@
 # - Debian's chromium and chromium-driver (the map page's browser test) and openssl (the
 #   secure set-up's certificates), through apt-get (as root, or with sudo);
 # - the Python venv .venv-ci with the eclipse-zenoh client and the mcap reader
-#   (tests/python/setup-venv.sh), which the interoperability tests run.
+#   (tests/python/setup-venv.sh), which the interoperability tests run;
+# - the npm packages of tests/js (third-party schemas the outputs are checked against), with
+#   the machine's Node.js and npm (installed from Debian if missing).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -20,6 +22,7 @@ missing=()
 [ -x /usr/bin/chromedriver ] || missing+=(chromium-driver)
 command -v openssl >/dev/null 2>&1 || missing+=(openssl)
 command -v python3 >/dev/null 2>&1 || missing+=(python3)
+command -v npm >/dev/null 2>&1 || missing+=(npm)
 python3 -c 'import venv, ensurepip' >/dev/null 2>&1 || missing+=(python3-venv)
 if [ "${#missing[@]}" -gt 0 ]; then
   echo "tests/setup.sh: installing ${missing[*]} (Debian packages)" >&2
@@ -30,3 +33,9 @@ if [ "${#missing[@]}" -gt 0 ]; then
 fi
 
 tests/python/setup-venv.sh
+
+if [ ! -f tests/js/node_modules/.package-lock.json ] \
+  || [ tests/js/package-lock.json -nt tests/js/node_modules/.package-lock.json ]; then
+  echo "tests/setup.sh: installing tests/js (npm ci)" >&2
+  npm ci --prefix tests/js --no-audit --no-fund --loglevel=error
+fi

@@ -208,6 +208,45 @@ impl ServerConfig {
         if !(self.arena.margin_m.is_finite() && self.arena.margin_m >= 0.0) {
             return Err(bad("arena.margin_m", self.arena.margin_m, "must be ≥ 0"));
         }
+        for o in &self.http.cors_origins {
+            if !(o == "*"
+                || (o.starts_with("http://") || o.starts_with("https://"))
+                    && axum::http::HeaderValue::from_str(o).is_ok())
+            {
+                return Err(bad(
+                    "http.cors_origins",
+                    o,
+                    "each must be \"*\" or an origin like \"http://10.0.0.5:3000\"",
+                ));
+            }
+        }
+        let geo = &self.http.geojson;
+        match (geo.origin_lat_deg, geo.origin_lon_deg) {
+            (None, None) => {}
+            (Some(lat), Some(lon)) => {
+                if !(-89.0..=89.0).contains(&lat) || !(-180.0..=180.0).contains(&lon) {
+                    return Err(bad(
+                        "http.geojson.origin_lat_deg",
+                        format!("{lat}, {lon}"),
+                        "latitude within ±89°, longitude within ±180°",
+                    ));
+                }
+            }
+            _ => {
+                return Err(bad(
+                    "http.geojson.origin_lat_deg",
+                    "one of latitude and longitude",
+                    "both or neither",
+                ));
+            }
+        }
+        if !geo.map_yaw_deg.is_finite() {
+            return Err(bad(
+                "http.geojson.map_yaw_deg",
+                geo.map_yaw_deg,
+                "must be finite",
+            ));
+        }
         let wm = &self.ros2.wall_map;
         if wm.enabled && !self.ros2.enabled {
             return Err(bad(

@@ -83,6 +83,15 @@ pub struct ObjectsSnapshot {
     pub objects: Arc<Vec<FusedObject>>,
     /// `{"objects": [...]}` as JSON.
     pub json: Arc<[u8]>,
+    /// Its entity tag (`W/"<xxh3-64 of json>"`), computed once per snapshot: a poll of an
+    /// unchanged list is a 304 without hashing 2 MB ([`crate::http`]'s `etag`).
+    pub etag: Arc<str>,
+}
+
+/// The weak entity tag of a body: `W/"<xxh3-64, hex>"`. Weak, because the same tag stands for
+/// the body compressed or not.
+pub fn etag_of(body: &[u8]) -> String {
+    format!("W/\"{:016x}\"", xxhash_rust::xxh3::xxh3_64(body))
 }
 
 impl Shared {
@@ -223,6 +232,7 @@ impl Shared {
         let snap = Arc::new(ObjectsSnapshot {
             checked: Instant::now(),
             objects: Arc::clone(&objects),
+            etag: etag_of(&json).into(),
             json: json.into(),
         });
         *self
@@ -243,6 +253,7 @@ impl Shared {
                 checked: Instant::now(),
                 objects: Arc::clone(&old.objects),
                 json: Arc::clone(&old.json),
+                etag: Arc::clone(&old.etag),
             }));
         }
     }

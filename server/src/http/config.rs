@@ -7,7 +7,7 @@ use super::*;
 pub const MIN_ADMIN_TOKEN_BYTES: usize = 16;
 
 /// The `[http]` table of `server.toml`.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct HttpConfig {
     /// Listen address (`host:port`).
@@ -32,6 +32,27 @@ pub struct HttpConfig {
     pub max_concurrent_requests: usize,
     /// Most event streams (`/api/v1/events`) open at once; further ones get 503.
     pub max_event_streams: usize,
+    /// Origins whose browser pages may read the API (CORS), e.g. the mapping team's tool at
+    /// `http://10.0.0.5:3000`; `"*"` for any; empty (the default): no CORS headers, so only
+    /// pages served by the server itself read it.
+    pub cors_origins: Vec<String>,
+    /// Where the map is on Earth, for `/api/v1/objects.geojson`.
+    pub geojson: GeoJsonConfig,
+}
+
+/// `[http.geojson]`: the map frame's place on Earth. With an origin, GeoJSON coordinates are
+/// WGS 84 longitude and latitude (RFC 7946), from a local tangent plane at the origin (exact
+/// to a millimetre over an arena); without, they are the map's own metres (x, y), which web-map
+/// tools read in a plain Cartesian frame (Leaflet's `CRS.Simple`, QGIS without a CRS).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GeoJsonConfig {
+    /// Latitude of the map's origin (degrees, WGS 84).
+    pub origin_lat_deg: Option<f64>,
+    /// Longitude of the map's origin (degrees, WGS 84).
+    pub origin_lon_deg: Option<f64>,
+    /// Heading of the map's x axis, counter-clockwise from east (degrees).
+    pub map_yaw_deg: f64,
 }
 
 impl Default for HttpConfig {
@@ -46,6 +67,8 @@ impl Default for HttpConfig {
             max_connections: 512,
             max_concurrent_requests: 64,
             max_event_streams: 32,
+            cors_origins: Vec::new(),
+            geojson: GeoJsonConfig::default(),
         }
     }
 }

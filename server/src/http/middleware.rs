@@ -88,3 +88,58 @@ pub(super) async fn time_limit(
 
 // ---------------------------------------------------------------------------------------------
 // Assembly
+
+/// Entity tags on the map's readings (the list, the report, GeoJSON): every 200 carries
+/// `ETag` (the snapshot's, computed once per tick, for the whole list; else the body's hash),
+/// and a request whose `If-None-Match` matches gets `304 Not Modified` with no body, so a
+/// client polling an unchanged map downloads nothing.
+pub(super) async fn etag(req: Request, next: Next) -> Response {
+    let asked = req
+        .headers()
+        .get(axum::http::header::IF_NONE_MATCH)
+        .cloned();
+    let res = next.run(req).await;
+    if res.status() != StatusCode::OK {
+        return res;
+    }
+    let (mut parts, body) = res.into_parts();
+    let (tag, body) = match parts.headers.get(axum::http::header::ETAG) {
+        Some(t) => (t.clone(), body),
+        None => {
+            // Bodies here are built whole in memory: collecting them again costs a copy.
+            let bytes = match axum::body::to_bytes(body, usize::MAX).await {
+                Ok(b) => b,
+                Err(e) => {
+                    return ApiError::new(
+                        StatusCode::INTERNAL_SERVER_ERROR,
+                        format!("reading the response: {e}"),
+                    )
+                    .into_response();
+                }
+            };
+            let Ok(tag) = HeaderValue::from_str(&crate::service::etag_of(&bytes)) else {
+                return Response::from_parts(parts, axum::body::Body::from(bytes));
+            };
+            parts.headers.insert(axum::http::header::ETAG, tag.clone());
+            (tag, axum::body::Body::from(bytes))
+        }
+    };
+    if asked.is_some_and(|a| if_none_match(&a, &tag)) {
+        let mut not_modified = StatusCode::NOT_MODIFIED.into_response();
+        not_modified
+            .headers_mut()
+            .insert(axum::http::header::ETAG, tag);
+        return not_modified;
+    }
+    Response::from_parts(parts, body)
+}
+
+/// RFC 9110 §13.1.2: `*`, or any listed tag equal to `tag` by weak comparison.
+fn if_none_match(header: &HeaderValue, tag: &HeaderValue) -> bool {
+    let weak = |t: &str| t.trim().trim_start_matches("W/").to_owned();
+    let (Ok(list), Ok(tag)) = (header.to_str(), tag.to_str()) else {
+        return false;
+    };
+    let tag = weak(tag);
+    list.split(',').any(|t| t.trim() == "*" || weak(t) == tag)
+}

@@ -20,7 +20,7 @@ impl Page {
 
     /// The objects of `all` (sorted by id) passing `filter`, on this page, and the next
     /// page's cursor.
-    fn select(
+    pub(super) fn select(
         &self,
         all: &[FusedObject],
         filter: &ObjectFilter,
@@ -114,11 +114,16 @@ pub(super) async fn list_objects(
     // The core thread's snapshot (at most 3 ticks old) when it runs: no world lock at all.
     if let Some(snap) = shared.snapshot(crate::service::SNAPSHOT_MAX_AGE) {
         if filter == cartomatic_fusion::world::ObjectFilter::default() && page.is_all() {
-            return Ok((
+            let etag = HeaderValue::from_str(&snap.etag).ok();
+            let mut res = (
                 [(CONTENT_TYPE, HeaderValue::from_static("application/json"))],
                 axum::body::Bytes::from_owner(snap.json.clone()),
             )
-                .into_response());
+                .into_response();
+            if let Some(tag) = etag {
+                res.headers_mut().insert(axum::http::header::ETAG, tag);
+            }
+            return Ok(res);
         }
         return off_runtime(move || {
             let (objects, next) = page.select(&snap.objects, &filter);

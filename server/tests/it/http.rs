@@ -1063,8 +1063,9 @@ async fn real_server() {
 // The OpenAPI document against the routes
 
 /// Every route the router serves (method, path template), listed by hand.
-const ROUTES: [(&str, &str); 13] = [
+const ROUTES: [(&str, &str); 14] = [
     ("get", "/api/v1/objects"),
+    ("get", "/api/v1/objects.geojson"),
     ("get", "/api/v1/floorplan"),
     ("get", "/api/v1/objects/{id}"),
     ("get", "/api/v1/robots"),
@@ -1292,7 +1293,7 @@ async fn check_against_doc(
     let body = axum::body::to_bytes(response.into_body(), usize::MAX)
         .await
         .unwrap();
-    if media(&content_type) == "application/json" {
+    if ["application/json", "application/geo+json"].contains(&media(&content_type).as_str()) {
         let instance: Value = serde_json::from_slice(&body).unwrap();
         let error = instance["error"].as_str().unwrap_or("");
         assert!(!error.starts_with("no route"), "{what}: {error}");
@@ -1707,5 +1708,331 @@ async fn the_object_list_pages_by_cursor() {
         get(&f.app, &format!("/api/v1/objects?limit={bad}"))
             .await
             .assert_error(StatusCode::BAD_REQUEST);
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// HTTP as clients expect (issue #18, item 2)
+
+async fn get_with(app: &Router, uri: &str, headers: &[(&str, &str)]) -> Answer {
+    let mut req = request(Method::GET, uri, None, None);
+    for (k, v) in headers {
+        req.headers_mut().insert(
+            axum::http::HeaderName::from_bytes(k.as_bytes()).unwrap(),
+            axum::http::HeaderValue::from_str(v).unwrap(),
+        );
+    }
+    send(app, req).await
+}
+
+fn header<'a>(a: &'a Answer, name: &str) -> Option<&'a str> {
+    a.headers.get(name).map(|v| v.to_str().unwrap())
+}
+
+#[tokio::test]
+async fn answers_are_compressed_when_the_client_asks() {
+    let f = fixture();
+    for uri in [
+        "/api/v1/objects",
+        "/api/v1/report",
+        "/api/v1/report?format=csv",
+        "/api/v1/objects.geojson",
+    ] {
+        let plain = get(&f.app, uri).await;
+        assert_eq!(plain.status, StatusCode::OK);
+        assert_eq!(header(&plain, "content-encoding"), None, "{uri}");
+        let gz = get_with(&f.app, uri, &[("accept-encoding", "gzip")]).await;
+        assert_eq!(header(&gz, "content-encoding"), Some("gzip"), "{uri}");
+        assert!(header(&gz, "vary").unwrap().contains("accept-encoding"));
+        let mut out = Vec::new();
+        std::io::Read::read_to_end(&mut flate2::read::GzDecoder::new(&gz.body[..]), &mut out)
+            .unwrap();
+        assert_eq!(out, plain.body, "{uri}");
+        let zs = get_with(&f.app, uri, &[("accept-encoding", "zstd")]).await;
+        assert_eq!(header(&zs, "content-encoding"), Some("zstd"), "{uri}");
+        assert_eq!(zstd::decode_all(&zs.body[..]).unwrap(), plain.body, "{uri}");
+    }
+    // Never the event stream: a compressor would hold its events back.
+    let req = {
+        let mut r = request(Method::GET, "/api/v1/events", None, None);
+        r.headers_mut().insert(
+            "accept-encoding",
+            axum::http::HeaderValue::from_static("gzip"),
+        );
+        r
+    };
+    let res = f.app.clone().oneshot(req).await.unwrap();
+    assert_eq!(res.status(), StatusCode::OK);
+    assert!(res.headers().get("content-encoding").is_none());
+}
+
+#[tokio::test]
+async fn a_matching_etag_gets_304_and_a_change_a_new_tag() {
+    let f = fixture();
+    for uri in [
+        "/api/v1/objects",
+        "/api/v1/objects?status=resolved",
+        "/api/v1/report",
+        "/api/v1/objects.geojson",
+    ] {
+        let first = get(&f.app, uri).await;
+        let tag = header(&first, "etag").expect("an ETag").to_owned();
+        assert!(tag.starts_with("W/\""), "{tag}");
+        let again = get_with(&f.app, uri, &[("if-none-match", &tag)]).await;
+        assert_eq!(again.status, StatusCode::NOT_MODIFIED, "{uri}");
+        assert!(again.body.is_empty());
+        assert_eq!(header(&again, "etag"), Some(tag.as_str()));
+        // A list of tags, the strong form of the same tag, and `*` match too; another does not.
+        let strong = tag.trim_start_matches("W/").to_owned();
+        for inm in [format!("\"x\", {tag}"), strong, "*".to_owned()] {
+            let r = get_with(&f.app, uri, &[("if-none-match", &inm)]).await;
+            assert_eq!(r.status, StatusCode::NOT_MODIFIED, "{uri} {inm}");
+        }
+        let other = get_with(&f.app, uri, &[("if-none-match", "W/\"0\"")]).await;
+        assert_eq!(other.status, StatusCode::OK);
+        assert_eq!(other.body, first.body);
+    }
+    // A change: the list's tag changes, and the old one no longer matches.
+    let old = get(&f.app, "/api/v1/objects").await;
+    let old_tag = header(&old, "etag").unwrap().to_owned();
+    f.shared
+        .world()
+        .ingest(&observation("r4", 2, 0, BOX, &["blue_box"]));
+    let new = get_with(&f.app, "/api/v1/objects", &[("if-none-match", &old_tag)]).await;
+    assert_eq!(new.status, StatusCode::OK);
+    assert_ne!(header(&new, "etag").unwrap(), old_tag);
+
+    // From the core's snapshot: its tag, computed once per snapshot.
+    let objects = f.shared.world().objects(&Default::default());
+    let parts: Vec<Vec<u8>> = objects
+        .iter()
+        .map(|o| serde_json::to_vec(o).unwrap())
+        .collect();
+    f.shared.set_snapshot_parts(objects, &parts);
+    let snap = f.shared.snapshot(Duration::from_secs(5)).unwrap();
+    let from_snap = get(&f.app, "/api/v1/objects").await;
+    assert_eq!(header(&from_snap, "etag"), Some(&*snap.etag));
+    assert_eq!(
+        *snap.etag,
+        cartomatic_server::service::etag_of(&from_snap.body)
+    );
+    let cached = get_with(&f.app, "/api/v1/objects", &[("if-none-match", &snap.etag)]).await;
+    assert_eq!(cached.status, StatusCode::NOT_MODIFIED);
+}
+
+/// GeoJSON's own JSON Schema (the geojson-schema npm package of geojson/schema, installed by
+/// tests/setup.sh into tests/js).
+fn geojson_schema() -> Value {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../tests/js/node_modules/geojson-schema/FeatureCollection.json"
+    );
+    let text = std::fs::read_to_string(path)
+        .unwrap_or_else(|e| panic!("{path}: {e} (run tests/setup.sh)"));
+    serde_json::from_str(&text).unwrap()
+}
+
+#[tokio::test]
+async fn the_map_as_geojson_validates_against_the_specifications_schema() {
+    let schema = geojson_schema();
+    let validator = jsonschema::validator_for(&schema).unwrap();
+    // In map metres.
+    let f = fixture();
+    let a = get(&f.app, "/api/v1/objects.geojson").await;
+    assert_eq!(a.status, StatusCode::OK);
+    assert_eq!(a.content_type(), "application/geo+json");
+    let doc = a.json();
+    let errors: Vec<String> = validator.iter_errors(&doc).map(|e| e.to_string()).collect();
+    assert!(errors.is_empty(), "{errors:?}");
+    let features = doc["features"].as_array().unwrap();
+    assert_eq!(features.len(), 4);
+    let ball = id_at(&f.shared, BALL);
+    let fb = features.iter().find(|x| x["id"] == ball.as_str()).unwrap();
+    assert_eq!(fb["properties"]["class"], "red_ball");
+    assert_eq!(fb["properties"]["status"], "resolved");
+    assert!(fb["properties"]["confidence"].as_f64().unwrap() > 0.5);
+    assert_eq!(fb["properties"]["size_m"].as_array().unwrap().len(), 3);
+    let c = &fb["geometry"]["coordinates"];
+    assert!((c[0].as_f64().unwrap() - BALL[0]).abs() < 0.2);
+    // The list's filters apply.
+    let resolved = get(&f.app, "/api/v1/objects.geojson?status=resolved")
+        .await
+        .json();
+    assert_eq!(resolved["features"].as_array().unwrap().len(), 2);
+    get(&f.app, "/api/v1/objects.geojson?status=lost")
+        .await
+        .assert_error(StatusCode::BAD_REQUEST);
+    // Paged as the list: `next` (a foreign member, RFC 7946 §6.1) is the next page's cursor.
+    let first = get(&f.app, "/api/v1/objects.geojson?limit=3").await.json();
+    assert_eq!(first["features"].as_array().unwrap().len(), 3);
+    assert!(validator.iter_errors(&first).next().is_none());
+    let next = first["next"].as_str().unwrap();
+    let rest = get(
+        &f.app,
+        &format!("/api/v1/objects.geojson?limit=3&cursor={next}"),
+    )
+    .await
+    .json();
+    assert_eq!(rest["features"].as_array().unwrap().len(), 1);
+    assert!(rest.get("next").is_none());
+
+    // Georeferenced: WGS 84 longitude and latitude; the map's x axis pointing north (yaw 90°).
+    let mut cfg = HttpConfig::default();
+    cfg.geojson.origin_lat_deg = Some(48.7);
+    cfg.geojson.origin_lon_deg = Some(2.2);
+    cfg.geojson.map_yaw_deg = 90.0;
+    let g = fixture_with(Some(TOKEN), &cfg);
+    let doc = get(&g.app, "/api/v1/objects.geojson").await.json();
+    assert!(validator.iter_errors(&doc).next().is_none());
+    let ball = id_at(&g.shared, BALL);
+    let fb = doc["features"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|x| x["id"] == ball.as_str())
+        .unwrap();
+    let o = g.shared.world().objects(&Default::default());
+    let p = o.iter().find(|x| x.id == ball).unwrap().position;
+    let (lon, lat) = (
+        fb["geometry"]["coordinates"][0].as_f64().unwrap(),
+        fb["geometry"]["coordinates"][1].as_f64().unwrap(),
+    );
+    // x north, y west: 1 m of latitude is 1/111,319.5 degree; of longitude at 48.7°, that over
+    // cos 48.7°.
+    let m_per_deg = 6_378_137.0 * std::f64::consts::PI / 180.0;
+    assert!((lat - (48.7 + p[0] / m_per_deg)).abs() < 1e-9, "{lat}");
+    let lon_want = 2.2 - p[1] / (m_per_deg * 48.7f64.to_radians().cos());
+    assert!((lon - lon_want).abs() < 1e-9, "{lon} {lon_want}");
+}
+
+#[tokio::test]
+async fn cors_only_for_the_configured_origins() {
+    // Off by default: no CORS headers.
+    let f = fixture();
+    let a = get_with(
+        &f.app,
+        "/api/v1/objects",
+        &[("origin", "http://tool.local:3000")],
+    )
+    .await;
+    assert_eq!(header(&a, "access-control-allow-origin"), None);
+
+    let cfg = HttpConfig {
+        cors_origins: vec!["http://tool.local:3000".into()],
+        ..HttpConfig::default()
+    };
+    let g = fixture_with(Some(TOKEN), &cfg);
+    let a = get_with(
+        &g.app,
+        "/api/v1/objects",
+        &[("origin", "http://tool.local:3000")],
+    )
+    .await;
+    assert_eq!(a.status, StatusCode::OK);
+    assert_eq!(
+        header(&a, "access-control-allow-origin"),
+        Some("http://tool.local:3000")
+    );
+    assert!(
+        header(&a, "access-control-expose-headers")
+            .unwrap()
+            .contains("etag")
+    );
+    let other = get_with(
+        &g.app,
+        "/api/v1/objects",
+        &[("origin", "http://evil.example")],
+    )
+    .await;
+    assert_eq!(header(&other, "access-control-allow-origin"), None);
+    // A preflight for an admin call.
+    let mut pre = request(Method::OPTIONS, "/api/v1/admin/merge", None, None);
+    for (k, v) in [
+        ("origin", "http://tool.local:3000"),
+        ("access-control-request-method", "POST"),
+        (
+            "access-control-request-headers",
+            "authorization,content-type",
+        ),
+    ] {
+        pre.headers_mut()
+            .insert(k, axum::http::HeaderValue::from_static(v));
+    }
+    let p = send(&g.app, pre).await;
+    assert_eq!(p.status, StatusCode::OK);
+    assert!(
+        header(&p, "access-control-allow-methods")
+            .unwrap()
+            .contains("POST")
+    );
+    assert!(
+        header(&p, "access-control-allow-headers")
+            .unwrap()
+            .contains("authorization")
+    );
+}
+
+/// `/metrics` as Prometheus reads it: the Prometheus Python client's OpenMetrics parser (strict:
+/// `# EOF`, `_total` counters, one `# TYPE` per family) takes the whole page, with its content
+/// type.
+#[tokio::test]
+async fn metrics_parse_with_the_prometheus_clients_openmetrics_parser() {
+    let f = fixture();
+    get(&f.app, "/api/v1/objects").await;
+    let a = get(&f.app, "/metrics").await;
+    assert!(
+        a.content_type()
+            .starts_with("application/openmetrics-text; version=1.0.0")
+    );
+    let script = r#"
+import json, sys
+from prometheus_client.openmetrics.parser import text_string_to_metric_families
+families = {f.name: (f.type, len(f.samples)) for f in text_string_to_metric_families(sys.stdin.read())}
+print(json.dumps(families))
+"#;
+    let mut child = std::process::Command::new(crate::common::python())
+        .args(["-c", script])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::io::Write::write_all(&mut child.stdin.take().unwrap(), &a.body).unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "the parser refused /metrics: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let families: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(families["cartomatic_observations_accepted"][0], "counter");
+    assert_eq!(families["cartomatic_tracks"][0], "gauge");
+    assert_eq!(
+        families["cartomatic_http_request_duration_seconds"][0],
+        "histogram"
+    );
+    assert_eq!(families["cartomatic_wall_maps_refused"][0], "counter");
+    assert!(families.as_object().unwrap().len() >= 20, "{families}");
+}
+
+#[test]
+fn cors_and_geojson_settings_are_checked() {
+    use cartomatic_server::config::ServerConfig;
+    let ok = ServerConfig::parse(
+        "[http]\ncors_origins = [\"http://10.0.0.5:3000\", \"*\"]\n\
+         [http.geojson]\norigin_lat_deg = 48.7\norigin_lon_deg = 2.2\nmap_yaw_deg = 30\n",
+    )
+    .unwrap();
+    assert_eq!(ok.http.cors_origins.len(), 2);
+    assert_eq!(ok.http.geojson.origin_lon_deg, Some(2.2));
+    for bad in [
+        "[http]\ncors_origins = [\"10.0.0.5\"]\n",
+        "[http.geojson]\norigin_lat_deg = 48.7\n",
+        "[http.geojson]\norigin_lat_deg = 95\norigin_lon_deg = 2\n",
+        "[http.geojson]\nmap_yaw = 3\n",
+        "[ros2.wall_map]\nenabled = true\n",
+        "[ros2]\nenabled = true\n[ros2.wall_map]\noccupied = 0\n",
+    ] {
+        assert!(ServerConfig::parse(bad).is_err(), "{bad}");
     }
 }
