@@ -3,8 +3,9 @@
 # one command it claims to be on a fresh machine. Idempotent and quick once done.
 #
 # - cargo-nextest (the test runner);
-# - Debian's chromium and chromium-driver (the map page's browser test) and openssl (the
-#   secure set-up's certificates), through apt-get (as root, or with sudo);
+# - Debian's chromium and chromium-driver (the map page's browser test), openssl (the
+#   secure set-up's certificates) and systemd (`systemd-analyze verify` of deploy/systemd),
+#   through apt-get (as root, or with sudo);
 # - the Python venv .venv-ci with the eclipse-zenoh client and the mcap reader
 #   (tests/python/setup-venv.sh), which the interoperability tests run;
 # - the npm packages of tests/js (third-party schemas the outputs are checked against), with
@@ -23,6 +24,7 @@ missing=()
 command -v openssl >/dev/null 2>&1 || missing+=(openssl)
 command -v python3 >/dev/null 2>&1 || missing+=(python3)
 command -v npm >/dev/null 2>&1 || missing+=(npm)
+command -v systemd-analyze >/dev/null 2>&1 || missing+=(systemd)
 python3 -c 'import venv, ensurepip' >/dev/null 2>&1 || missing+=(python3-venv)
 if [ "${#missing[@]}" -gt 0 ]; then
   echo "tests/setup.sh: installing ${missing[*]} (Debian packages)" >&2

@@ -393,6 +393,42 @@ pub struct AgentStats {
     pub recent_ms: Vec<f64>,
 }
 
+/// The agent's TOML configuration file (`robot-agent run --config agent.toml`): the camera's
+/// mounting, the placement's error model and the perception settings; what it leaves out
+/// keeps its default.
+#[derive(Debug, Default, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AgentFile {
+    /// `[perception]`.
+    pub perception: Option<PerceptionConfig>,
+    /// `[placement]`.
+    pub placement: Option<cartomatic_perception::placement::PlacementConfig>,
+    /// `[extrinsic]`.
+    pub extrinsic: Option<Extrinsic>,
+}
+
+impl AgentFile {
+    /// Reads and parses `path`.
+    pub fn load(path: &std::path::Path) -> Result<Self, String> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| format!("reading {}: {e}", path.display()))?;
+        toml::from_str(&text).map_err(|e| format!("parsing {}: {e}", path.display()))
+    }
+
+    /// Sets what the file gives in `config`.
+    pub fn apply(self, config: &mut AgentConfig) {
+        if let Some(p) = self.perception {
+            config.perception = p;
+        }
+        if let Some(p) = self.placement {
+            config.placement = p;
+        }
+        if let Some(e) = self.extrinsic {
+            config.extrinsic = e;
+        }
+    }
+}
+
 /// Counts the observations a long outage costs (issue #16, scenario 10): while no subscriber
 /// matches the observation publisher, what is published waits in its cache, which keeps the
 /// last `cache` of them. When a subscriber comes back (and fetches the cache), the ones before

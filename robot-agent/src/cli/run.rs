@@ -139,32 +139,13 @@ impl RosArgs {
     }
 }
 
-/// The agent's TOML configuration file.
-#[derive(Debug, Default, serde::Deserialize)]
-#[serde(default, deny_unknown_fields)]
-struct AgentFile {
-    perception: Option<cartomatic_perception::PerceptionConfig>,
-    placement: Option<cartomatic_perception::placement::PlacementConfig>,
-    extrinsic: Option<cartomatic_perception::geometry::Extrinsic>,
-}
-
 pub fn run(a: RunArgs) -> Result<()> {
     let model = Model::load(&a.model).context("loading the model")?;
     let mut config = AgentConfig::new(&a.robot_id);
     if let Some(path) = &a.config {
-        let text =
-            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        let file: AgentFile =
-            toml::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
-        if let Some(p) = file.perception {
-            config.perception = p;
-        }
-        if let Some(p) = file.placement {
-            config.placement = p;
-        }
-        if let Some(e) = file.extrinsic {
-            config.extrinsic = e;
-        }
+        robot_agent::node::AgentFile::load(path)
+            .map_err(anyhow::Error::msg)?
+            .apply(&mut config);
     }
     if !(a.rate.is_finite() && a.rate > 0.0) {
         bail!(

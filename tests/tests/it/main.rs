@@ -3,6 +3,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod browser;
+mod deploy;
 mod e2e;
 mod faults;
 mod layout;
