@@ -63,12 +63,18 @@ pub struct Running {
     pub replayed: ReplayReport,
     zenoh: ZenohIngest,
     ros2: Option<crate::ros2::Ros2Output>,
+    foxglove: Option<crate::foxglove::FoxgloveLive>,
     core: std::thread::JoinHandle<CoreReport>,
     http: tokio::task::JoinHandle<std::io::Result<()>>,
     stop_http: tokio::sync::oneshot::Sender<()>,
 }
 
 impl Running {
+    /// The port of the live Foxglove scene, when `[foxglove]` is on.
+    pub fn foxglove_port(&self) -> Option<u16> {
+        self.foxglove.as_ref().map(|f| f.port)
+    }
+
     /// The Zenoh session (for its id and peers).
     pub fn session(&self) -> &zenoh::Session {
         &self.zenoh.session
@@ -87,6 +93,9 @@ impl Running {
     pub async fn shutdown(self) -> CoreReport {
         if let Some(r) = self.ros2 {
             r.stop();
+        }
+        if let Some(f) = self.foxglove {
+            f.stop();
         }
         self.zenoh.close().await;
         let _ = self.shared.input.send_async(Input::Shutdown).await;
@@ -238,6 +247,19 @@ pub async fn start(opts: ServeOptions) -> Result<Running, StartError> {
     } else {
         None
     };
+    let foxglove = if cfg.foxglove.enabled {
+        let live = crate::foxglove::start(Arc::clone(&shared), &cfg.foxglove)
+            .await
+            .map_err(|e| StartError::Config(e.to_string()))?;
+        tracing::info!(
+            port = live.port,
+            "live scene for Foxglove on ws://{}",
+            cfg.foxglove.bind
+        );
+        Some(live)
+    } else {
+        None
+    };
     shared.set_ready(true);
     tracing::info!("ready: zenoh session {}", zenoh.session.zid());
     Ok(Running {
@@ -246,6 +268,7 @@ pub async fn start(opts: ServeOptions) -> Result<Running, StartError> {
         replayed,
         zenoh,
         ros2,
+        foxglove,
         core,
         http,
         stop_http,

@@ -95,6 +95,8 @@ pub struct ServerConfig {
     pub classes: ClassesConfig,
     /// The map for ROS 2 over rmw_zenoh (off by default).
     pub ros2: crate::ros2::Ros2Config,
+    /// The live scene for Foxglove (off by default).
+    pub foxglove: crate::foxglove::FoxgloveConfig,
 }
 
 /// The `[classes]` table: the names the server accepts, in this order. Empty (the default):

@@ -16,6 +16,7 @@ pub mod admission;
 pub mod app;
 pub mod config;
 pub mod core;
+pub mod foxglove;
 pub mod fuzz;
 pub mod http;
 pub mod ingest;

@@ -24,7 +24,6 @@ use crate::service::Shared;
 use cartomatic_ros::rmw::{Attachment, Entity, Graph, Qos, gid};
 use cartomatic_ros::types::{self, MsgType};
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeSet;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -233,20 +232,12 @@ pub async fn start(
         cfg.frame_id.clone(),
     );
     let task = tokio::spawn(async move {
-        let mut last: BTreeSet<String> = BTreeSet::new();
+        let mut sent = crate::service::SentIds::default();
         let mut tick = tokio::time::interval(period);
         loop {
             tick.tick().await;
-            let objects = match shared.snapshot(crate::service::SNAPSHOT_MAX_AGE) {
-                Some(s) => Arc::clone(&s.objects),
-                None => Arc::new(
-                    shared
-                        .world()
-                        .objects(&cartomatic_fusion::world::ObjectFilter::default()),
-                ),
-            };
-            let now: BTreeSet<String> = objects.iter().map(|o| o.id.clone()).collect();
-            let removed: Vec<String> = last.difference(&now).cloned().collect();
+            let objects = shared.current_objects();
+            let removed = sent.removed_since(&objects);
             let stamp = crate::service::now_ns();
             let classes = &shared.classes;
             let colour = |c: &str| {
@@ -267,7 +258,6 @@ pub async fn start(
             if let Err(e) = detections.put(d).await {
                 tracing::warn!("ROS 2 objects publish failed: {e}");
             }
-            last = now;
         }
     });
     Ok(Ros2Output {

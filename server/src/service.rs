@@ -270,9 +270,35 @@ impl Shared {
             .map(Arc::clone)
     }
 
+    /// The objects now: the core's snapshot when current, else read from the world.
+    pub fn current_objects(&self) -> Arc<Vec<FusedObject>> {
+        match self.snapshot(SNAPSHOT_MAX_AGE) {
+            Some(s) => Arc::clone(&s.objects),
+            None => Arc::new(
+                self.world()
+                    .objects(&cartomatic_fusion::world::ObjectFilter::default()),
+            ),
+        }
+    }
+
     /// Marks the server ready.
     pub fn set_ready(&self, ready: bool) {
         self.ready.store(ready, Ordering::Release);
+    }
+}
+
+/// The ids of the objects a periodic output last sent, to tell the viewers which are gone.
+#[derive(Debug, Default)]
+pub struct SentIds(std::collections::BTreeSet<String>);
+
+impl SentIds {
+    /// Records `objects` as sent; returns the ids sent last time and missing now.
+    pub fn removed_since(&mut self, objects: &[FusedObject]) -> Vec<String> {
+        let now: std::collections::BTreeSet<String> =
+            objects.iter().map(|o| o.id.clone()).collect();
+        let removed = self.0.difference(&now).cloned().collect();
+        self.0 = now;
+        removed
     }
 }
 

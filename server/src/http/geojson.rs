@@ -26,10 +26,7 @@ pub(super) async fn objects_geojson(
     let page = parse_page(&mut q)?;
     let filter = parse_filter(q, &shared.classes)?;
     off_runtime(move || {
-        let all = match shared.snapshot(crate::service::SNAPSHOT_MAX_AGE) {
-            Some(s) => Arc::clone(&s.objects),
-            None => Arc::new(shared.world().objects(&ObjectFilter::default())),
-        };
+        let all = shared.current_objects();
         let (objects, next) = page.select(&all, &filter);
         let mut doc = feature_collection(&objects, &geo);
         if let Some(next) = next {

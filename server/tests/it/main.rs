@@ -5,6 +5,7 @@
 mod classes;
 mod clock_skew;
 mod common;
+mod foxglove;
 mod fusion_streams;
 mod fuzz_regressions;
 mod hardening;

@@ -1,0 +1,154 @@
+//! Issue #18, item 1: the live scene for Foxglove (`[foxglove]`). A client speaking the
+//! Foxglove WebSocket protocol (subprotocol `foxglove.sdk.v1`: `serverInfo`, `advertise`,
+//! `subscribe`, binary message data) receives the scene while a run goes on, in Foxglove's own
+//! protobuf schema, decoded here with the `foxglove` crate's message types.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use crate::common;
+use cartomatic_proto::{FusedObject, keys};
+use futures::{SinkExt, StreamExt};
+use prost::Message as _;
+use std::time::{Duration, Instant};
+use tokio_tungstenite::tungstenite::Message;
+use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+use zenoh::Wait;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_foxglove_client_receives_the_scene_while_the_run_goes_on() {
+    let (model, test) = common::model_and_test();
+    let truth = common::arena_with(5, 8.0, 6.0, 41, 1.0, false);
+    let stream = common::stream(&truth, 2, 6, 8.0, 6.0, &model, &test, 44);
+    let dir = std::env::temp_dir().join(format!("cartomatic-foxglove-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let (zp, hp, fp) = (
+        common::free_port(),
+        common::free_port(),
+        common::free_port(),
+    );
+    let config = dir.join("server.toml");
+    std::fs::write(
+        &config,
+        format!("[foxglove]\nenabled = true\nbind = \"127.0.0.1:{fp}\"\nperiod_ms = 100\n"),
+    )
+    .unwrap();
+    let mut server = common::spawn_server(
+        zp,
+        hp,
+        &dir.join("logs"),
+        &["--config".as_ref(), config.as_os_str()],
+        &[],
+    );
+
+    // The client, as the Foxglove app connects.
+    let mut req = format!("ws://127.0.0.1:{fp}")
+        .into_client_request()
+        .unwrap();
+    req.headers_mut()
+        .insert("sec-websocket-protocol", "foxglove.sdk.v1".parse().unwrap());
+    let (mut ws, response) = tokio_tungstenite::connect_async(req).await.unwrap();
+    assert_eq!(
+        response.headers().get("sec-websocket-protocol").unwrap(),
+        "foxglove.sdk.v1"
+    );
+    let mut server_info = None;
+    let mut channels = Vec::new();
+    let start = Instant::now();
+    while (server_info.is_none() || channels.len() < 3) && start.elapsed() < Duration::from_secs(20)
+    {
+        let Ok(Some(Ok(Message::Text(t)))) =
+            tokio::time::timeout(Duration::from_secs(5), ws.next()).await
+        else {
+            continue;
+        };
+        let v: serde_json::Value = serde_json::from_str(&t).unwrap();
+        match v["op"].as_str() {
+            Some("serverInfo") => server_info = Some(v),
+            Some("advertise") => channels.extend(v["channels"].as_array().unwrap().clone()),
+            _ => {}
+        }
+    }
+    assert_eq!(server_info.unwrap()["name"], "cartomatic-server");
+    let channel = |topic: &str| {
+        channels
+            .iter()
+            .find(|c| c["topic"] == topic)
+            .unwrap_or_else(|| panic!("{topic} not advertised: {channels:?}"))
+            .clone()
+    };
+    let scene = channel("/scene");
+    assert_eq!(scene["encoding"], "protobuf");
+    assert_eq!(scene["schemaName"], "foxglove.SceneUpdate");
+    assert_eq!(channel("/tf")["schemaName"], "foxglove.FrameTransforms");
+    assert_eq!(channel("/events")["schemaName"], "foxglove.Log");
+    ws.send(Message::text(
+        serde_json::json!({
+            "op": "subscribe",
+            "subscriptions": [{"id": 7, "channelId": scene["id"]}],
+        })
+        .to_string(),
+    ))
+    .await
+    .unwrap();
+
+    // The run: observations from two robots while the client watches.
+    let session = common::session_connected_to(zp);
+    let publishers: Vec<_> = ["r1", "r2"]
+        .iter()
+        .map(|r| {
+            session
+                .declare_publisher(keys::observations(r).unwrap())
+                .wait()
+                .unwrap()
+        })
+        .collect();
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    for o in &stream {
+        let p = &publishers[usize::from(o.robot_id == "r2")];
+        p.put(serde_json::to_vec(o).unwrap()).wait().unwrap();
+    }
+    let objects = || -> Vec<FusedObject> {
+        let (_, body) = common::http_get(&format!("http://127.0.0.1:{hp}/api/v1/objects"));
+        let v: serde_json::Value = serde_json::from_str(&body).unwrap();
+        serde_json::from_value(v["objects"].clone()).unwrap()
+    };
+    // Scenes until one holds the whole map as HTTP serves it.
+    let start = Instant::now();
+    let mut scenes = 0;
+    loop {
+        assert!(start.elapsed() < Duration::from_secs(30), "no full scene");
+        let Ok(Some(Ok(Message::Binary(b)))) =
+            tokio::time::timeout(Duration::from_secs(5), ws.next()).await
+        else {
+            continue;
+        };
+        // Message data: opcode 1, the subscription id (u32 LE), the log time (u64 LE), then
+        // the message.
+        assert_eq!(b[0], 1);
+        assert_eq!(u32::from_le_bytes(b[1..5].try_into().unwrap()), 7);
+        let update = foxglove::messages::SceneUpdate::decode(&b[13..]).unwrap();
+        scenes += 1;
+        let map = objects();
+        let mut got: Vec<&str> = update.entities.iter().map(|e| e.id.as_str()).collect();
+        got.sort();
+        let mut want: Vec<&str> = map.iter().map(|o| o.id.as_str()).collect();
+        want.sort();
+        if map.iter().map(|o| o.observations).sum::<u64>() == stream.len() as u64 && got == want {
+            let e = &update.entities[0];
+            let o = map.iter().find(|o| o.id == e.id).unwrap();
+            assert_eq!(e.frame_id, "map");
+            let p = e.cubes[0].pose.as_ref().unwrap().position.as_ref().unwrap();
+            assert!((p.x - o.position[0]).abs() < 1e-9);
+            assert!(
+                e.texts[0]
+                    .text
+                    .starts_with(o.class.as_deref().unwrap_or("?"))
+            );
+            break;
+        }
+    }
+    assert!(scenes >= 1);
+    let _ = ws.close(None).await;
+    common::stop_gracefully(&mut server);
+    std::fs::remove_dir_all(&dir).ok();
+}
