@@ -5,6 +5,8 @@
 //! - `/scene` (`foxglove.SceneUpdate`, every `period_ms`): a cube and a label per object in its
 //!   class colour, as in the MCAP log's `/scene`, with a deletion for each object removed since;
 //! - `/tf` (`foxglove.FrameTransforms`): `map` → `<robot>/base_link` for each robot with a pose;
+//! - `/trails` (`foxglove.SceneUpdate`): each robot's path so far, a line strip of its last
+//!   [`TRAIL_POINTS`] positions 5 cm or more apart;
 //! - `/events` (`foxglove.Log`): each object created, changed or removed, as it happens.
 //!
 //! Messages go only to channels a client subscribed to, so with nobody connected the task
@@ -13,8 +15,9 @@
 use crate::log::{MIN_CUBE_SIDE, class_colour, object_label};
 use crate::service::{ObjectEvent, Shared};
 use foxglove::messages::{
-    Color, CubePrimitive, FrameTransform, FrameTransforms, KeyValuePair, Log, Pose, Quaternion,
-    SceneEntity, SceneEntityDeletion, SceneUpdate, TextPrimitive, Timestamp, Vector3,
+    Color, CubePrimitive, FrameTransform, FrameTransforms, KeyValuePair, LinePrimitive, Log,
+    Point3, Pose, Quaternion, SceneEntity, SceneEntityDeletion, SceneUpdate, TextPrimitive,
+    Timestamp, Vector3,
 };
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -173,6 +176,67 @@ pub fn scene(
     }
 }
 
+/// Positions kept per robot trail.
+pub const TRAIL_POINTS: usize = 2000;
+
+/// The robots' paths: a position is added when the robot moved 5 cm or more.
+#[derive(Debug, Default)]
+pub struct Trails(std::collections::BTreeMap<String, std::collections::VecDeque<[f64; 3]>>);
+
+impl Trails {
+    /// Adds `robot`'s position `p`.
+    pub fn push(&mut self, robot: &str, p: [f64; 3]) {
+        let trail = self.0.entry(robot.to_owned()).or_default();
+        let moved = trail
+            .back()
+            .is_none_or(|q| (p[0] - q[0]).hypot(p[1] - q[1]) >= 0.05);
+        if moved && p.iter().all(|v| v.is_finite()) {
+            if trail.len() == TRAIL_POINTS {
+                trail.pop_front();
+            }
+            trail.push_back(p);
+        }
+    }
+
+    /// The trails as a scene: a line strip per robot, in `map`.
+    pub fn scene(&self, stamp_ns: u64) -> SceneUpdate {
+        let entities = self
+            .0
+            .iter()
+            .filter(|(_, t)| t.len() >= 2)
+            .map(|(robot, t)| SceneEntity {
+                timestamp: stamp(stamp_ns),
+                frame_id: "map".into(),
+                id: format!("trail/{robot}"),
+                lines: vec![LinePrimitive {
+                    r#type: 0, // LINE_STRIP
+                    pose: Some(Pose {
+                        position: v3([0.0; 3]),
+                        orientation: identity(),
+                    }),
+                    thickness: 0.03,
+                    scale_invariant: false,
+                    points: t
+                        .iter()
+                        .map(|p| Point3 {
+                            x: p[0],
+                            y: p[1],
+                            z: p[2],
+                        })
+                        .collect(),
+                    color: rgba([0.2, 0.6, 1.0, 0.8]),
+                    ..LinePrimitive::default()
+                }],
+                ..SceneEntity::default()
+            })
+            .collect();
+        SceneUpdate {
+            deletions: Vec::new(),
+            entities,
+        }
+    }
+}
+
 /// Starts the WebSocket server and its publishing tasks on the current tokio runtime.
 pub async fn start(
     shared: Arc<Shared>,
@@ -191,6 +255,7 @@ pub async fn start(
     let ctx = foxglove::Context::new();
     let scene_ch = ctx.channel_builder("/scene").build::<SceneUpdate>();
     let tf_ch = ctx.channel_builder("/tf").build::<FrameTransforms>();
+    let trails_ch = ctx.channel_builder("/trails").build::<SceneUpdate>();
     let events_ch = ctx.channel_builder("/events").build::<Log>();
     let server = ctx
         .websocket_server()
@@ -204,6 +269,7 @@ pub async fn start(
         let shared = Arc::clone(&shared);
         tokio::spawn(async move {
             let mut sent = crate::service::SentIds::default();
+            let mut trails = Trails::default();
             let mut tick = tokio::time::interval(period);
             loop {
                 tick.tick().await;
@@ -213,10 +279,17 @@ pub async fn start(
                     let removed = sent.removed_since(&objects);
                     scene_ch.log(&scene(&objects, &removed, now, &shared.classes));
                 }
+                let robots = shared.world().robots();
+                for r in &robots {
+                    if let Some(p) = &r.pose {
+                        trails.push(&r.robot_id, p.position);
+                    }
+                }
+                if trails_ch.has_sinks() {
+                    trails_ch.log(&trails.scene(now));
+                }
                 if tf_ch.has_sinks() {
-                    let transforms = shared
-                        .world()
-                        .robots()
+                    let transforms = robots
                         .into_iter()
                         .filter_map(|r| {
                             let p = r.pose?;
@@ -275,4 +348,34 @@ pub async fn start(
         events,
         port,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_trail_keeps_moves_of_5_cm_and_its_last_points() {
+        let mut t = Trails::default();
+        t.push("r1", [0.0, 0.0, 0.0]);
+        t.push("r1", [0.01, 0.0, 0.0]); // 1 cm: not a move
+        t.push("r1", [0.1, 0.0, 0.0]);
+        t.push("r1", [f64::NAN, 0.0, 0.0]);
+        let scene = t.scene(1);
+        assert_eq!(scene.entities.len(), 1);
+        assert_eq!(scene.entities[0].id, "trail/r1");
+        assert_eq!(scene.entities[0].lines[0].points.len(), 2);
+        for k in 0..TRAIL_POINTS + 10 {
+            t.push("r2", [k as f64, 0.0, 0.0]);
+        }
+        let scene = t.scene(1);
+        let r2 = scene
+            .entities
+            .iter()
+            .find(|e| e.id == "trail/r2")
+            .map(|e| &e.lines[0]);
+        let points = &r2.map(|l| l.points.clone()).unwrap_or_default();
+        assert_eq!(points.len(), TRAIL_POINTS);
+        assert_eq!(points.first().map(|p| p.x), Some(10.0));
+    }
 }

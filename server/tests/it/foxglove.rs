@@ -54,7 +54,7 @@ async fn a_foxglove_client_receives_the_scene_while_the_run_goes_on() {
     let mut server_info = None;
     let mut channels = Vec::new();
     let start = Instant::now();
-    while (server_info.is_none() || channels.len() < 3) && start.elapsed() < Duration::from_secs(20)
+    while (server_info.is_none() || channels.len() < 4) && start.elapsed() < Duration::from_secs(20)
     {
         let Ok(Some(Ok(Message::Text(t)))) =
             tokio::time::timeout(Duration::from_secs(5), ws.next()).await
@@ -81,10 +81,15 @@ async fn a_foxglove_client_receives_the_scene_while_the_run_goes_on() {
     assert_eq!(scene["schemaName"], "foxglove.SceneUpdate");
     assert_eq!(channel("/tf")["schemaName"], "foxglove.FrameTransforms");
     assert_eq!(channel("/events")["schemaName"], "foxglove.Log");
+    let trails = channel("/trails");
+    assert_eq!(trails["schemaName"], "foxglove.SceneUpdate");
     ws.send(Message::text(
         serde_json::json!({
             "op": "subscribe",
-            "subscriptions": [{"id": 7, "channelId": scene["id"]}],
+            "subscriptions": [
+                {"id": 7, "channelId": scene["id"]},
+                {"id": 8, "channelId": trails["id"]},
+            ],
         })
         .to_string(),
     ))
@@ -103,7 +108,13 @@ async fn a_foxglove_client_receives_the_scene_while_the_run_goes_on() {
         })
         .collect();
     tokio::time::sleep(Duration::from_millis(300)).await;
+    // Frame by frame, as robots drive: their poses change between two scenes.
+    let mut frame = None;
     for o in &stream {
+        if frame.is_some_and(|f| f != o.frame_seq) {
+            tokio::time::sleep(Duration::from_millis(250)).await;
+        }
+        frame = Some(o.frame_seq);
         let p = &publishers[usize::from(o.robot_id == "r2")];
         p.put(serde_json::to_vec(o).unwrap()).wait().unwrap();
     }
@@ -115,8 +126,12 @@ async fn a_foxglove_client_receives_the_scene_while_the_run_goes_on() {
     // Scenes until one holds the whole map as HTTP serves it.
     let start = Instant::now();
     let mut scenes = 0;
-    loop {
-        assert!(start.elapsed() < Duration::from_secs(30), "no full scene");
+    let (mut full_scene, mut trail) = (false, false);
+    while !(full_scene && trail) {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "full scene {full_scene}, trail {trail}"
+        );
         let Ok(Some(Ok(Message::Binary(b)))) =
             tokio::time::timeout(Duration::from_secs(5), ws.next()).await
         else {
@@ -125,26 +140,40 @@ async fn a_foxglove_client_receives_the_scene_while_the_run_goes_on() {
         // Message data: opcode 1, the subscription id (u32 LE), the log time (u64 LE), then
         // the message.
         assert_eq!(b[0], 1);
-        assert_eq!(u32::from_le_bytes(b[1..5].try_into().unwrap()), 7);
+        let subscription = u32::from_le_bytes(b[1..5].try_into().unwrap());
         let update = foxglove::messages::SceneUpdate::decode(&b[13..]).unwrap();
+        if subscription == 8 {
+            // The robots' paths: a line strip per robot, from their observations' poses.
+            trail |= update.entities.iter().any(|e| {
+                e.id.starts_with("trail/r") && e.lines.first().is_some_and(|l| l.points.len() >= 2)
+            });
+            continue;
+        }
+        assert_eq!(subscription, 7);
         scenes += 1;
         let map = objects();
         let mut got: Vec<&str> = update.entities.iter().map(|e| e.id.as_str()).collect();
         got.sort();
         let mut want: Vec<&str> = map.iter().map(|o| o.id.as_str()).collect();
         want.sort();
-        if map.iter().map(|o| o.observations).sum::<u64>() == stream.len() as u64 && got == want {
-            let e = &update.entities[0];
-            let o = map.iter().find(|o| o.id == e.id).unwrap();
-            assert_eq!(e.frame_id, "map");
-            let p = e.cubes[0].pose.as_ref().unwrap().position.as_ref().unwrap();
-            assert!((p.x - o.position[0]).abs() < 1e-9);
-            assert!(
-                e.texts[0]
-                    .text
-                    .starts_with(o.class.as_deref().unwrap_or("?"))
-            );
-            break;
+        // The final map: every object, at its place, with its label (an earlier scene may
+        // hold the same objects before their last observations).
+        let same = |e: &foxglove::messages::SceneEntity| {
+            map.iter().find(|o| o.id == e.id).is_some_and(|o| {
+                let p = e.cubes[0].pose.as_ref().unwrap().position.as_ref().unwrap();
+                e.frame_id == "map"
+                    && (p.x - o.position[0]).abs() < 1e-9
+                    && (p.y - o.position[1]).abs() < 1e-9
+                    && e.texts[0]
+                        .text
+                        .starts_with(o.class.as_deref().unwrap_or("?"))
+            })
+        };
+        if map.iter().map(|o| o.observations).sum::<u64>() == stream.len() as u64
+            && got == want
+            && update.entities.iter().all(same)
+        {
+            full_scene = true;
         }
     }
     assert!(scenes >= 1);
