@@ -930,3 +930,72 @@ fn python_mcap_reader_opens_a_server_log() {
         assert_eq!(c["message_encoding"], "json");
     }
 }
+
+/// Foxglove's own JSON Schemas of its well-known messages, from its npm package
+/// (`@foxglove/schemas`, installed by tests/setup.sh into tests/js), by schema name.
+fn foxglove_schemas() -> BTreeMap<String, serde_json::Value> {
+    let out = Command::new("node")
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../tests/js/foxglove-jsonschema.js"
+        ))
+        .output()
+        .expect("node (tests/setup.sh installs it)");
+    assert!(
+        out.status.success(),
+        "@foxglove/schemas (run tests/setup.sh): {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// Issue #18: the server log's Foxglove channels (`/scene`, `/tf`, `/log`), built by the real
+/// builders, checked message by message against the schemas Foxglove ships, not a copy of
+/// ours: their names, and every message's JSON.
+#[test]
+fn the_logs_foxglove_messages_match_foxglove_own_schemas() {
+    let foxglove = foxglove_schemas();
+    let tmp = TempDir::new("foxglove-schemas");
+    let mut w = LogWriter::create(&config(tmp.path())).unwrap();
+    for i in 0..5 {
+        for channel in [Channel::Scene, Channel::Tf, Channel::Log] {
+            w.write(channel, i, &sample(channel, i)).unwrap();
+        }
+    }
+    let path = w.path().to_path_buf();
+    w.finish().unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let mut checked = BTreeMap::<String, usize>::new();
+    for message in mcap::MessageStream::new(&bytes).unwrap() {
+        let message = message.unwrap();
+        let schema = message.channel.schema.as_ref().unwrap();
+        if !schema.name.starts_with("foxglove.") {
+            continue;
+        }
+        let theirs = foxglove
+            .get(&schema.name)
+            .unwrap_or_else(|| panic!("{} is not one of Foxglove's schemas", schema.name));
+        let validator = jsonschema::validator_for(theirs).unwrap();
+        let instance: serde_json::Value = serde_json::from_slice(&message.data).unwrap();
+        let errors: Vec<String> = validator
+            .iter_errors(&instance)
+            .map(|e| format!("{e} at {}", e.instance_path))
+            .collect();
+        assert!(errors.is_empty(), "{}: {errors:?}\n{instance}", schema.name);
+        if schema.name == "foxglove.SceneUpdate" {
+            // The check can fail: a frame id that is not a string is refused.
+            let mut bad = instance.clone();
+            bad["entities"][0]["frame_id"] = serde_json::json!(5);
+            assert!(!validator.is_valid(&bad));
+        }
+        *checked.entry(schema.name.to_string()).or_default() += 1;
+    }
+    assert_eq!(
+        checked,
+        BTreeMap::from([
+            ("foxglove.FrameTransform".to_owned(), 5),
+            ("foxglove.Log".to_owned(), 5),
+            ("foxglove.SceneUpdate".to_owned(), 5),
+        ])
+    );
+}
