@@ -706,10 +706,10 @@ enum Target {
 /// whole. The stream's bytes are each field's values for every point, in FIELDS order; a value
 /// cut by a block boundary waits in `carry` for the rest of its bytes.
 struct Columns<'h> {
-    /// Per field: what it becomes, its type, and its column's length in bytes.
-    fields: Vec<(Target, Scalar, usize, &'h str)>,
-    /// Bytes of one value of each field (a skipped field's COUNT values count as one).
-    widths: Vec<usize>,
+    /// The header's fields, and what each becomes.
+    fields: &'h [Field],
+    targets: Vec<Target>,
+    points: usize,
     field: usize,
     in_field: usize,
     carry: [u8; 8],
@@ -739,15 +739,10 @@ impl<'h> Columns<'h> {
                 Target::Skip
             }
         };
-        let fields: Vec<_> = h
-            .fields
-            .iter()
-            .enumerate()
-            .map(|(i, f)| (target(i), f.scalar, f.bytes * n, f.name.as_str()))
-            .collect();
         Self {
-            widths: h.fields.iter().map(|f| f.bytes).collect(),
-            fields,
+            fields: &h.fields,
+            targets: (0..h.fields.len()).map(target).collect(),
+            points: n,
             field: 0,
             in_field: 0,
             carry: [0; 8],
@@ -763,15 +758,17 @@ impl<'h> Columns<'h> {
     /// The next bytes of the stream.
     fn feed(&mut self, mut block: &[u8]) {
         while !block.is_empty() {
-            let (Some(&(target, scalar, len, name)), Some(&width)) =
-                (self.fields.get(self.field), self.widths.get(self.field))
+            let fields = self.fields;
+            let (Some(f), Some(&target)) = (fields.get(self.field), self.targets.get(self.field))
             else {
                 return; // past the last field: the stream's size check reports it
             };
+            // A field's column: its values (`bytes`: SIZE × COUNT) for every point.
+            let len = f.bytes * self.points;
             let take = block.len().min(len - self.in_field);
             let (part, rest) = block.split_at(take);
             if target != Target::Skip {
-                self.values(target, scalar, width, name, part);
+                self.values(target, f.scalar, f.bytes, &f.name, part);
             }
             self.in_field += take;
             if self.in_field == len {

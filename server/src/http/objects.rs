@@ -111,29 +111,24 @@ pub(super) async fn list_objects(
 ) -> Result<Response, ApiError> {
     let page = parse_page(&mut q)?;
     let filter = parse_filter(q, &shared.classes)?;
-    // The core thread's snapshot (at most 3 ticks old) when it runs: no world lock at all.
-    if let Some(snap) = shared.snapshot(crate::service::SNAPSHOT_MAX_AGE) {
-        if filter == cartomatic_fusion::world::ObjectFilter::default() && page.is_all() {
-            let etag = HeaderValue::from_str(&snap.etag).ok();
-            let mut res = (
-                [(CONTENT_TYPE, HeaderValue::from_static("application/json"))],
-                axum::body::Bytes::from_owner(snap.json.clone()),
-            )
-                .into_response();
-            if let Some(tag) = etag {
-                res.headers_mut().insert(axum::http::header::ETAG, tag);
-            }
-            return Ok(res);
+    // The whole list, unfiltered: the core thread's snapshot (at most 3 ticks old) as it is,
+    // JSON and entity tag computed once per snapshot.
+    if filter == ObjectFilter::default()
+        && page.is_all()
+        && let Some(snap) = shared.snapshot(crate::service::SNAPSHOT_MAX_AGE)
+    {
+        let mut res = (
+            [(CONTENT_TYPE, HeaderValue::from_static("application/json"))],
+            axum::body::Bytes::from_owner(snap.json.clone()),
+        )
+            .into_response();
+        if let Ok(tag) = HeaderValue::from_str(&snap.etag) {
+            res.headers_mut().insert(axum::http::header::ETAG, tag);
         }
-        return off_runtime(move || {
-            let (objects, next) = page.select(&snap.objects, &filter);
-            json_bytes(&ObjectList { objects, next })
-        })
-        .await;
+        return Ok(res);
     }
     off_runtime(move || {
-        // The lock is held only while the list is built; serialisation happens outside it.
-        let all = shared.world().objects(&ObjectFilter::default());
+        let all = shared.current_objects();
         let (objects, next) = page.select(&all, &filter);
         json_bytes(&ObjectList { objects, next })
     })

@@ -885,7 +885,7 @@ fn python_mcap_reader_opens_a_server_log() {
     let mut w = LogWriter::create(&config(tmp.path())).unwrap();
     let mut counts = BTreeMap::new();
     for i in 0..40u64 {
-        let channel = Channel::ALL[(i % 8) as usize];
+        let channel = Channel::ALL[i as usize % Channel::ALL.len()];
         let repeats = if channel == Channel::Observations {
             3
         } else {
@@ -922,7 +922,7 @@ fn python_mcap_reader_opens_a_server_log() {
         counts.iter().map(|(k, v)| ((*k).to_owned(), *v)).collect();
     assert_eq!(topics, expected);
     let channels = doc["channels"].as_array().unwrap();
-    assert_eq!(channels.len(), 8);
+    assert_eq!(channels.len(), Channel::ALL.len());
     for c in channels {
         let channel = Channel::from_topic(c["topic"].as_str().unwrap()).unwrap();
         assert_eq!(c["schema"], channel.schema_name());
