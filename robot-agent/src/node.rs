@@ -571,6 +571,11 @@ impl FrameProcessor {
         })
     }
 
+    /// The camera's mounting (`base_link ← camera`) in use.
+    pub fn robot_from_camera(&self) -> nalgebra::Isometry3<f64> {
+        self.robot_from_camera
+    }
+
     /// Sets the camera's mounting (`base_link ← camera`) for the next frames: a ROS source
     /// gives it per frame from TF.
     pub fn set_robot_from_camera(&mut self, rc: nalgebra::Isometry3<f64>) {
@@ -680,7 +685,8 @@ pub fn run_agent(
         .map_err(zerr)?;
     let mut recorder = match &config.record {
         Some(path) => Some(
-            crate::record::Recorder::create(path).map_err(|e| NodeError::Record(e.to_string()))?,
+            crate::record::Recorder::create(path, &config.robot_id)
+                .map_err(|e| NodeError::Record(e.to_string()))?,
         ),
         None => None,
     };
@@ -744,7 +750,10 @@ pub fn run_agent(
                     y: frame.pose[1],
                     yaw: frame.pose[2],
                 };
-                if r.frame(&frame.cloud, &pose).is_err() {
+                let mount = frame
+                    .robot_from_camera
+                    .unwrap_or_else(|| processor.robot_from_camera());
+                if r.frame(&frame.cloud, &pose, &mount).is_err() {
                     stats.error("record");
                 }
             }

@@ -1,7 +1,7 @@
-//! The scene of a 1,000-object map, built and encoded per period: the live Foxglove scene
-//! (`foxglove.SceneUpdate` from the `foxglove` crate's types, protobuf) beside the MCAP log's
-//! typed-JSON `/scene` in the same run (issue #18: the cost of the live view against the JSON
-//! path).
+//! The scene of a 1,000-object map, built and encoded: the `foxglove.SceneUpdate` of the MCAP
+//! log's `/scene` and of the live view (the `foxglove` crate's types, protobuf), beside the same
+//! message as JSON (the crate's serde form, what a JSON channel would store) in the same run
+//! (issue #18: the cost of the Foxglove path against a JSON one).
 //!
 //! `cargo bench -p cartomatic-server --bench scene`
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
@@ -50,16 +50,21 @@ fn scene(c: &mut Criterion) {
     group.throughput(Throughput::Elements(map.len() as u64));
     group.bench_function("foxglove-protobuf", |b| {
         b.iter(|| {
-            cartomatic_server::foxglove::scene(black_box(&map), &removed, 1, &classes)
+            cartomatic_server::log::scene_update(black_box(&map), &removed, 1, &classes)
                 .encode_to_vec()
         })
     });
-    group.bench_function("typed-json", |b| {
-        b.iter(|| cartomatic_server::log::scene_update_json(black_box(&map), &removed, 1, &classes))
+    group.bench_function("json", |b| {
+        b.iter(|| {
+            let scene =
+                cartomatic_server::log::scene_update(black_box(&map), &removed, 1, &classes);
+            serde_json::to_vec(&scene).unwrap()
+        })
     });
     group.finish();
-    let pb = cartomatic_server::foxglove::scene(&map, &removed, 1, &classes).encode_to_vec();
-    let js = cartomatic_server::log::scene_update_json(&map, &removed, 1, &classes);
+    let scene = cartomatic_server::log::scene_update(&map, &removed, 1, &classes);
+    let pb = scene.encode_to_vec();
+    let js = serde_json::to_vec(&scene).unwrap();
     println!("scene/1000 bytes: protobuf {}, json {}", pb.len(), js.len());
 }
 

@@ -14,7 +14,9 @@
 //! changed objects on `/objects`, a `foxglove.SceneUpdate` on `/scene`, and flushes the log.
 
 use crate::admission::{RobotMap, TokenBucket};
-use crate::log::{Channel, LogError, LogWriter, frame_transform, log_message, scene_update_json};
+use crate::log::{
+    Channel, LogError, LogWriter, encode, frame_transform, log_message, scene_update,
+};
 use crate::precheck::{check, rejected};
 use crate::queue::Checked;
 use crate::service::{Input, ObjectEvent, Refetch, Shared, now_ns};
@@ -365,10 +367,10 @@ impl Core {
                     Checked::Status(st, payload, received_ns) => {
                         shared.metrics.received_status();
                         if let Some(pose) = &st.pose {
-                            entries.push(Entry::Json(
+                            entries.push(Entry::Raw(
                                 Channel::Tf,
                                 received_ns,
-                                frame_transform(&st.robot_id, pose, st.stamp_ns),
+                                encode(&frame_transform(&st.robot_id, pose, st.stamp_ns)).into(),
                             ));
                         }
                         // What the robot says its cache lost in an outage is lost: recorded,
@@ -448,10 +450,16 @@ impl Core {
                             .set(i64::try_from(online).unwrap_or(i64::MAX));
                         let t = now_ns();
                         let text = if alive { "online" } else { "offline" };
-                        entries.push(Entry::Json(
+                        entries.push(Entry::Raw(
                             Channel::Log,
                             t,
-                            log_message(2, "presence", &format!("robot {robot} {text}"), t),
+                            encode(&log_message(
+                                2,
+                                "presence",
+                                &format!("robot {robot} {text}"),
+                                t,
+                            ))
+                            .into(),
                         ));
                     }
                     Checked::Admin(action, actor, reply) => {
@@ -502,10 +510,10 @@ impl Core {
                                     received_ns,
                                     serde_json::to_value(&*record).unwrap_or_default(),
                                 ));
-                                entries.push(Entry::Json(
+                                entries.push(Entry::Raw(
                                     Channel::Log,
                                     received_ns,
-                                    log_message(2, "wall_map", &text, received_ns),
+                                    encode(&log_message(2, "wall_map", &text, received_ns)).into(),
                                 ));
                             }
                             Err(e) => {
@@ -670,13 +678,13 @@ impl Core {
             }
         }
         if !updated.is_empty() || !removed.is_empty() {
-            let scene = scene_update_json(
+            let scene = scene_update(
                 updated.iter().copied(),
                 &removed,
                 t,
                 &self.opts.limits.classes,
             );
-            entries.push(Entry::Raw(Channel::Scene, t, scene.into()));
+            entries.push(Entry::Raw(Channel::Scene, t, encode(&scene).into()));
             self.write_all(entries);
         }
         self.flush_log();

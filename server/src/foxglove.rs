@@ -12,12 +12,10 @@
 //! Messages go only to channels a client subscribed to, so with nobody connected the task
 //! does no more than read the snapshot once a period.
 
-use crate::log::{MIN_CUBE_SIDE, class_colour, object_label};
+use crate::log::{color, scene_update, stamp, vector3};
 use crate::service::{ObjectEvent, Shared};
 use foxglove::messages::{
-    Color, CubePrimitive, FrameTransform, FrameTransforms, KeyValuePair, LinePrimitive, Log,
-    Point3, Pose, Quaternion, SceneEntity, SceneEntityDeletion, SceneUpdate, TextPrimitive,
-    Timestamp, Vector3,
+    FrameTransforms, LinePrimitive, Log, Point3, Pose, Quaternion, SceneEntity, SceneUpdate,
 };
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -77,105 +75,6 @@ impl FoxgloveLive {
     }
 }
 
-fn stamp(ns: u64) -> Option<Timestamp> {
-    let sec = u32::try_from(ns / 1_000_000_000).unwrap_or(u32::MAX);
-    Some(Timestamp::new(sec, (ns % 1_000_000_000) as u32))
-}
-
-fn v3(v: [f64; 3]) -> Option<Vector3> {
-    let f = |x: f64| if x.is_finite() { x } else { 0.0 };
-    Some(Vector3 {
-        x: f(v[0]),
-        y: f(v[1]),
-        z: f(v[2]),
-    })
-}
-
-fn rgba(c: [f64; 4]) -> Option<Color> {
-    Some(Color {
-        r: c[0],
-        g: c[1],
-        b: c[2],
-        a: c[3],
-    })
-}
-
-fn identity() -> Option<Quaternion> {
-    Some(Quaternion {
-        x: 0.0,
-        y: 0.0,
-        z: 0.0,
-        w: 1.0,
-    })
-}
-
-/// The scene of `objects`, with deletions for `removed`, in `map`.
-pub fn scene(
-    objects: &[cartomatic_proto::FusedObject],
-    removed: &[String],
-    stamp_ns: u64,
-    classes: &cartomatic_fusion::classes::ClassList,
-) -> SceneUpdate {
-    let entities = objects
-        .iter()
-        .map(|o| {
-            let size = o.size.map(|s| s.max(MIN_CUBE_SIDE));
-            let p = o.position;
-            let at = |z: f64| {
-                Some(Pose {
-                    position: v3([p[0], p[1], z]),
-                    orientation: identity(),
-                })
-            };
-            SceneEntity {
-                timestamp: stamp(stamp_ns),
-                frame_id: "map".into(),
-                id: o.id.clone(),
-                cubes: vec![CubePrimitive {
-                    pose: at(p[2]),
-                    size: v3(size),
-                    color: rgba(class_colour(o.class.as_deref(), classes)),
-                }],
-                texts: vec![TextPrimitive {
-                    pose: at(p[2] + size[2] / 2.0 + 0.1),
-                    billboard: true,
-                    font_size: 14.0,
-                    scale_invariant: true,
-                    color: rgba([1.0, 1.0, 1.0, 1.0]),
-                    text: object_label(o),
-                }],
-                metadata: vec![
-                    KeyValuePair {
-                        key: "status".into(),
-                        value: format!("{:?}", o.status).to_lowercase(),
-                    },
-                    KeyValuePair {
-                        key: "observations".into(),
-                        value: o.observations.to_string(),
-                    },
-                    KeyValuePair {
-                        key: "robots".into(),
-                        value: o.robots.join(","),
-                    },
-                ],
-                ..SceneEntity::default()
-            }
-        })
-        .collect();
-    let deletions = removed
-        .iter()
-        .map(|id| SceneEntityDeletion {
-            timestamp: stamp(stamp_ns),
-            r#type: 0, // MATCHING_ID
-            id: id.clone(),
-        })
-        .collect();
-    SceneUpdate {
-        deletions,
-        entities,
-    }
-}
-
 /// Positions kept per robot trail.
 pub const TRAIL_POINTS: usize = 2000;
 
@@ -211,8 +110,11 @@ impl Trails {
                 lines: vec![LinePrimitive {
                     r#type: 0, // LINE_STRIP
                     pose: Some(Pose {
-                        position: v3([0.0; 3]),
-                        orientation: identity(),
+                        position: vector3([0.0; 3]),
+                        orientation: Some(Quaternion {
+                            w: 1.0,
+                            ..Quaternion::default()
+                        }),
                     }),
                     thickness: 0.03,
                     scale_invariant: false,
@@ -224,7 +126,7 @@ impl Trails {
                             z: p[2],
                         })
                         .collect(),
-                    color: rgba([0.2, 0.6, 1.0, 0.8]),
+                    color: color([0.2, 0.6, 1.0, 0.8]),
                     ..LinePrimitive::default()
                 }],
                 ..SceneEntity::default()
@@ -277,7 +179,12 @@ pub async fn start(
                 if scene_ch.has_sinks() {
                     let objects = shared.current_objects();
                     let removed = sent.removed_since(&objects);
-                    scene_ch.log(&scene(&objects, &removed, now, &shared.classes));
+                    scene_ch.log(&scene_update(
+                        objects.iter(),
+                        &removed,
+                        now,
+                        &shared.classes,
+                    ));
                 }
                 let robots = shared.world().robots();
                 for r in &robots {
@@ -293,19 +200,7 @@ pub async fn start(
                         .into_iter()
                         .filter_map(|r| {
                             let p = r.pose?;
-                            let q = p.orientation;
-                            Some(FrameTransform {
-                                timestamp: stamp(now),
-                                parent_frame_id: "map".into(),
-                                child_frame_id: format!("{}/base_link", r.robot_id),
-                                translation: v3(p.position),
-                                rotation: Some(Quaternion {
-                                    x: q[0],
-                                    y: q[1],
-                                    z: q[2],
-                                    w: q[3],
-                                }),
-                            })
+                            Some(crate::log::frame_transform(&r.robot_id, &p, now))
                         })
                         .collect();
                     tf_ch.log(&FrameTransforms { transforms });

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Creates the venv of the interoperability tests at .venv-ci, or PY_VENV=DIR: the Python
-# eclipse-zenoh client, the mcap reader and the Prometheus client's parser (requirements.txt),
+# eclipse-zenoh client, the mcap reader, Foxglove's own protobuf schemas with the mcap protobuf
+# decoder and the Prometheus client's parser (requirements.txt),
 # and ROS 2 Kilted's own message
 # classes and CDR with mcap-ros2-support (requirements-ros.txt, pinned whole by
 # constraints-ros.txt: the ROS wheels pin their own dependencies loosely). Idempotent; `.ci/run`
@@ -11,7 +12,7 @@ VENV="${PY_VENV:-.venv-ci}"
 if [ ! -x "$VENV/bin/python" ]; then
   python3 -m venv "$VENV"
 fi
-if ! "$VENV/bin/python" -c 'import zenoh, mcap, prometheus_client' >/dev/null 2>&1; then
+if ! "$VENV/bin/python" -c 'import zenoh, mcap, prometheus_client, foxglove_schemas_protobuf, mcap_protobuf' >/dev/null 2>&1; then
   "$VENV/bin/pip" install -q --upgrade pip
   "$VENV/bin/pip" install -q -r tests/python/requirements.txt
 fi

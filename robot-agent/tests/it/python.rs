@@ -1,7 +1,9 @@
 //! Issue #5, interoperability with clients nobody here wrote: the Python `eclipse-zenoh` package
 //! subscribes to an agent's observations and decodes every one, and the agent's recording opens
-//! in the Python `mcap` reader with every frame, pose and observation. Then the recording is
-//! replayed (`Source::Recording`) and gives the same observations again.
+//! in the Python `mcap` reader with every frame, pose and observation, the frames
+//! (`foxglove.PointCloud`) and transforms checked by Foxglove's own protobuf classes
+//! (`tests/python/check_mcap.py`). Then the recording is replayed (`Source::Recording`) and
+//! gives the same observations again.
 //!
 //! The Python venv comes from `tests/python/setup-venv.sh` (`.ci/run` runs it); `CARTOMATIC_PY`
 //! overrides the interpreter.
@@ -93,29 +95,50 @@ fn python_zenoh_client_and_mcap_reader_read_what_the_agent_sends_and_records() {
     assert_eq!(doc["bad"], 0);
     assert_eq!(doc["robots"], serde_json::json!(["r4"]));
 
+    // Every message checked by a schema nobody here wrote: the frames and transforms by
+    // Foxglove's own protobuf classes (foxglove-schemas-protobuf), through the Python `mcap`
+    // reader.
     let out = Command::new(python())
-        .arg(script("read_mcap.py"))
+        .arg(script("check_mcap.py"))
         .arg(&recording)
         .output()
         .unwrap();
+    let doc: serde_json::Value = serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&out.stderr)));
+    eprintln!("check_mcap.py: {doc}");
+    assert!(out.status.success(), "{doc}");
+    assert_eq!(doc["error_count"], 0, "{doc}");
+    assert_eq!(doc["messages"]["/frames"], 8);
+    assert_eq!(doc["messages"]["/tf"], 16);
+    assert_eq!(
+        doc["messages"]["/observations"].as_u64(),
+        Some(stats.observations_published)
+    );
+    assert_eq!(doc["checked"]["foxglove.PointCloud"], 8);
+    assert_eq!(doc["checked"]["foxglove.FrameTransform"], 16);
+    assert_eq!(
+        doc["checked"]["cartomatic.Observation"].as_u64(),
+        Some(stats.observations_published)
+    );
+    let frames = &doc["stats"]["/frames"];
+    assert_eq!(frames["frame_ids"], serde_json::json!(["r4/camera"]));
+    assert_eq!(
+        frames["fields"],
+        // The simulator labels each point with its object (ground truth).
+        serde_json::json!(["x,y,z,red,green,blue,alpha,label"])
+    );
     assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    eprintln!("python mcap: {doc}");
-    assert_eq!(doc["topics"]["/frames"], 8);
-    assert_eq!(doc["topics"]["/poses"], 8);
-    assert_eq!(
-        doc["topics"]["/observations"].as_u64(),
-        Some(stats.observations_published)
+        frames["points"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|n| n.as_u64().unwrap() > 1000),
+        "{frames}"
     );
     assert_eq!(
-        doc["observations_decoded"].as_u64(),
-        Some(stats.observations_published)
+        doc["stats"]["/tf"]["children"],
+        serde_json::json!(["map>r4/base_link", "r4/base_link>r4/camera"])
     );
-    assert_eq!(doc["schemas"]["/observations"], "cartomatic.Observation");
 
     // Replay: the recording through the agent again gives the same observations.
     let original = Recording::read(&recording).unwrap();

@@ -1,6 +1,7 @@
 //! The server's MCAP log (`design.md`, "MCAP log"): every observation, rejected message, object
 //! update, robot status and admin action, as JSON with `jsonschema` schemas, plus Foxglove
-//! well-known channels (`/scene`, `/tf`, `/log`) for viewing a run in Foxglove.
+//! well-known channels (`/scene`, `/tf`, `/log`) for viewing a run in Foxglove, in the
+//! `foxglove` crate's own protobuf schemas and encoding.
 //!
 //! Files are `cartomatic-<UTC yyyymmddThhmmss>-<counter>.mcap` in the log folder; name order is
 //! write order. [`LogWriter`] writes chunked (zstd) files, rotates them at
@@ -12,7 +13,7 @@
 //! use cartomatic_server::log::{self, Channel, LogConfig, LogWriter};
 //! let cfg = LogConfig::default();
 //! let mut w = LogWriter::create(&cfg)?;
-//! w.write(Channel::Log, 1, br#"{"timestamp":{"sec":0,"nsec":1},"level":2,"message":"hi","name":"server","file":"","line":0}"#)?;
+//! w.write(Channel::Log, 1, &log::encode(&log::log_message(2, "server", "hi", 1)))?;
 //! w.finish()?;
 //! for path in log::log_files(&cfg.dir)? {
 //!     let report = log::read_file(&path, |rec| println!("{:?} {}", rec.channel, rec.log_time_ns))?;
@@ -21,12 +22,11 @@
 //! # Ok::<(), cartomatic_server::log::LogError>(())
 //! ```
 
-use cartomatic_proto::{FusedObject, ObjectStatus, Pose};
 use mcap::records::{MessageHeader, Record, op};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use mcap::{Compression, McapError, WriteOptions};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
-use serde_json::{Value, json};
+use serde_json::Value;
 use std::collections::{BTreeMap, HashMap};
 use std::fs::{File, OpenOptions};
 use std::io::{self, BufWriter, Read, Seek, SeekFrom, Write};
@@ -35,10 +35,12 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-/// Schema encoding of every channel.
+/// Schema encoding of the JSON channels.
 pub const SCHEMA_ENCODING: &str = "jsonschema";
-/// Message encoding of every channel.
+/// Message encoding of the JSON channels.
 pub const MESSAGE_ENCODING: &str = "json";
+/// Message (and schema) encoding of the Foxglove channels, the `foxglove` crate's.
+pub const FOXGLOVE_ENCODING: &str = "protobuf";
 /// File name prefix of the server's log files.
 pub const FILE_PREFIX: &str = "cartomatic-";
 /// File name extension of the log files.
@@ -265,15 +267,38 @@ impl Channel {
         }
     }
 
-    /// The channel's JSON Schema: from `cartomatic_proto::schemas()` and
-    /// `cartomatic_fusion::records::schemas()` for ours, the Foxglove well-known schemas for `/scene`,
-    /// `/tf` and `/log`.
-    pub fn schema(self) -> Result<Value, LogError> {
+    /// Whether the channel is one of Foxglove's well-known messages (`/scene`, `/tf`, `/log`),
+    /// stored in the `foxglove` crate's protobuf encoding; the others are JSON.
+    pub fn is_foxglove(self) -> bool {
+        matches!(self, Channel::Scene | Channel::Tf | Channel::Log)
+    }
+
+    /// The message encoding: `json`, or `protobuf` for the Foxglove channels.
+    pub fn message_encoding(self) -> &'static str {
+        if self.is_foxglove() {
+            FOXGLOVE_ENCODING
+        } else {
+            MESSAGE_ENCODING
+        }
+    }
+
+    /// The schema record's encoding: `jsonschema`, or `protobuf` for the Foxglove channels.
+    pub fn schema_encoding(self) -> &'static str {
+        if self.is_foxglove() {
+            FOXGLOVE_ENCODING
+        } else {
+            SCHEMA_ENCODING
+        }
+    }
+
+    /// The JSON Schema of a JSON channel (from `cartomatic_proto::schemas()` and
+    /// `cartomatic_fusion::records::schemas()`); `None` for the Foxglove channels.
+    pub fn json_schema(self) -> Result<Option<Value>, LogError> {
         let find = |schemas: Vec<(&'static str, Value)>, name: &'static str| {
             schemas
                 .into_iter()
                 .find(|(n, _)| *n == name)
-                .map(|(_, s)| s)
+                .map(|(_, s)| Some(s))
                 .ok_or(LogError::MissingSchema(name))
         };
         match self {
@@ -282,10 +307,31 @@ impl Channel {
             Channel::RobotStatus => find(cartomatic_proto::schemas(), "robot_status"),
             Channel::Rejected => find(cartomatic_fusion::records::schemas(), "rejected"),
             Channel::Admin => find(cartomatic_fusion::records::schemas(), "admin"),
-            Channel::Scene => Ok(schemas::scene_update()),
-            Channel::Tf => Ok(schemas::frame_transform()),
-            Channel::Log => Ok(schemas::log()),
             Channel::WallMap => find(cartomatic_fusion::records::schemas(), "wall_map"),
+            Channel::Scene | Channel::Tf | Channel::Log => Ok(None),
+        }
+    }
+
+    /// The schema record's data: the JSON Schema, or for the Foxglove channels the `foxglove`
+    /// crate's own protobuf `FileDescriptorSet` of the message.
+    pub fn schema_data(self) -> Result<Vec<u8>, LogError> {
+        use foxglove::Encode;
+        let foxglove = |schema: Option<foxglove::Schema>| {
+            schema
+                .map(|s| s.data.into_owned())
+                .ok_or(LogError::MissingSchema(self.schema_name()))
+        };
+        match self {
+            Channel::Scene => foxglove(foxglove::messages::SceneUpdate::get_schema()),
+            Channel::Tf => foxglove(foxglove::messages::FrameTransform::get_schema()),
+            Channel::Log => foxglove(foxglove::messages::Log::get_schema()),
+            json => {
+                let schema = json.json_schema()?.unwrap_or_default();
+                serde_json::to_vec(&schema).map_err(|source| LogError::Schema {
+                    name: json.schema_name(),
+                    source,
+                })
+            }
         }
     }
 
@@ -296,7 +342,6 @@ impl Channel {
 
 mod reader;
 mod scene;
-mod schemas;
 mod writer;
 
 pub use reader::*;

@@ -140,7 +140,7 @@ pub fn read_mcap(
             op::CHANNEL => match mcap::parse_record(opcode, data) {
                 Ok(Record::Channel(c)) => {
                     let ours = Channel::from_topic(&c.topic)
-                        .filter(|_| c.message_encoding == MESSAGE_ENCODING);
+                        .filter(|ch| c.message_encoding == ch.message_encoding());
                     channels.insert(c.id, ours);
                     None
                 }

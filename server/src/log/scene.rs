@@ -1,25 +1,68 @@
-//! Foxglove well-known messages built from the world: the object map as a `SceneUpdate`, robot
-//! poses as `FrameTransform`s, log lines as `Log`.
+//! Foxglove well-known messages built from the world, with the `foxglove` crate's own types
+//! and protobuf encoding: the object map as a `SceneUpdate`, robot poses as `FrameTransform`s,
+//! log lines as `Log`. The MCAP log's `/scene`, `/tf` and `/log` and the live scene
+//! ([`crate::foxglove`]) both use them.
 
-use super::*;
 use cartomatic_fusion::classes::ClassList;
+use cartomatic_proto::{FusedObject, ObjectStatus, Pose};
+use foxglove::messages::{
+    Color, CubePrimitive, FrameTransform, KeyValuePair, Log, Quaternion, SceneEntity,
+    SceneEntityDeletion, SceneUpdate, TextPrimitive, Timestamp, Vector3,
+};
 
-/// Foxglove `time` / `duration` of a ns count.
-pub(super) fn foxglove_time(ns: u64) -> Value {
-    json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})
+/// Foxglove timestamp of a ns count since the Unix epoch (seconds saturate in 2106).
+pub fn stamp(ns: u64) -> Option<Timestamp> {
+    let sec = u32::try_from(ns / 1_000_000_000).unwrap_or(u32::MAX);
+    Some(Timestamp::new(sec, (ns % 1_000_000_000) as u32))
 }
 
-/// A finite number (non-finite values would serialise as `null`).
+/// A finite number (Foxglove draws nothing sensible at NaN or infinity).
 pub(super) fn finite(v: f64) -> f64 {
     if v.is_finite() { v } else { 0.0 }
 }
 
-pub(super) fn xyz(v: [f64; 3]) -> Value {
-    json!({"x": finite(v[0]), "y": finite(v[1]), "z": finite(v[2])})
+/// A Foxglove vector, non-finite components as 0.
+pub fn vector3(v: [f64; 3]) -> Option<Vector3> {
+    Some(Vector3 {
+        x: finite(v[0]),
+        y: finite(v[1]),
+        z: finite(v[2]),
+    })
 }
 
-pub(super) fn quaternion_xyzw(q: [f64; 4]) -> Value {
-    json!({"x": finite(q[0]), "y": finite(q[1]), "z": finite(q[2]), "w": finite(q[3])})
+/// A Foxglove quaternion of `[x, y, z, w]`.
+pub fn quaternion(q: [f64; 4]) -> Option<Quaternion> {
+    Some(Quaternion {
+        x: finite(q[0]),
+        y: finite(q[1]),
+        z: finite(q[2]),
+        w: finite(q[3]),
+    })
+}
+
+/// A Foxglove colour of `[r, g, b, a]` (0..1).
+pub fn color(c: [f64; 4]) -> Option<Color> {
+    Some(Color {
+        r: c[0],
+        g: c[1],
+        b: c[2],
+        a: c[3],
+    })
+}
+
+fn pose_at(p: [f64; 3]) -> Option<foxglove::messages::Pose> {
+    Some(foxglove::messages::Pose {
+        position: vector3(p),
+        orientation: quaternion([0.0, 0.0, 0.0, 1.0]),
+    })
+}
+
+/// `message` in the `foxglove` crate's encoding (protobuf), as the log stores it.
+pub fn encode<T: foxglove::Encode>(message: &T) -> Vec<u8> {
+    let mut buf = Vec::with_capacity(message.encoded_len().unwrap_or(256));
+    // Encoding into a growable Vec cannot run out of room.
+    let _ = message.encode(&mut buf);
+    buf
 }
 
 /// Smallest drawn cube side (m), so that a point-like object stays visible.
@@ -53,160 +96,14 @@ pub fn object_label(object: &FusedObject) -> String {
 /// object's id, holding a cube at its position sized by its `size` (at least
 /// [`MIN_CUBE_SIDE`] a side; axis-aligned, since a fused object has no orientation) in its
 /// class colour (alpha 0.9 when resolved, 0.5 otherwise), a camera-facing label
-/// ([`object_label`]) above it and its status, confidence, observations and robots as
+/// ([`object_label`]) above it and its class, status, confidence, observations and robots as
 /// metadata; and a deletion for each of `deleted_ids`.
-pub fn scene_update(
-    objects: &[FusedObject],
+pub fn scene_update<'a>(
+    objects: impl IntoIterator<Item = &'a FusedObject>,
     deleted_ids: &[String],
     stamp_ns: u64,
     classes: &ClassList,
-) -> Value {
-    serde_json::to_value(scene(objects.iter(), deleted_ids, stamp_ns, classes)).unwrap_or_default()
-}
-
-/// [`scene_update`] serialised: what the core thread logs once a second for every object
-/// changed, written straight from typed records (building `serde_json::Value` trees for a
-/// thousand objects was 4 % of the server under load).
-pub fn scene_update_json<'a>(
-    objects: impl IntoIterator<Item = &'a FusedObject>,
-    deleted_ids: &'a [String],
-    stamp_ns: u64,
-    classes: &ClassList,
-) -> Vec<u8> {
-    serde_json::to_vec(&scene(objects, deleted_ids, stamp_ns, classes)).unwrap_or_default()
-}
-
-/// The records of a `foxglove.SceneUpdate`, as [`Channel::Scene`]'s schema spells them.
-pub(super) mod scene_json {
-    use serde::Serialize;
-
-    #[derive(Serialize)]
-    pub struct Time {
-        pub sec: u64,
-        pub nsec: u64,
-    }
-
-    impl Time {
-        pub fn of(ns: u64) -> Self {
-            Self {
-                sec: ns / 1_000_000_000,
-                nsec: ns % 1_000_000_000,
-            }
-        }
-    }
-
-    #[derive(Serialize)]
-    pub struct Xyz {
-        pub x: f64,
-        pub y: f64,
-        pub z: f64,
-    }
-
-    #[derive(Serialize)]
-    pub struct Quat {
-        pub x: f64,
-        pub y: f64,
-        pub z: f64,
-        pub w: f64,
-    }
-
-    #[derive(Serialize)]
-    pub struct Rgba {
-        pub r: f64,
-        pub g: f64,
-        pub b: f64,
-        pub a: f64,
-    }
-
-    #[derive(Serialize)]
-    pub struct PoseJ {
-        pub position: Xyz,
-        pub orientation: Quat,
-    }
-
-    #[derive(Serialize)]
-    pub struct KeyValue<'a> {
-        pub key: &'static str,
-        pub value: std::borrow::Cow<'a, str>,
-    }
-
-    #[derive(Serialize)]
-    pub struct Cube {
-        pub pose: PoseJ,
-        pub size: Xyz,
-        pub color: Rgba,
-    }
-
-    #[derive(Serialize)]
-    pub struct Text {
-        pub pose: PoseJ,
-        pub billboard: bool,
-        pub font_size: f64,
-        pub scale_invariant: bool,
-        pub color: Rgba,
-        pub text: String,
-    }
-
-    /// The primitive lists this map does not use (always empty).
-    pub const NONE: [u8; 0] = [];
-
-    #[derive(Serialize)]
-    pub struct Entity<'a> {
-        pub timestamp: Time,
-        pub frame_id: &'static str,
-        pub id: &'a str,
-        pub lifetime: Time,
-        pub frame_locked: bool,
-        pub metadata: [KeyValue<'a>; 5],
-        pub arrows: [u8; 0],
-        pub cubes: [Cube; 1],
-        pub spheres: [u8; 0],
-        pub cylinders: [u8; 0],
-        pub lines: [u8; 0],
-        pub triangles: [u8; 0],
-        pub texts: [Text; 1],
-        pub models: [u8; 0],
-    }
-
-    #[derive(Serialize)]
-    pub struct Deletion<'a> {
-        pub timestamp: Time,
-        #[serde(rename = "type")]
-        pub kind: u8,
-        pub id: &'a str,
-    }
-
-    #[derive(Serialize)]
-    pub struct SceneUpdate<'a> {
-        pub deletions: Vec<Deletion<'a>>,
-        pub entities: Vec<Entity<'a>>,
-    }
-}
-
-pub(super) fn scene<'a>(
-    objects: impl IntoIterator<Item = &'a FusedObject>,
-    deleted_ids: &'a [String],
-    stamp_ns: u64,
-    classes: &ClassList,
-) -> scene_json::SceneUpdate<'a> {
-    use scene_json::*;
-    let xyz = |v: [f64; 3]| Xyz {
-        x: finite(v[0]),
-        y: finite(v[1]),
-        z: finite(v[2]),
-    };
-    let identity = || Quat {
-        x: 0.0,
-        y: 0.0,
-        z: 0.0,
-        w: 1.0,
-    };
-    let rgba = |c: [f64; 4]| Rgba {
-        r: c[0],
-        g: c[1],
-        b: c[2],
-        a: c[3],
-    };
+) -> SceneUpdate {
     let entities = objects
         .into_iter()
         .map(|o| {
@@ -217,73 +114,45 @@ pub(super) fn scene<'a>(
             } else {
                 0.5
             };
-            let label_at = [
-                o.position[0],
-                o.position[1],
-                finite(o.position[2]) + size[2] / 2.0 + 0.1,
-            ];
-            Entity {
-                timestamp: Time::of(stamp_ns),
-                frame_id: "map",
-                id: &o.id,
-                lifetime: Time::of(0),
-                frame_locked: false,
-                metadata: [
-                    KeyValue {
-                        key: "class",
-                        value: o.class.as_deref().unwrap_or("").into(),
-                    },
-                    KeyValue {
-                        key: "status",
-                        value: o.status.as_str().into(),
-                    },
-                    KeyValue {
-                        key: "confidence",
-                        value: format!("{:.3}", finite(o.confidence)).into(),
-                    },
-                    KeyValue {
-                        key: "observations",
-                        value: o.observations.to_string().into(),
-                    },
-                    KeyValue {
-                        key: "robots",
-                        value: o.robots.join(",").into(),
-                    },
+            let p = o.position;
+            let meta = |key: &str, value: String| KeyValuePair {
+                key: key.into(),
+                value,
+            };
+            SceneEntity {
+                timestamp: stamp(stamp_ns),
+                frame_id: "map".into(),
+                id: o.id.clone(),
+                metadata: vec![
+                    meta("class", o.class.clone().unwrap_or_default()),
+                    meta("status", o.status.as_str().into()),
+                    meta("confidence", format!("{:.3}", finite(o.confidence))),
+                    meta("observations", o.observations.to_string()),
+                    meta("robots", o.robots.join(",")),
                 ],
-                arrows: NONE,
-                cubes: [Cube {
-                    pose: PoseJ {
-                        position: xyz(o.position),
-                        orientation: identity(),
-                    },
-                    size: xyz(size),
-                    color: rgba(colour),
+                cubes: vec![CubePrimitive {
+                    pose: pose_at(p),
+                    size: vector3(size),
+                    color: color(colour),
                 }],
-                spheres: NONE,
-                cylinders: NONE,
-                lines: NONE,
-                triangles: NONE,
-                texts: [Text {
-                    pose: PoseJ {
-                        position: xyz(label_at),
-                        orientation: identity(),
-                    },
+                texts: vec![TextPrimitive {
+                    pose: pose_at([p[0], p[1], finite(p[2]) + size[2] / 2.0 + 0.1]),
                     billboard: true,
                     font_size: 14.0,
                     scale_invariant: true,
-                    color: rgba([1.0, 1.0, 1.0, 1.0]),
+                    color: color([1.0, 1.0, 1.0, 1.0]),
                     text: object_label(o),
                 }],
-                models: NONE,
+                ..SceneEntity::default()
             }
         })
         .collect();
     let deletions = deleted_ids
         .iter()
-        .map(|id| Deletion {
-            timestamp: Time::of(stamp_ns),
-            kind: 0,
-            id,
+        .map(|id| SceneEntityDeletion {
+            timestamp: stamp(stamp_ns),
+            r#type: 0, // MATCHING_ID
+            id: id.clone(),
         })
         .collect();
     SceneUpdate {
@@ -293,14 +162,14 @@ pub(super) fn scene<'a>(
 }
 
 /// A `foxglove.FrameTransform` placing `<robot_id>/base_link` in `map` at `pose`.
-pub fn frame_transform(robot_id: &str, pose: &Pose, stamp_ns: u64) -> Value {
-    json!({
-        "timestamp": foxglove_time(stamp_ns),
-        "parent_frame_id": "map",
-        "child_frame_id": format!("{robot_id}/base_link"),
-        "translation": xyz(pose.position),
-        "rotation": quaternion_xyzw(pose.orientation),
-    })
+pub fn frame_transform(robot_id: &str, pose: &Pose, stamp_ns: u64) -> FrameTransform {
+    FrameTransform {
+        timestamp: stamp(stamp_ns),
+        parent_frame_id: "map".into(),
+        child_frame_id: format!("{robot_id}/base_link"),
+        translation: vector3(pose.position),
+        rotation: quaternion(pose.orientation),
+    }
 }
 
 /// Foxglove log level of a `tracing` level (1 debug, 2 info, 3 warning, 4 error).
@@ -315,13 +184,13 @@ pub fn log_level(level: tracing::Level) -> u8 {
 
 /// A `foxglove.Log` message. `level` is Foxglove's: 1 debug, 2 info, 3 warning, 4 error,
 /// 5 fatal (anything else becomes 0, unknown); `name` is the emitter (e.g. `server`).
-pub fn log_message(level: u8, name: &str, message: &str, stamp_ns: u64) -> Value {
-    json!({
-        "timestamp": foxglove_time(stamp_ns),
-        "level": if level <= 5 { level } else { 0 },
-        "message": message,
-        "name": name,
-        "file": "",
-        "line": 0,
-    })
+pub fn log_message(level: u8, name: &str, message: &str, stamp_ns: u64) -> Log {
+    Log {
+        timestamp: stamp(stamp_ns),
+        level: if level <= 5 { i32::from(level) } else { 0 },
+        message: message.into(),
+        name: name.into(),
+        file: String::new(),
+        line: 0,
+    }
 }

@@ -129,11 +129,7 @@ impl LogWriter {
         }
         let mut schemas: [Vec<u8>; CHANNELS] = Default::default();
         for channel in Channel::ALL {
-            schemas[channel.index()] =
-                serde_json::to_vec(&channel.schema()?).map_err(|source| LogError::Schema {
-                    name: channel.schema_name(),
-                    source,
-                })?;
+            schemas[channel.index()] = channel.schema_data()?;
         }
         std::fs::create_dir_all(&cfg.dir).map_err(io_error(&cfg.dir))?;
         let pruned = prune(&cfg.dir, cfg.max_dir_bytes, cfg.rotate_bytes, None);
@@ -157,7 +153,8 @@ impl LogWriter {
         })
     }
 
-    /// Writes one message; `json` is already JSON and is stored as given. Log and publish time
+    /// Writes one message; `data` is already encoded (JSON, or protobuf for the Foxglove
+    /// channels: [`encode`]) and is stored as given. Log and publish time
     /// are `log_time_ns`; the sequence number counts the channel's messages from 0 (across
     /// rotations). The channel and its schema are registered on first use in each file. When
     /// the file reaches [`LogConfig::rotate_bytes`] it is finished and a new one started; when
@@ -166,7 +163,7 @@ impl LogWriter {
         &mut self,
         channel: Channel,
         log_time_ns: u64,
-        json: &[u8],
+        data: &[u8],
     ) -> Result<(), LogError> {
         if self.current.is_none() {
             self.reopen()?;
@@ -187,7 +184,7 @@ impl LogWriter {
                 publish_time: log_time_ns,
             };
             file.writer
-                .write_to_known_channel(&header, json)
+                .write_to_known_channel(&header, data)
                 .map_err(mcap_error(&file.path))
         });
         if let Err(e) = result {
@@ -403,14 +400,14 @@ pub(super) fn register(
 ) -> Result<u16, LogError> {
     let schema_id = file
         .writer
-        .add_schema(channel.schema_name(), SCHEMA_ENCODING, schema)
+        .add_schema(channel.schema_name(), channel.schema_encoding(), schema)
         .map_err(mcap_error(&file.path))?;
     let id = file
         .writer
         .add_channel(
             schema_id,
             channel.topic(),
-            MESSAGE_ENCODING,
+            channel.message_encoding(),
             &BTreeMap::new(),
         )
         .map_err(mcap_error(&file.path))?;

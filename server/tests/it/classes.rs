@@ -186,13 +186,14 @@ fn a_model_of_other_classes_goes_through_the_server_to_the_api_and_the_log() {
             }
         }
         Channel::Scene => {
-            let v: serde_json::Value = serde_json::from_slice(&rec.data).unwrap();
-            for e in v["entities"].as_array().unwrap() {
-                let label = e["texts"][0]["text"].as_str().unwrap_or("").to_owned();
-                let c = &e["cubes"][0]["color"];
+            use prost::Message;
+            let v = foxglove::messages::SceneUpdate::decode(&*rec.data).unwrap();
+            for e in &v.entities {
+                let label = e.texts[0].text.clone();
+                let c = e.cubes[0].color.unwrap();
                 colours.insert(
                     label.split(' ').next().unwrap_or("").to_owned(),
-                    [c["r"].as_f64(), c["g"].as_f64(), c["b"].as_f64()],
+                    [Some(c.r), Some(c.g), Some(c.b)],
                 );
             }
         }

@@ -179,5 +179,14 @@ async fn a_foxglove_client_receives_the_scene_while_the_run_goes_on() {
     assert!(scenes >= 1);
     let _ = ws.close(None).await;
     common::stop_gracefully(&mut server);
+    // The same run's log: its scene, checked message by message by Foxglove's own classes.
+    let files = cartomatic_server::log::log_files(&dir.join("logs")).unwrap();
+    let mut scenes_logged = 0;
+    for f in &files {
+        let doc = crate::log::check_mcap(f);
+        assert_eq!(doc["error_count"], 0, "{doc}");
+        scenes_logged += doc["checked"]["foxglove.SceneUpdate"].as_u64().unwrap_or(0);
+    }
+    assert!(scenes_logged >= 1, "{files:?}");
     std::fs::remove_dir_all(&dir).ok();
 }

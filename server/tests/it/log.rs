@@ -2,8 +2,8 @@
 //! sort in creation order, rotation splits a run into files that read back in order, a file cut
 //! anywhere (a crash) reads as a prefix without error, a corrupt chunk gives none of its
 //! messages, a writer killed with SIGKILL keeps everything it flushed, the schemas in the file
-//! are the `proto` ones (and the Foxglove builders match theirs), and the Python `mcap` reader
-//! opens a server log (`tests/python/read_server_log.py`).
+//! are the `proto` ones and the `foxglove` crate's, and every message of a server log passes
+//! `tests/python/check_mcap.py` (the Python `mcap` reader, Foxglove's own protobuf classes).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use cartomatic_fusion::classes::ClassList;
@@ -173,17 +173,26 @@ fn sample(channel: Channel, i: u64) -> Vec<u8> {
             },
         })
         .unwrap(),
-        Channel::Scene => log::scene_update(
-            &[
-                fused_object(i, Some("red_ball"), ObjectStatus::Resolved),
-                fused_object(i + 1, None, ObjectStatus::Ambiguous),
-            ],
-            &[format!("obj-{}", i + 100)],
-            stamp,
-            &ClassList::thesis(),
-        ),
-        Channel::Tf => log::frame_transform("r1", &pose, stamp),
-        Channel::Log => log::log_message(2, "server", &format!("message {i}"), stamp),
+        Channel::Scene => {
+            return log::encode(&log::scene_update(
+                &[
+                    fused_object(i, Some("red_ball"), ObjectStatus::Resolved),
+                    fused_object(i + 1, None, ObjectStatus::Ambiguous),
+                ],
+                &[format!("obj-{}", i + 100)],
+                stamp,
+                &ClassList::thesis(),
+            ));
+        }
+        Channel::Tf => return log::encode(&log::frame_transform("r1", &pose, stamp)),
+        Channel::Log => {
+            return log::encode(&log::log_message(
+                2,
+                "server",
+                &format!("message {i}"),
+                stamp,
+            ));
+        }
         Channel::WallMap => serde_json::to_value(cartomatic_fusion::records::WallMapRecord {
             stamp_ns: stamp,
             frame_id: "map".into(),
@@ -732,15 +741,31 @@ fn the_file_holds_the_proto_schemas_and_messages_match_them() {
         Channel::Rejected => named(cartomatic_fusion::records::schemas(), "rejected"),
         Channel::Admin => named(cartomatic_fusion::records::schemas(), "admin"),
         Channel::WallMap => named(cartomatic_fusion::records::schemas(), "wall_map"),
-        other => other.schema().unwrap(),
+        other => panic!("{other:?} is not a JSON channel"),
     };
     let mut seen = BTreeMap::new();
     for message in mcap::MessageStream::new(&bytes).unwrap() {
         let message = message.unwrap();
         let channel = Channel::from_topic(&message.channel.topic).unwrap();
-        assert_eq!(message.channel.message_encoding, "json");
         let schema = message.channel.schema.as_ref().unwrap();
         assert_eq!(schema.name, channel.schema_name());
+        *seen.entry(channel).or_insert(0) += 1;
+        if channel.is_foxglove() {
+            // The foxglove crate's own descriptor and encoding (Foxglove's Python package
+            // checks them in `python_checks_every_message_of_a_server_log`).
+            assert_eq!(message.channel.message_encoding, "protobuf");
+            assert_eq!(schema.encoding, "protobuf");
+            assert_eq!(schema.data.as_ref(), channel.schema_data().unwrap());
+            use prost::Message;
+            let ok = match channel {
+                Channel::Scene => foxglove::messages::SceneUpdate::decode(&*message.data).is_ok(),
+                Channel::Tf => foxglove::messages::FrameTransform::decode(&*message.data).is_ok(),
+                _ => foxglove::messages::Log::decode(&*message.data).is_ok(),
+            };
+            assert!(ok, "{channel:?}");
+            continue;
+        }
+        assert_eq!(message.channel.message_encoding, "json");
         assert_eq!(schema.encoding, "jsonschema");
         let schema: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
         assert_eq!(schema, expected(channel), "{channel:?}");
@@ -751,7 +776,6 @@ fn the_file_holds_the_proto_schemas_and_messages_match_them() {
             .map(|e| e.to_string())
             .collect();
         assert!(errors.is_empty(), "{channel:?}: {errors:?}");
-        *seen.entry(channel).or_insert(0) += 1;
     }
     assert_eq!(seen.len(), Channel::ALL.len());
     assert!(seen.values().all(|n| *n == 2));
@@ -779,41 +803,43 @@ fn foxglove_builders() {
         1_700_000_000_250_000_000,
         &ClassList::thesis(),
     );
-    let scene_schema = Channel::Scene.schema().unwrap();
-    assert!(jsonschema::is_valid(&scene_schema, &scene), "{scene}");
-    let entities = scene["entities"].as_array().unwrap();
-    assert_eq!(entities.len(), 2);
-    let e = &entities[0];
-    assert_eq!(e["id"], "obj-1");
-    assert_eq!(e["frame_id"], "map");
-    assert_eq!(
-        e["timestamp"],
-        serde_json::json!({"sec": 1_700_000_000u64, "nsec": 250_000_000})
-    );
-    let cube = &e["cubes"][0];
-    assert_eq!(cube["size"]["x"], 0.05); // at least 5 cm a side
-    assert_eq!(cube["size"]["y"], 0.3);
-    assert_eq!(cube["pose"]["position"]["x"], resolved.position[0]);
-    assert_eq!(cube["pose"]["orientation"]["w"], 1.0);
+    assert_eq!(scene.entities.len(), 2);
+    let e = &scene.entities[0];
+    assert_eq!(e.id, "obj-1");
+    assert_eq!(e.frame_id, "map");
+    let t = e.timestamp.unwrap();
+    assert_eq!((t.sec(), t.nsec()), (1_700_000_000, 250_000_000));
+    let cube = &e.cubes[0];
+    let size = cube.size.unwrap();
+    assert_eq!(size.x, 0.05); // at least 5 cm a side
+    assert_eq!(size.y, 0.3);
+    let at = cube.pose.unwrap();
+    assert_eq!(at.position.unwrap().x, resolved.position[0]);
+    assert_eq!(at.orientation.unwrap().w, 1.0);
     let colour = log::class_colour(Some("red_ball"), &ClassList::thesis());
-    assert_eq!(cube["color"]["r"], colour[0]);
-    assert_eq!(cube["color"]["a"], 0.9);
-    assert_eq!(e["texts"][0]["text"], "red_ball 0.97");
-    assert_eq!(e["texts"][0]["billboard"], true);
-    assert!(e["texts"][0]["pose"]["position"]["z"].as_f64().unwrap() > resolved.position[2]);
-    let a = &entities[1];
-    assert_eq!(a["texts"][0]["text"], "? 0.41");
-    assert_eq!(a["cubes"][0]["color"]["a"], 0.5);
-    assert_eq!(a["cubes"][0]["color"]["r"], log::UNRESOLVED_COLOUR[0]);
-    assert_eq!(
-        scene["deletions"],
-        serde_json::json!([{"timestamp": {"sec": 1_700_000_000u64, "nsec": 250_000_000}, "type": 0, "id": "obj-9"}])
-    );
-    // An empty update is valid too.
-    assert!(jsonschema::is_valid(
-        &scene_schema,
-        &log::scene_update(&[], &[], 0, &ClassList::thesis())
-    ));
+    assert_eq!(cube.color.unwrap().r, colour[0]);
+    assert_eq!(cube.color.unwrap().a, 0.9);
+    assert_eq!(e.texts[0].text, "red_ball 0.97");
+    assert!(e.texts[0].billboard);
+    assert!(e.texts[0].pose.unwrap().position.unwrap().z > resolved.position[2]);
+    let meta: Vec<(&str, &str)> = e
+        .metadata
+        .iter()
+        .map(|kv| (kv.key.as_str(), kv.value.as_str()))
+        .collect();
+    assert_eq!(meta[0], ("class", "red_ball"));
+    assert_eq!(meta[1], ("status", "resolved"));
+    let a = &scene.entities[1];
+    assert_eq!(a.texts[0].text, "? 0.41");
+    assert_eq!(a.cubes[0].color.unwrap().a, 0.5);
+    assert_eq!(a.cubes[0].color.unwrap().r, log::UNRESOLVED_COLOUR[0]);
+    assert_eq!(scene.deletions.len(), 1);
+    assert_eq!(scene.deletions[0].id, "obj-9");
+    assert_eq!(scene.deletions[0].r#type, 0);
+    // Encoded and decoded again by the crate's own protobuf.
+    use prost::Message;
+    let back = foxglove::messages::SceneUpdate::decode(&*log::encode(&scene)).unwrap();
+    assert_eq!(back, scene);
 
     // Ten distinct class colours, grey for none or an unknown class.
     let colours: Vec<[f64; 4]> = cartomatic_proto::THESIS_CLASSES
@@ -846,41 +872,25 @@ fn foxglove_builders() {
         orientation: [0.0, 0.0, 0.38, 0.92],
     };
     let tf = log::frame_transform("r3", &pose, 5);
-    assert!(
-        jsonschema::is_valid(&Channel::Tf.schema().unwrap(), &tf),
-        "{tf}"
-    );
-    assert_eq!(tf["parent_frame_id"], "map");
-    assert_eq!(tf["child_frame_id"], "r3/base_link");
-    assert_eq!(
-        tf["translation"],
-        serde_json::json!({"x": 1.0, "y": 2.0, "z": 0.0})
-    );
-    assert_eq!(
-        tf["rotation"],
-        serde_json::json!({"x": 0.0, "y": 0.0, "z": 0.38, "w": 0.92})
-    );
+    assert_eq!(tf.parent_frame_id, "map");
+    assert_eq!(tf.child_frame_id, "r3/base_link");
+    let t = tf.translation.unwrap();
+    assert_eq!((t.x, t.y, t.z), (1.0, 2.0, 0.0));
+    let q = tf.rotation.unwrap();
+    assert_eq!((q.x, q.y, q.z, q.w), (0.0, 0.0, 0.38, 0.92));
 
-    let log_schema = Channel::Log.schema().unwrap();
     let m = log::log_message(4, "server", "disk full", 1_500_000_000);
-    assert!(jsonschema::is_valid(&log_schema, &m), "{m}");
-    assert_eq!(m["level"], 4);
-    assert_eq!(m["name"], "server");
-    assert_eq!(m["message"], "disk full");
-    assert_eq!(
-        m["timestamp"],
-        serde_json::json!({"sec": 1, "nsec": 500_000_000})
-    );
-    assert_eq!(log::log_message(9, "server", "?", 0)["level"], 0);
+    assert_eq!(m.level, 4);
+    assert_eq!(m.name, "server");
+    assert_eq!(m.message, "disk full");
+    let t = m.timestamp.unwrap();
+    assert_eq!((t.sec(), t.nsec()), (1, 500_000_000));
+    assert_eq!(log::log_message(9, "server", "?", 0).level, 0);
     assert_eq!(log::log_level(tracing::Level::WARN), 3);
-    // A level outside 0..=5 is not valid Foxglove.
-    let mut bad = m.clone();
-    bad["level"] = serde_json::json!(7);
-    assert!(!jsonschema::is_valid(&log_schema, &bad));
 }
 
 #[test]
-fn python_mcap_reader_opens_a_server_log() {
+fn python_checks_every_message_of_a_server_log() {
     let tmp = TempDir::new("python");
     let mut w = LogWriter::create(&config(tmp.path())).unwrap();
     let mut counts = BTreeMap::new();
@@ -898,25 +908,8 @@ fn python_mcap_reader_opens_a_server_log() {
     }
     let path = w.path().to_path_buf();
     w.finish().unwrap();
-    let script = PathBuf::from(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../tests/python/read_server_log.py"
-    ));
-    let out = Command::new(crate::common::python())
-        .arg(&script)
-        .arg(&path)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}\n{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    eprintln!("python mcap: {doc}");
-    assert_eq!(doc["bad_json"], 0);
-    assert_eq!(doc["schemas_parse"], true);
+    let doc = check_mcap(&path);
+    assert_eq!(doc["error_count"], 0, "{doc}");
     let topics: BTreeMap<String, u64> = serde_json::from_value(doc["messages"].clone()).unwrap();
     let expected: BTreeMap<String, u64> =
         counts.iter().map(|(k, v)| ((*k).to_owned(), *v)).collect();
@@ -926,76 +919,111 @@ fn python_mcap_reader_opens_a_server_log() {
     for c in channels {
         let channel = Channel::from_topic(c["topic"].as_str().unwrap()).unwrap();
         assert_eq!(c["schema"], channel.schema_name());
-        assert_eq!(c["schema_encoding"], "jsonschema");
-        assert_eq!(c["message_encoding"], "json");
+        assert_eq!(c["schema_encoding"], channel.schema_encoding());
+        assert_eq!(c["message_encoding"], channel.message_encoding());
     }
-}
-
-/// Foxglove's own JSON Schemas of its well-known messages, from its npm package
-/// (`@foxglove/schemas`, installed by tests/setup.sh into tests/js), by schema name.
-fn foxglove_schemas() -> BTreeMap<String, serde_json::Value> {
-    let out = Command::new("node")
-        .arg(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../tests/js/foxglove-jsonschema.js"
-        ))
-        .output()
-        .expect("node (tests/setup.sh installs it)");
-    assert!(
-        out.status.success(),
-        "@foxglove/schemas (run tests/setup.sh): {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
-}
-
-/// Issue #18: the server log's Foxglove channels (`/scene`, `/tf`, `/log`), built by the real
-/// builders, checked message by message against the schemas Foxglove ships, not a copy of
-/// ours: their names, and every message's JSON.
-#[test]
-fn the_logs_foxglove_messages_match_foxglove_own_schemas() {
-    let foxglove = foxglove_schemas();
-    let tmp = TempDir::new("foxglove-schemas");
-    let mut w = LogWriter::create(&config(tmp.path())).unwrap();
-    for i in 0..5 {
-        for channel in [Channel::Scene, Channel::Tf, Channel::Log] {
-            w.write(channel, i, &sample(channel, i)).unwrap();
-        }
-    }
-    let path = w.path().to_path_buf();
-    w.finish().unwrap();
-    let bytes = std::fs::read(&path).unwrap();
-    let mut checked = BTreeMap::<String, usize>::new();
-    for message in mcap::MessageStream::new(&bytes).unwrap() {
-        let message = message.unwrap();
-        let schema = message.channel.schema.as_ref().unwrap();
-        if !schema.name.starts_with("foxglove.") {
-            continue;
-        }
-        let theirs = foxglove
-            .get(&schema.name)
-            .unwrap_or_else(|| panic!("{} is not one of Foxglove's schemas", schema.name));
-        let validator = jsonschema::validator_for(theirs).unwrap();
-        let instance: serde_json::Value = serde_json::from_slice(&message.data).unwrap();
-        let errors: Vec<String> = validator
-            .iter_errors(&instance)
-            .map(|e| format!("{e} at {}", e.instance_path))
-            .collect();
-        assert!(errors.is_empty(), "{}: {errors:?}\n{instance}", schema.name);
-        if schema.name == "foxglove.SceneUpdate" {
-            // The check can fail: a frame id that is not a string is refused.
-            let mut bad = instance.clone();
-            bad["entities"][0]["frame_id"] = serde_json::json!(5);
-            assert!(!validator.is_valid(&bad));
-        }
-        *checked.entry(schema.name.to_string()).or_default() += 1;
-    }
+    // Every message checked, the Foxglove ones by Foxglove's own classes.
+    let checked: u64 = doc["checked"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|v| v.as_u64().unwrap())
+        .sum();
+    assert_eq!(checked, counts.values().sum::<u64>());
+    assert_eq!(doc["checked"]["foxglove.SceneUpdate"], counts["/scene"]);
     assert_eq!(
-        checked,
-        BTreeMap::from([
-            ("foxglove.FrameTransform".to_owned(), 5),
-            ("foxglove.Log".to_owned(), 5),
-            ("foxglove.SceneUpdate".to_owned(), 5),
-        ])
+        doc["stats"]["/tf"]["children"],
+        serde_json::json!(["map>r1/base_link"])
+    );
+}
+
+/// `tests/python/check_mcap.py` on `path`: every message checked by a schema nobody here
+/// wrote (Foxglove's own Python classes, `foxglove-schemas-protobuf`, for the Foxglove channels).
+pub fn check_mcap(path: &Path) -> serde_json::Value {
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/python/check_mcap.py");
+    let out = Command::new(crate::common::python())
+        .arg(script)
+        .arg(path)
+        .output()
+        .unwrap();
+    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "check_mcap.py: {e}\n{}\n{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        )
+    });
+    eprintln!("check_mcap.py: {doc}");
+    assert_eq!(out.status.success(), doc["error_count"] == 0, "{doc}");
+    doc
+}
+
+/// The checker can fail: a `foxglove.SceneUpdate` channel carrying `Log` messages, and one
+/// whose stored schema is not Foxglove's, are both caught.
+#[test]
+fn the_foxglove_check_catches_a_wrong_message_and_a_wrong_schema() {
+    let tmp = TempDir::new("foxglove-negative");
+    let path = tmp.path().join("wrong.mcap");
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(
+        std::fs::File::create(&path).unwrap(),
+    ))
+    .unwrap();
+    let scene = w
+        .add_schema(
+            "foxglove.SceneUpdate",
+            "protobuf",
+            &Channel::Scene.schema_data().unwrap(),
+        )
+        .unwrap();
+    let ch = w
+        .add_channel(scene, "/scene", "protobuf", &BTreeMap::new())
+        .unwrap();
+    // A Log where a SceneUpdate belongs: field 1 (timestamp) is not a SceneEntityDeletion
+    // list, field 3 (message) is unknown to SceneUpdate.
+    let wrong = log::encode(&log::log_message(2, "server", "not a scene", 7));
+    let header = |sequence| mcap::records::MessageHeader {
+        channel_id: ch,
+        sequence,
+        log_time: 7,
+        publish_time: 7,
+    };
+    w.write_to_known_channel(&header(0), &wrong).unwrap();
+    // A FrameTransform's descriptor stored under Foxglove's `Log` name.
+    let fake = w
+        .add_schema(
+            "foxglove.Log",
+            "protobuf",
+            &Channel::Tf.schema_data().unwrap(),
+        )
+        .unwrap();
+    let ch2 = w
+        .add_channel(fake, "/log", "protobuf", &BTreeMap::new())
+        .unwrap();
+    w.write_to_known_channel(
+        &mcap::records::MessageHeader {
+            channel_id: ch2,
+            ..header(0)
+        },
+        &wrong,
+    )
+    .unwrap();
+    w.finish().unwrap();
+    drop(w);
+    let doc = check_mcap(&path);
+    let errors: Vec<&str> = doc["errors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e.as_str().unwrap())
+        .collect();
+    assert!(
+        errors.iter().any(|e| e.starts_with("/scene #0")),
+        "{errors:?}"
+    );
+    assert!(
+        errors
+            .iter()
+            .any(|e| e.starts_with("foxglove.Log: not in the schema's FileDescriptorSet")),
+        "{errors:?}"
     );
 }
