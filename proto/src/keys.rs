@@ -13,6 +13,24 @@ pub const ALL_ALIVE: &str = "cartomatic/v1/robots/*/alive";
 pub const SERVER_OBJECTS: &str = "cartomatic/v1/server/objects";
 /// The server's updates (one `FusedObject` per change).
 pub const SERVER_UPDATES: &str = "cartomatic/v1/server/updates";
+/// The admin actions the active server applied (one `AdminRecord` JSON each), which a standby
+/// server applies too.
+pub const SERVER_ADMIN: &str = "cartomatic/v1/server/admin";
+/// Every active server's liveliness token (`.../server/active/{name}`): at most one holds it.
+pub const ALL_SERVER_ACTIVE: &str = "cartomatic/v1/server/active/*";
+
+/// `cartomatic/v1/server/active/{name}`, the liveliness token of the active server `name`
+/// (`[a-z0-9_-]{1,32}`, or a Zenoh id).
+pub fn server_active(name: &str) -> Result<String, BadRobotId> {
+    check_robot_id(name)?;
+    Ok(format!("{PREFIX}/server/active/{name}"))
+}
+
+/// The server name of an `ALL_SERVER_ACTIVE` key.
+pub fn server_of(key: &str) -> Option<&str> {
+    let name = key.strip_prefix(PREFIX)?.strip_prefix("/server/active/")?;
+    check_robot_id(name).ok().map(|_| name)
+}
 
 /// A robot id that breaks `[a-z0-9_-]{1,32}`.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

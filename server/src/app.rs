@@ -61,18 +61,22 @@ pub struct Running {
     pub http_addr: SocketAddr,
     /// What the start-up replay found.
     pub replayed: ReplayReport,
-    zenoh: ZenohIngest,
-    ros2: Option<crate::ros2::Ros2Output>,
-    foxglove: Option<crate::foxglove::FoxgloveLive>,
+    zenoh: Arc<ZenohIngest>,
+    failover: crate::failover::Failover,
     core: std::thread::JoinHandle<CoreReport>,
     http: tokio::task::JoinHandle<std::io::Result<()>>,
     stop_http: tokio::sync::oneshot::Sender<()>,
 }
 
 impl Running {
-    /// The port of the live Foxglove scene, when `[foxglove]` is on.
+    /// The port of the live Foxglove scene, when `[foxglove]` is on and this server active.
     pub fn foxglove_port(&self) -> Option<u16> {
-        self.foxglove.as_ref().map(|f| f.port)
+        self.failover.foxglove_port()
+    }
+
+    /// This server's name in the active server's token (`[failover].name`, or its Zenoh id).
+    pub fn name(&self) -> &str {
+        &self.failover.name
     }
 
     /// The Zenoh session (for its id and peers).
@@ -91,12 +95,7 @@ impl Running {
 
     /// Stops Zenoh, drains the queue into the log, finishes it and stops HTTP.
     pub async fn shutdown(self) -> CoreReport {
-        if let Some(r) = self.ros2 {
-            r.stop();
-        }
-        if let Some(f) = self.foxglove {
-            f.stop();
-        }
+        self.failover.stop().await;
         self.zenoh.close().await;
         let _ = self.shared.input.send_async(Input::Shutdown).await;
         let core = self.core;
@@ -234,32 +233,20 @@ pub async fn start(opts: ServeOptions) -> Result<Running, StartError> {
     let zenoh = ingest::start(Arc::clone(&shared), session, cfg.limits(&classes), resync)
         .await
         .map_err(|e| StartError::Zenoh(e.to_string()))?;
-    let ros2 = if cfg.ros2.enabled {
-        let out = crate::ros2::start(Arc::clone(&shared), &zenoh.session, &cfg.ros2)
-            .await
-            .map_err(|e| StartError::Zenoh(e.to_string()))?;
-        tracing::info!(
-            namespace = %cfg.ros2.namespace,
-            domain = cfg.ros2.domain,
-            "publishing the map to ROS 2 (markers, objects)"
-        );
-        Some(out)
-    } else {
-        None
-    };
-    let foxglove = if cfg.foxglove.enabled {
-        let live = crate::foxglove::start(Arc::clone(&shared), &cfg.foxglove)
-            .await
-            .map_err(|e| StartError::Config(e.to_string()))?;
-        tracing::info!(
-            port = live.port,
-            "live scene for Foxglove on ws://{}",
-            cfg.foxglove.bind
-        );
-        Some(live)
-    } else {
-        None
-    };
+    let zenoh = Arc::new(zenoh);
+    let (ros2_cfg, foxglove_cfg) = (cfg.ros2.clone(), cfg.foxglove.clone());
+    let extras: crate::failover::StartExtras = Arc::new(move |shared, session| {
+        let (ros2_cfg, foxglove_cfg) = (ros2_cfg.clone(), foxglove_cfg.clone());
+        Box::pin(async move { start_extras(shared, session, ros2_cfg, foxglove_cfg).await })
+    });
+    let failover = crate::failover::start(
+        Arc::clone(&shared),
+        Arc::clone(&zenoh),
+        &cfg.failover,
+        extras,
+    )
+    .await
+    .map_err(StartError::Zenoh)?;
     shared.set_ready(true);
     tracing::info!("ready: zenoh session {}", zenoh.session.zid());
     Ok(Running {
@@ -267,12 +254,45 @@ pub async fn start(opts: ServeOptions) -> Result<Running, StartError> {
         http_addr,
         replayed,
         zenoh,
-        ros2,
-        foxglove,
+        failover,
         core,
         http,
         stop_http,
     })
+}
+
+/// The outputs besides Zenoh's that only the active server runs: the ROS 2 map and the live
+/// Foxglove scene, as configured.
+async fn start_extras(
+    shared: Arc<Shared>,
+    session: zenoh::Session,
+    ros2: crate::ros2::Ros2Config,
+    foxglove: crate::foxglove::FoxgloveConfig,
+) -> Result<crate::failover::Extras, String> {
+    let mut extras = crate::failover::Extras::default();
+    if ros2.enabled {
+        let out = crate::ros2::start(Arc::clone(&shared), &session, &ros2)
+            .await
+            .map_err(|e| e.to_string())?;
+        tracing::info!(
+            namespace = %ros2.namespace,
+            domain = ros2.domain,
+            "publishing the map to ROS 2 (markers, objects)"
+        );
+        extras.ros2 = Some(out);
+    }
+    if foxglove.enabled {
+        let live = crate::foxglove::start(shared, &foxglove)
+            .await
+            .map_err(|e| e.to_string())?;
+        tracing::info!(
+            port = live.port,
+            "live scene for Foxglove on ws://{}",
+            foxglove.bind
+        );
+        extras.foxglove = Some(live);
+    }
+    Ok(extras)
 }
 
 /// Resolves at Ctrl-C or, on Unix, SIGTERM (systemd's stop).

@@ -97,6 +97,8 @@ pub struct ServerConfig {
     pub ros2: crate::ros2::Ros2Config,
     /// The live scene for Foxglove (off by default).
     pub foxglove: crate::foxglove::FoxgloveConfig,
+    /// Primary or standby ([`crate::failover`]).
+    pub failover: crate::failover::FailoverConfig,
 }
 
 /// The `[classes]` table: the names the server accepts, in this order. Empty (the default):
@@ -248,6 +250,18 @@ impl ServerConfig {
                 geo.map_yaw_deg,
                 "must be finite",
             ));
+        }
+        let fo = &self.failover;
+        if !fo.name.is_empty() && cartomatic_proto::keys::check_robot_id(&fo.name).is_err() {
+            return Err(bad("failover.name", &fo.name, "[a-z0-9_-]{1,32}, or empty"));
+        }
+        for (key, v) in [
+            ("failover.takeover_ms", fo.takeover_ms),
+            ("failover.probe_ms", fo.probe_ms),
+        ] {
+            if v > 600_000 {
+                return Err(bad(key, v, "at most 600000"));
+            }
         }
         let wm = &self.ros2.wall_map;
         if wm.enabled && !self.ros2.enabled {

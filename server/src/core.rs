@@ -482,6 +482,9 @@ impl Core {
                                     actor,
                                     action,
                                 };
+                                // For a standby to apply too ([`crate::failover`]); nobody
+                                // listens unless this server is active.
+                                let _ = shared.admin_applied.send(Arc::new(rec.clone()));
                                 entries.push(Entry::Json(
                                     Channel::Admin,
                                     t,

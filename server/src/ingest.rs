@@ -10,6 +10,12 @@
 //!   (`{"objects": [...]}`, as `GET /api/v1/objects`).
 //! - `cartomatic/v1/server/updates`: a `FusedObject` JSON put on each change (coalesced per
 //!   core tick), and a delete with the object id as attachment when an object goes.
+//! - `cartomatic/v1/server/admin`: each admin action applied (`AdminRecord` JSON).
+//!
+//! The queryable and the two publishers are the server's *outputs* ([`Outputs`]): only the
+//! active server declares them ([`crate::failover`]). A standby subscribes to the active one's
+//! admin actions (and applies them) and to its updates (remembering what it published, so that
+//! on taking over it publishes exactly what changed since).
 //!
 //! Callbacks only copy the payload into the core queue. When the queue is full the callback
 //! blocks, which makes Zenoh's reliable, blocking congestion control push back on the
@@ -50,8 +56,10 @@ pub struct ZenohIngest {
     limits: Arc<Limits>,
     _status: zenoh::pubsub::Subscriber<()>,
     _alive: zenoh::pubsub::Subscriber<()>,
-    _objects: zenoh::query::Queryable<()>,
-    updates: tokio::task::JoinHandle<()>,
+    _admin: zenoh::pubsub::Subscriber<()>,
+    _updates_seen: zenoh::pubsub::Subscriber<()>,
+    /// What the active server last published for each object, as seen from a standby.
+    pub(crate) published: Arc<std::sync::Mutex<Published>>,
 }
 
 impl ZenohIngest {
@@ -65,9 +73,8 @@ impl ZenohIngest {
         refetch_cache(shared, &self.session, &self.limits, what).await
     }
 
-    /// Stops the updates task and closes the session.
-    pub async fn close(self) {
-        self.updates.abort();
+    /// Stops the tasks and closes the session.
+    pub async fn close(&self) {
         self.resync.abort();
         self.gap_filler.abort();
         let _ = self.session.close().await;
@@ -427,47 +434,47 @@ pub async fn start(
         .await
         .map_err(z)?;
     let s = Arc::clone(&shared);
-    let objects = session
-        .declare_queryable(keys::SERVER_OBJECTS)
-        .callback(move |query| {
-            let body = objects_json(&s);
-            if let Err(e) = query
-                .reply(keys::SERVER_OBJECTS, body)
-                .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
-                .wait()
-            {
-                tracing::warn!("objects query reply failed: {e}");
+    let admin = session
+        .declare_subscriber(keys::SERVER_ADMIN)
+        .callback(move |sample| {
+            // The active server's own actions come back to it: applied once, already.
+            if s.is_active() {
+                return;
+            }
+            match serde_json::from_slice::<cartomatic_fusion::records::AdminRecord>(
+                &sample.payload().to_bytes(),
+            ) {
+                Ok(rec) => {
+                    // Nobody waits for the answer: the active server answered its client.
+                    let (reply, _) = tokio::sync::oneshot::channel();
+                    send(
+                        &s,
+                        Input::Admin {
+                            action: rec.action,
+                            actor: format!("{} (from the active server)", rec.actor),
+                            reply,
+                        },
+                    );
+                }
+                Err(e) => tracing::warn!("admin action from the active server refused: {e}"),
             }
         })
         .await
         .map_err(z)?;
-    let publisher = session
-        .declare_publisher(keys::SERVER_UPDATES)
-        .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
+    let s = Arc::clone(&shared);
+    let mirror = Arc::new(std::sync::Mutex::new(Published::default()));
+    let m = Arc::clone(&mirror);
+    let updates_seen = session
+        .declare_subscriber(keys::SERVER_UPDATES)
+        .callback(move |sample| {
+            if !s.is_active() {
+                m.lock()
+                    .unwrap_or_else(std::sync::PoisonError::into_inner)
+                    .saw(&sample);
+            }
+        })
         .await
         .map_err(z)?;
-    let mut events = shared.events.subscribe();
-    let updates = tokio::spawn(async move {
-        loop {
-            match events.recv().await {
-                Ok(ev) => {
-                    let r = match &*ev {
-                        ObjectEvent::Updated(json) => publisher.put(json.to_vec()).await,
-                        ObjectEvent::Removed(id) => {
-                            publisher.delete().attachment(id.as_str()).await
-                        }
-                    };
-                    if let Err(e) = r {
-                        tracing::warn!("update publish failed: {e}");
-                    }
-                }
-                Err(tokio::sync::broadcast::error::RecvError::Lagged(n)) => {
-                    tracing::warn!("updates publisher lagged: {n} changes skipped");
-                }
-                Err(tokio::sync::broadcast::error::RecvError::Closed) => break,
-            }
-        }
-    });
     Ok(ZenohIngest {
         session,
         _observations: observations,
@@ -476,7 +483,176 @@ pub async fn start(
         limits,
         _status: status,
         _alive: alive,
-        _objects: objects,
-        updates,
+        _admin: admin,
+        _updates_seen: updates_seen,
+        published: mirror,
     })
+}
+
+/// The object updates another (the active) server published, by object id: what a client of
+/// `cartomatic/v1/server/updates` now believes the map is.
+#[derive(Debug, Default)]
+pub(crate) struct Published(std::collections::HashMap<String, Vec<u8>>);
+
+#[derive(serde::Deserialize)]
+struct IdOnly {
+    id: String,
+}
+
+impl Published {
+    fn saw(&mut self, sample: &zenoh::sample::Sample) {
+        match sample.kind() {
+            SampleKind::Put => {
+                let json = sample.payload().to_bytes().into_owned();
+                if let Ok(o) = serde_json::from_slice::<IdOnly>(&json) {
+                    self.0.insert(o.id, json);
+                }
+            }
+            SampleKind::Delete => {
+                if let Some(id) = sample
+                    .attachment()
+                    .and_then(|a| a.try_to_string().ok().map(|s| s.into_owned()))
+                {
+                    self.0.remove(&id);
+                }
+            }
+        }
+    }
+
+    /// The changes that bring a client from what was published to `objects`: a put for each
+    /// object whose JSON differs or was never published, a delete for each published one gone.
+    fn catch_up(&mut self, objects: &[cartomatic_proto::FusedObject]) -> Vec<ObjectEvent> {
+        let mut out = Vec::new();
+        let mut now = std::collections::HashSet::new();
+        for o in objects {
+            now.insert(o.id.as_str());
+            let json = serde_json::to_vec(o).unwrap_or_default();
+            if self.0.get(&o.id) != Some(&json) {
+                out.push(ObjectEvent::Updated(json.into()));
+            }
+        }
+        let mut gone: Vec<&String> = self
+            .0
+            .keys()
+            .filter(|id| !now.contains(id.as_str()))
+            .collect();
+        gone.sort();
+        out.extend(gone.into_iter().map(|id| ObjectEvent::Removed(id.clone())));
+        self.0.clear();
+        out
+    }
+}
+
+/// The outputs of the active server: the objects queryable, the updates publisher and the
+/// admin-action publisher. Dropping them undeclares them.
+#[allow(missing_debug_implementations)]
+pub struct Outputs {
+    _objects: zenoh::query::Queryable<()>,
+    updates: tokio::task::JoinHandle<()>,
+    admin: tokio::task::JoinHandle<()>,
+}
+
+impl Drop for Outputs {
+    fn drop(&mut self) {
+        self.updates.abort();
+        self.admin.abort();
+    }
+}
+
+impl ZenohIngest {
+    /// Declares the outputs on the session. First, the updates that bring the clients of
+    /// `cartomatic/v1/server/updates` from what the previous active server published (as this
+    /// one saw it as a standby) to this server's map; then every change as it comes.
+    pub async fn declare_outputs(&self, shared: &Arc<Shared>) -> Result<Outputs, IngestError> {
+        let session = &self.session;
+        let s = Arc::clone(shared);
+        let objects = session
+            .declare_queryable(keys::SERVER_OBJECTS)
+            .callback(move |query| {
+                let body = objects_json(&s);
+                if let Err(e) = query
+                    .reply(keys::SERVER_OBJECTS, body)
+                    .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
+                    .wait()
+                {
+                    tracing::warn!("objects query reply failed: {e}");
+                }
+            })
+            .await
+            .map_err(z)?;
+        let publisher = session
+            .declare_publisher(keys::SERVER_UPDATES)
+            .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
+            .await
+            .map_err(z)?;
+        // Subscribed before the catch-up is computed: a change in between is sent twice at
+        // worst, never missed.
+        let mut events = shared.events.subscribe();
+        let catch_up = {
+            let objects = shared.current_objects();
+            self.published
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner)
+                .catch_up(&objects)
+        };
+        if !catch_up.is_empty() {
+            tracing::info!(
+                "{} updates to bring the clients up to this server's map",
+                catch_up.len()
+            );
+        }
+        let updates = tokio::spawn(async move {
+            let put = |ev: &ObjectEvent| match ev {
+                ObjectEvent::Updated(json) => publisher.put(json.to_vec()).into_future(),
+                ObjectEvent::Removed(id) => {
+                    publisher.delete().attachment(id.as_str()).into_future()
+                }
+            };
+            for ev in &catch_up {
+                if let Err(e) = put(ev).await {
+                    tracing::warn!("update publish failed: {e}");
+                }
+            }
+            loop {
+                match events.recv().await {
+                    Ok(ev) => {
+                        if let Err(e) = put(&ev).await {
+                            tracing::warn!("update publish failed: {e}");
+                        }
+                    }
+                    Err(tokio::sync::broadcast::error::RecvError::Lagged(n)) => {
+                        tracing::warn!("updates publisher lagged: {n} changes skipped");
+                    }
+                    Err(tokio::sync::broadcast::error::RecvError::Closed) => break,
+                }
+            }
+        });
+        let admin_pub = session
+            .declare_publisher(keys::SERVER_ADMIN)
+            .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
+            .await
+            .map_err(z)?;
+        let mut applied = shared.admin_applied.subscribe();
+        let admin = tokio::spawn(async move {
+            loop {
+                match applied.recv().await {
+                    Ok(rec) => {
+                        let json = serde_json::to_vec(&*rec).unwrap_or_default();
+                        if let Err(e) = admin_pub.put(json).await {
+                            tracing::warn!("admin action publish failed: {e}");
+                        }
+                    }
+                    Err(tokio::sync::broadcast::error::RecvError::Lagged(n)) => {
+                        tracing::error!("{n} admin actions not passed on to the standby");
+                    }
+                    Err(tokio::sync::broadcast::error::RecvError::Closed) => break,
+                }
+            }
+        });
+        Ok(Outputs {
+            _objects: objects,
+            updates,
+            admin,
+        })
+    }
 }

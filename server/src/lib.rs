@@ -9,6 +9,7 @@
 //!   OpenAPI, on axum.
 //! - [`log`]: the MCAP log (writer, reader, Foxglove scene), and [`replay`] of a log folder
 //!   into a world.
+//! - [`failover`]: primary and standby; only the active server holds the outputs.
 //! - [`config`]: `server.toml`, checked once when loaded; [`app`] starts and stops the whole
 //!   server in-process; [`fuzz`]: the bodies of the fuzz targets.
 
@@ -16,6 +17,7 @@ pub mod admission;
 pub mod app;
 pub mod config;
 pub mod core;
+pub mod failover;
 pub mod foxglove;
 pub mod fuzz;
 pub mod http;

@@ -100,6 +100,10 @@ pub struct Metrics {
     pub queue_depth: Gauge,
     /// Robots online.
     pub robots_online: Gauge,
+    /// 1 while this server is the active one, 0 as a standby ([`crate::failover`]).
+    pub active: Gauge,
+    /// Times this server took over as the active one.
+    pub takeovers: Counter,
     /// Samples Zenoh's recovery reported missed (gaps it could not fill itself).
     pub samples_missed: Counter,
     /// Publication caches fetched again after a reported miss.
@@ -151,6 +155,9 @@ impl Metrics {
                 .inc_by(0);
         }
         let robots_online = Gauge::default();
+        let active = Gauge::default();
+        active.set(1);
+        let takeovers = Counter::default();
         let samples_missed = Counter::default();
         let cache_refetches = Counter::default();
         registry.register(
@@ -241,6 +248,16 @@ impl Metrics {
             robots_online.clone(),
         );
         registry.register(
+            "server_active",
+            "1 while this server is the active one (queryable, updates, admin), 0 as a standby",
+            active.clone(),
+        );
+        registry.register(
+            "takeovers",
+            "Times this server took over as the active one",
+            takeovers.clone(),
+        );
+        registry.register(
             "zenoh_samples_missed",
             "Observations Zenoh's own recovery reported missed; each triggers a cache refetch",
             samples_missed.clone(),
@@ -294,6 +311,8 @@ impl Metrics {
             http_refused,
             queue_depth,
             robots_online,
+            active,
+            takeovers,
             samples_missed,
             cache_refetches,
         }

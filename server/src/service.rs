@@ -44,6 +44,11 @@ pub struct Shared {
     /// The admin bearer token; `None` disables the admin routes (they answer 503).
     pub admin_token: Option<String>,
     ready: AtomicBool,
+    /// Whether this server holds the outputs (the queryable, the updates, admin actions); a
+    /// standby does not ([`crate::failover`]).
+    active: AtomicBool,
+    /// Each admin action as the core applied it, for the active server to pass on to a standby.
+    pub admin_applied: tokio::sync::broadcast::Sender<Arc<cartomatic_fusion::records::AdminRecord>>,
     /// When the server started.
     pub started: Instant,
     /// The log file being written, for `/health`.
@@ -105,6 +110,7 @@ impl Shared {
         // warns when it passes `[ingest].queue`.
         let (tx, rx) = flume::unbounded();
         let (events, _) = tokio::sync::broadcast::channel(4096);
+        let (admin_applied, _) = tokio::sync::broadcast::channel(1024);
         let shared = Arc::new(Self {
             classes: Arc::clone(world.classes()),
             world: Mutex::new(world),
@@ -114,6 +120,8 @@ impl Shared {
             input: tx,
             admin_token,
             ready: AtomicBool::new(false),
+            active: AtomicBool::new(true),
+            admin_applied,
             started: Instant::now(),
             log_path: Mutex::new(None),
             snapshot: std::sync::RwLock::new(None),
@@ -284,6 +292,17 @@ impl Shared {
     /// Marks the server ready.
     pub fn set_ready(&self, ready: bool) {
         self.ready.store(ready, Ordering::Release);
+    }
+
+    /// Whether this server is the active one (always, unless `[failover]` made it a standby).
+    pub fn is_active(&self) -> bool {
+        self.active.load(Ordering::Acquire)
+    }
+
+    /// Marks the server active or standby.
+    pub fn set_active(&self, active: bool) {
+        self.active.store(active, Ordering::Release);
+        self.metrics.active.set(i64::from(active));
     }
 }
 

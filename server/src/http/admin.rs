@@ -9,6 +9,13 @@ pub(super) async fn apply_admin(
     action: AdminAction,
 ) -> Result<Option<FusedObject>, ApiError> {
     let unavailable = || ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "core is not running");
+    if !shared.is_active() {
+        // Applied here, it would never reach the active server's map.
+        return Err(ApiError::new(
+            StatusCode::CONFLICT,
+            "this server is a standby: admin actions go to the active server",
+        ));
+    }
     let (reply, answer) = tokio::sync::oneshot::channel();
     let input = Input::Admin {
         action: action.clone(),

@@ -90,16 +90,24 @@ pub enum HealthStatus {
     /// Ready, but something is wrong that an operator must look at (`problems` says what:
     /// the log not durable, an unreadable log file moved aside, ...).
     Degraded,
+    /// A standby server (`[failover] role = "standby"`, or a primary that found another server
+    /// active): it keeps the map and serves it read-only, and takes over when the active
+    /// server goes. 503, so that a health-checking proxy sends clients to the active one.
+    Standby,
 }
 
 /// `GET /api/v1/health`.
 #[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
 pub struct Health {
     /// `ok` when ready, `starting` while the log is replayed, `degraded` when ready with
-    /// `problems`.
+    /// `problems`, `standby` when ready as a standby.
     pub status: HealthStatus,
     /// Ready to serve live data.
     pub ready: bool,
+    /// `active` (this server answers the queryable, publishes the updates and takes admin
+    /// actions) or `standby`.
+    #[schema(example = "active")]
+    pub role: String,
     /// Seconds since the server started.
     pub uptime_s: f64,
     /// Objects in the map.

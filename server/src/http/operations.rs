@@ -9,7 +9,7 @@ use super::*;
     tag = "operations",
     responses(
         (status = 200, description = "Ready", body = Health),
-        (status = 503, description = "Starting: the log is still being replayed", body = Health),
+        (status = 503, description = "Starting (the log is still being replayed), or a standby", body = Health),
     )
 )]
 pub(super) async fn health(State(shared): State<Arc<Shared>>) -> (StatusCode, Json<Health>) {
@@ -29,21 +29,24 @@ pub(super) async fn health(State(shared): State<Arc<Shared>>) -> (StatusCode, Js
         .as_ref()
         .map(|p| p.display().to_string());
     let ready = shared.is_ready();
+    let active = shared.is_active();
     let problems = shared.problems();
     let body = Health {
-        status: match (ready, problems.is_empty()) {
-            (false, _) => HealthStatus::Starting,
-            (true, true) => HealthStatus::Ok,
-            (true, false) => HealthStatus::Degraded,
+        status: match (ready, active, problems.is_empty()) {
+            (false, _, _) => HealthStatus::Starting,
+            (true, false, _) => HealthStatus::Standby,
+            (true, true, true) => HealthStatus::Ok,
+            (true, true, false) => HealthStatus::Degraded,
         },
         ready,
+        role: if active { "active" } else { "standby" }.into(),
         uptime_s: shared.started.elapsed().as_secs_f64(),
         objects,
         counts,
         log_file,
         problems,
     };
-    let status = if ready {
+    let status = if ready && active {
         StatusCode::OK
     } else {
         StatusCode::SERVICE_UNAVAILABLE

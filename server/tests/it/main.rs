@@ -16,3 +16,4 @@ mod logging;
 mod recovery;
 mod ros2;
 mod server_zenoh;
+mod standby;

@@ -20,6 +20,19 @@ fn the_example_configurations_load() {
             .unwrap();
     assert_eq!(server.http.bind, "0.0.0.0:8080");
     assert!(server.ros2.enabled);
+    assert_eq!(
+        server.failover.role,
+        cartomatic_server::failover::Role::Primary
+    );
+    let standby =
+        cartomatic_server::config::ServerConfig::load(&root().join("config/tent/standby.toml"))
+            .unwrap();
+    assert_eq!(
+        standby.failover.role,
+        cartomatic_server::failover::Role::Standby
+    );
+    // The same arena, so the same map.
+    assert_eq!(standby.arena, server.arena);
     let agent = robot_agent::node::AgentFile::load(&root().join("config/tent/agent.toml")).unwrap();
     let mut cfg = robot_agent::node::AgentConfig::new("r1");
     agent.apply(&mut cfg);
