@@ -128,6 +128,38 @@ impl ClassifyError {
     }
 }
 
+/// Which settings a classifier uses where the thesis chose its own for the thesis's 12
+/// features (four 3-D feature sets): split-and-merge's membership radius k and its Gaussians'
+/// widths (§5.3.2), the SVM's kernel width σ = 1 (§5.4).
+///
+/// A Mahalanobis distance grows with the square root of the dimension, so a radius and a
+/// width chosen for 3-D sets admit nothing in 13 or 64 dimensions; the scaled settings follow
+/// the dimension instead (see [`split_merge`] and [`svm`]). For 3-D sets the scaled radius is
+/// the thesis's k itself.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Preset {
+    /// The thesis's settings for the thesis's feature layout (`3,3,3,3`), so that its
+    /// tables reproduce; the scaled ones for any other.
+    #[default]
+    Auto,
+    /// The thesis's settings, whatever the data.
+    Thesis,
+    /// Settings that scale with each feature set's dimension, whatever the data.
+    Scaled,
+}
+
+impl Preset {
+    /// Whether the scaled settings apply to data laid out as `sets`.
+    pub fn scaled_for(self, sets: &FeatureSets) -> bool {
+        match self {
+            Preset::Auto => sets.0 != [3, 3, 3, 3],
+            Preset::Thesis => false,
+            Preset::Scaled => true,
+        }
+    }
+}
+
 /// A finite and positive parameter, or an error naming it.
 pub fn positive(name: &str, value: f64) -> Result<f64, ClassifyError> {
     if value.is_finite() && value > 0.0 {

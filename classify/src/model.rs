@@ -117,7 +117,7 @@ impl ClassifierSpec {
                 Trained::RbfSplitMerge(SplitMergeClassifier::train(data, sets, p)?)
             }
             Self::Classomatic(p) => Trained::Classomatic(Classomatic::train(data, p)?),
-            Self::Svm(p) => Trained::Svm(Svm::train(data, p)?),
+            Self::Svm(p) => Trained::Svm(Svm::train(data, &p.for_sets(sets))?),
         })
     }
 }

@@ -24,6 +24,20 @@
 //!   would otherwise give a Gaussian of zero width and zero volume, and the small Gaussians of a
 //!   deep split would accept nothing but their own points. On the simulated database, floors of
 //!   0.02, 0.05, 0.1 and 0.2 give CR 75, 84, 93 and 99 % at FP 18, 28, 31 and 45 % (k = 4.5).
+//!
+//! Beyond the thesis's feature sets ([`crate::Preset`]: `scaled`, the default for any layout
+//! but the thesis's `3,3,3,3`), three settings follow each feature set's dimension `d`:
+//! - the membership radius: the distance a point of the Gaussian reaches with the probability
+//!   the thesis's k gives in 3-D, `k_d = sqrt(χ²_d⁻¹(F_χ²₃(k²)))` (k = 4.5: 4.5 in 3-D, 4.76 in
+//!   4-D, 6.31 in 13-D, 10.6 in 64-D), since `d²` of a Gaussian's own points is χ²_d;
+//! - the fewest points per Gaussian, at least `2d` (a Gaussian fitted to fewer than `d + 1`
+//!   points is flat along the missing axes, and its floor then refuses the class's own points);
+//! - each Gaussian's variances shrunk towards their mean, `σ_i² ← (1 − α) σ_i² + α mean(σ²)`
+//!   with `α = min(1, d / 4n)` for `n` points: the sample covariance's error grows with `d/n`
+//!   (its eigenvalues spread by `(1 ± sqrt(d/n))²`), and shrinking it is the usual cure
+//!   (regularised discriminant analysis). Measured on iris, wine and digits (`docs/results.md`):
+//!   α = d/4n keeps the true class in the set as often as 1-NN at FP under 50 %; no shrinkage
+//!   gives digits a CR of 76 %, α = d/2n an FP of 74 %, Ledoit-Wolf's intensity one of 87 %.
 
 use super::{ClassifyError, Dataset, FeatureSets, Prediction, positive};
 use nalgebra::{DMatrix, DVector};
@@ -34,10 +48,13 @@ use nalgebra::{DMatrix, DVector};
 pub struct SplitMergeParams {
     /// Fewest points per Gaussian (the thesis: 10).
     pub min_points: usize,
-    /// Membership threshold `exp(−k²/2)` as its k (§5.3.2: 4.5 and 5.5).
+    /// Membership threshold `exp(−k²/2)` as its k (§5.3.2: 4.5 and 5.5), for a 3-D feature set;
+    /// with the scaled settings, the radius of a `d`-D set is the χ² equivalent (module doc).
     pub k: f64,
     /// Least standard deviation of a Gaussian along any axis (normalised units).
     pub min_sigma: f64,
+    /// The thesis's settings or the scaled ones (module doc).
+    pub preset: crate::Preset,
 }
 
 impl Default for SplitMergeParams {
@@ -46,8 +63,38 @@ impl Default for SplitMergeParams {
             min_points: 10,
             k: 4.5,
             min_sigma: 0.1,
+            preset: crate::Preset::Auto,
         }
     }
+}
+
+/// The membership radius of a `dim`-D feature set equivalent to radius `k` in 3-D: the
+/// `d²` quantile of χ²_dim at the probability of χ²₃ below `k²`.
+pub fn scaled_radius(k: f64, dim: usize) -> f64 {
+    use statrs::distribution::{ChiSquared, ContinuousCDF};
+    if dim == 3 {
+        return k;
+    }
+    let (Ok(three), Ok(d)) = (ChiSquared::new(3.0), ChiSquared::new(dim as f64)) else {
+        return k;
+    };
+    // The upper tail, so that far tails (k = 5.5: 1e-6) keep their precision.
+    let tail = three.sf(k * k);
+    let r2 = d.inverse_cdf(1.0 - tail);
+    if r2.is_finite() && r2 > 0.0 {
+        r2.sqrt()
+    } else {
+        k
+    }
+}
+
+/// The settings actually used on one feature set of `dim` columns.
+#[derive(Debug, Clone, Copy)]
+struct SetRule {
+    min_points: usize,
+    min_sigma: f64,
+    /// Shrink the variances with α = min(1, dim / 4n).
+    shrink: bool,
 }
 
 impl SplitMergeParams {
@@ -82,6 +129,12 @@ pub struct Gauss {
 impl Gauss {
     /// Algorithm 3 (FitGauss) on `points` (`dim` columns each).
     pub fn fit(points: &[&[f64]], dim: usize, min_sigma: f64) -> Self {
+        Self::fit_shrunk(points, dim, min_sigma, false)
+    }
+
+    /// [`Gauss::fit`], with the variances shrunk towards their mean when `shrink` (the scaled
+    /// settings, module doc) before the floor.
+    pub fn fit_shrunk(points: &[&[f64]], dim: usize, min_sigma: f64, shrink: bool) -> Self {
         let n = points.len().max(1);
         let mut centre = vec![0.0; dim];
         for p in points {
@@ -93,13 +146,27 @@ impl Gauss {
         let svd = m.svd(false, true);
         let mut axes = vec![0.0; dim * dim];
         let mut sigma = vec![min_sigma; dim];
+        // Variances along the axes found (the others are 0: fewer points than dimensions).
+        let mut var = vec![0.0; dim];
+        for (v, s) in var.iter_mut().zip(svd.singular_values.iter()) {
+            *v = s * s / n as f64;
+        }
+        if shrink {
+            let alpha = (dim as f64 / (4.0 * n as f64)).min(1.0);
+            let mean = var.iter().sum::<f64>() / dim as f64;
+            for v in &mut var {
+                *v = (1.0 - alpha) * *v + alpha * mean;
+            }
+        }
         match svd.v_t {
             Some(vt) => {
                 for i in 0..vt.nrows().min(dim) {
                     for j in 0..dim {
                         axes[i * dim + j] = vt[(i, j)];
                     }
-                    sigma[i] = (svd.singular_values[i] / (n as f64).sqrt()).max(min_sigma);
+                }
+                for (s, v) in sigma.iter_mut().zip(&var) {
+                    *s = v.sqrt().max(min_sigma);
                 }
                 // Fewer points than dimensions: complete the basis with unit vectors
                 // orthogonal to the axes found (Gram-Schmidt), at the floor width.
@@ -172,13 +239,8 @@ impl Gauss {
 }
 
 /// Algorithm 4 (SplitAndMerge): the Gaussians covering `points`, and their total volume.
-fn split_and_merge(
-    points: &[&[f64]],
-    dim: usize,
-    p: &SplitMergeParams,
-    out: &mut Vec<Gauss>,
-) -> f64 {
-    let main = Gauss::fit(points, dim, p.min_sigma);
+fn split_and_merge(points: &[&[f64]], dim: usize, p: &SetRule, out: &mut Vec<Gauss>) -> f64 {
+    let main = Gauss::fit_shrunk(points, dim, p.min_sigma, p.shrink);
     let volume = main.volume();
     let (a, b): (Vec<&[f64]>, Vec<&[f64]>) =
         points.iter().partition(|x| main.first_component(x) < 0.0);
@@ -224,6 +286,10 @@ pub struct SplitMergeClassifier {
     pub feature_sets: FeatureSets,
     /// One network per class and feature set.
     pub networks: Vec<Vec<GaussNetwork>>,
+    /// The membership radius of each feature set (empty in model files of earlier versions:
+    /// `params.k` for every set).
+    #[serde(default)]
+    pub radii: Vec<f64>,
 }
 
 impl SplitMergeClassifier {
@@ -234,6 +300,32 @@ impl SplitMergeClassifier {
         params: &SplitMergeParams,
     ) -> Result<Self, ClassifyError> {
         params.validate()?;
+        let scaled = params.preset.scaled_for(sets);
+        let rules: Vec<SetRule> = sets
+            .ranges()
+            .iter()
+            .map(|r| SetRule {
+                min_points: if scaled {
+                    params.min_points.max(2 * r.len())
+                } else {
+                    params.min_points
+                },
+                min_sigma: params.min_sigma,
+                shrink: scaled,
+            })
+            .collect();
+        let radii = sets
+            .ranges()
+            .iter()
+            .map(|r| {
+                if scaled {
+                    scaled_radius(params.k, r.len())
+                } else {
+                    params.k
+                }
+            })
+            .collect();
+        // A class needs `min_points` points to train at all (a Gaussian of its own).
         let points = super::points_by_class_and_set(
             data,
             sets,
@@ -246,9 +338,10 @@ impl SplitMergeClassifier {
                 per_set
                     .iter()
                     .zip(sets.ranges())
-                    .map(|(pts, r)| {
+                    .zip(&rules)
+                    .map(|((pts, r), rule)| {
                         let mut gaussians = Vec::new();
-                        split_and_merge(pts, r.len(), params, &mut gaussians);
+                        split_and_merge(pts, r.len(), rule, &mut gaussians);
                         GaussNetwork { gaussians }
                     })
                     .collect()
@@ -258,6 +351,7 @@ impl SplitMergeClassifier {
             params: params.clone(),
             feature_sets: sets.clone(),
             networks,
+            radii,
         })
     }
 
@@ -267,18 +361,25 @@ impl SplitMergeClassifier {
         if ranges.last().map(|r| r.end) != Some(x.len()) {
             return Prediction::none(self.networks.len());
         }
-        let inv_k2 = 1.0 / (self.params.k * self.params.k);
+        let inv_k2: Vec<f64> = (0..ranges.len())
+            .map(|s| {
+                let k = self.radii.get(s).copied().unwrap_or(self.params.k);
+                1.0 / (k * k)
+            })
+            .collect();
         let scores: Vec<f64> = self
             .networks
             .iter()
             .map(|nets| {
-                // The class's score is its worst network's: the largest distance.
+                // The class's score is its worst network's: the largest distance, in units of
+                // its set's radius.
                 let d2 = nets
                     .iter()
                     .zip(&ranges)
-                    .map(|(n, r)| n.distance2(&x[r.clone()]))
+                    .zip(&inv_k2)
+                    .map(|((n, r), inv)| n.distance2(&x[r.clone()]) * inv)
                     .fold(0.0, f64::max);
-                (-(d2 * inv_k2) * std::f64::consts::LN_2).exp()
+                (-d2 * std::f64::consts::LN_2).exp()
             })
             .collect();
         let members = scores.iter().map(|&s| s >= 0.5).collect();

@@ -25,6 +25,9 @@ pub struct SvmParams {
     /// When true, σ is replaced by sqrt(dim · var(X) / 2), the width of scikit-learn's
     /// `gamma = "scale"` (γ = 1 / (dim · var(X)), γ = 1 / (2σ²)).
     pub scaled: bool,
+    /// [`crate::Preset`]: `auto` (the default) scales the width as `scaled` does for any
+    /// layout but the thesis's 12 features, where σ stays the thesis's 1 (§5.4).
+    pub preset: crate::Preset,
     /// Soft-margin cost C.
     pub c: f64,
     /// KKT tolerance of SMO.
@@ -38,6 +41,7 @@ impl Default for SvmParams {
         Self {
             sigma: 1.0,
             scaled: false,
+            preset: crate::Preset::Auto,
             c: 1.0,
             tolerance: 1e-3,
             max_iterations: 100_000,
@@ -46,6 +50,15 @@ impl Default for SvmParams {
 }
 
 impl SvmParams {
+    /// The parameters as they apply to data laid out as `sets`: `scaled` set when the preset
+    /// calls for the scaled width.
+    pub fn for_sets(&self, sets: &crate::FeatureSets) -> Self {
+        Self {
+            scaled: self.scaled || self.preset.scaled_for(sets),
+            ..self.clone()
+        }
+    }
+
     /// Checks every parameter's domain; the error names the first one out of it.
     pub fn validate(&self) -> Result<(), ClassifyError> {
         if !self.scaled {

@@ -22,6 +22,10 @@ fn load(name: &str) -> (Dataset, Dataset) {
 }
 
 fn accuracy(train: &Dataset, test: &Dataset, name: &str, params: &[&str], single: bool) -> f64 {
+    100.0 * report(train, test, name, params, single).correct_rate
+}
+
+fn report(train: &Dataset, test: &Dataset, name: &str, params: &[&str], single: bool) -> Report {
     let params: Vec<String> = params.iter().map(|s| s.to_string()).collect();
     let spec = ClassifierSpec::parse(name, &params).unwrap();
     let model = Model::train(
@@ -33,7 +37,46 @@ fn accuracy(train: &Dataset, test: &Dataset, name: &str, params: &[&str], single
         |_, _| {},
     )
     .unwrap();
-    100.0 * Report::evaluate(&model, test, single).unwrap().correct_rate
+    Report::evaluate(&model, test, single).unwrap()
+}
+
+/// Issue #19, item 1: with their defaults, as a new user trains them, the multi-label
+/// classifiers keep the true class in the set at least as often as scikit-learn's 1-NN minus 2
+/// points, split-and-merge with a false-positive rate (FP / CR) of at most 50 %, and the SVM is
+/// within 1 point of scikit-learn's SVC (gamma="scale"). The thesis preset still gives what it
+/// gave: the radius of 3-D sets admits almost nothing of wine's 13-D set.
+#[test]
+fn the_defaults_scale_with_the_dimension() {
+    // (data, scikit-learn 1-NN, SVC default: the README of ../shared/data/tabular)
+    for (name, one_nn, svc) in [
+        ("iris", 96.49, 96.49),
+        ("wine", 95.59, 100.0),
+        ("digits", 97.36, 97.80),
+    ] {
+        let (train, test) = load(name);
+        let sm = report(&train, &test, "rbf-split-merge", &[], false);
+        let rbf = report(&train, &test, "rbf", &[], false);
+        let svm = accuracy(&train, &test, "svm", &[], false);
+        let (cr, fp) = (100.0 * sm.correct_rate, 100.0 * sm.false_positive_rate);
+        eprintln!(
+            "{name:7} split-and-merge CR {cr:6.2} FP {fp:5.1}; conventional CR {:6.2} FP {:5.1}; svm {svm:6.2}",
+            100.0 * rbf.correct_rate,
+            100.0 * rbf.false_positive_rate
+        );
+        assert!(cr >= one_nn - 2.0, "{name}: split-and-merge CR {cr:.2}");
+        assert!(fp <= 50.0, "{name}: split-and-merge FP {fp:.1}");
+        assert!(
+            100.0 * rbf.correct_rate >= one_nn - 2.0,
+            "{name}: conventional CR {:.2}",
+            100.0 * rbf.correct_rate
+        );
+        assert!(svm >= svc - 1.0, "{name}: SVM {svm:.2} vs SVC {svc}");
+    }
+    let (train, test) = load("wine");
+    let thesis = report(&train, &test, "rbf-split-merge", &["preset=thesis"], false);
+    assert!(thesis.correct_rate < 0.2, "{}", thesis.correct_rate);
+    let sigma_one = accuracy(&train, &test, "svm", &["preset=thesis"], false);
+    assert!(sigma_one < 95.0, "{sigma_one}");
 }
 
 #[test]
@@ -67,8 +110,10 @@ fn classifiers_on_iris_wine_and_digits() {
             ],
             false,
         );
-        let split_merge = accuracy(&train, &test, "rbf-split-merge", &[], true);
-        let svm_thesis = accuracy(&train, &test, "svm", &[], false);
+        // The thesis's settings, whose figures these floors keep (the defaults are checked by
+        // `the_defaults_scale_with_the_dimension`).
+        let split_merge = accuracy(&train, &test, "rbf-split-merge", &["preset=thesis"], true);
+        let svm_thesis = accuracy(&train, &test, "svm", &["preset=thesis"], false);
         let svm_scaled = accuracy(&train, &test, "svm", &["scaled=true"], false);
         eprintln!(
             "{name:7} 1-NN ref {one_nn:6.2}  classomatic (euclidean, general) {classomatic:6.2}  (mahalanobis) {mahalanobis:6.2}  split-merge single-label {split_merge:6.2}  svm σ=1 {svm_thesis:6.2}  svm scaled {svm_scaled:6.2}"

@@ -24,11 +24,14 @@ pub struct TrainArgs {
     classifier: String,
     /// A parameter as key=value, repeatable; dotted keys reach nested ones. rbf:
     /// sigma_coefficient (2.1), tolerance (0.15), threshold (0.5, × σ), learning_rate (0.51),
-    /// epochs (5), min_sigma. rbf-split-merge: min_points (10), k (4.5), min_sigma.
+    /// epochs (5), min_sigma. rbf-split-merge: min_points (10), k (4.5, for a 3-D set),
+    /// min_sigma, preset (auto|thesis|scaled: auto is the thesis's settings for the 12 thesis
+    /// features, radii and widths scaled with each set's dimension otherwise).
     /// classomatic: distance (mahalanobis|euclidean), covariance (general|class-based),
     /// weighting (true|false), frontier.method (whole|closest-dissimilar|support-vectors),
-    /// frontier.erosion_rounds, frontier.svm.*. svm: sigma (1), scaled (false), c (1),
-    /// tolerance, max_iterations.
+    /// frontier.erosion_rounds, frontier.svm.*. svm: sigma (1), scaled (false), preset
+    /// (auto|thesis|scaled: auto keeps σ = 1 for the 12 thesis features, else scikit-learn's
+    /// gamma="scale"), c (1), tolerance, max_iterations.
     #[arg(long = "param", value_name = "KEY=VALUE")]
     params: Vec<String>,
     /// Feature-set sizes in column order (default: 3,3,3,3 for the 12 features, else one set).
@@ -497,10 +500,22 @@ pub fn compare(a: CompareArgs) -> Result<()> {
     }
     print!("{md}");
     if let Some(out) = &a.out {
+        // The real-data table `bench/tabular.sh` keeps in the same file (between its
+        // markers) stays.
+        let kept = std::fs::read_to_string(out)
+            .ok()
+            .and_then(|old| old.find(TABULAR_MARK).map(|i| old[i..].to_owned()));
+        if let Some(block) = kept {
+            md.push('\n');
+            md.push_str(&block);
+        }
         std::fs::write(out, &md).with_context(|| format!("writing {}", out.display()))?;
     }
     Ok(())
 }
+
+/// Where `bench/tabular.sh`'s section of `docs/results.md` starts.
+const TABULAR_MARK: &str = "<!-- tabular -->";
 
 #[derive(Debug, Args)]
 pub struct BenchClassifyArgs {
@@ -544,13 +559,22 @@ pub fn bench_classify(a: BenchClassifyArgs) -> Result<()> {
         ),
         (
             "rbf-split-merge k=4.5",
-            ClassifierSpec::RbfSplitMerge(SplitMergeParams::default()),
+            ClassifierSpec::RbfSplitMerge(SplitMergeParams {
+                preset: cartomatic_classify::Preset::Thesis,
+                ..SplitMergeParams::default()
+            }),
         ),
         (
             "classomatic",
             ClassifierSpec::Classomatic(ClassomaticParams::default()),
         ),
-        ("svm σ=1", ClassifierSpec::Svm(SvmParams::default())),
+        (
+            "svm σ=1",
+            ClassifierSpec::Svm(SvmParams {
+                preset: cartomatic_classify::Preset::Thesis,
+                ..SvmParams::default()
+            }),
+        ),
     ];
     let mut rows = Vec::new();
     for (label, spec) in specs {
