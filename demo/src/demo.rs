@@ -36,6 +36,9 @@ use std::time::{Duration, Instant};
 
 /// A fused object farther than this from every true object is a false object (m).
 pub const MATCH_RADIUS_M: f64 = 0.5;
+/// An observation this close to a true object (floor plane) is of a real object (issue #19,
+/// item 4: the share of an agent's observations that are).
+pub const ON_OBJECT_M: f64 = 0.3;
 
 /// The simulated training database checked in under `data/sim-db` (seed 1: arenas 1–3),
 /// embedded so that the demo trains its model on a fresh clone from anywhere.
@@ -91,6 +94,9 @@ pub struct DemoOptions {
     pub zenoh_port: u16,
     /// Agents process frames as fast as they can (tests): the run is not real time.
     pub unpaced: bool,
+    /// Give the server the arena's floor plan, whose walls it masks (the default); without
+    /// it, wall and door pieces the agents publish reach the map unless they reject them.
+    pub floorplan: bool,
     /// Print a progress line this often (none: quiet).
     pub progress_every: Option<Duration>,
 }
@@ -110,6 +116,7 @@ impl Default for DemoOptions {
             cache_dir: default_cache_dir(),
             zenoh_port: 0,
             unpaced: false,
+            floorplan: true,
             progress_every: Some(Duration::from_secs(5)),
         }
     }
@@ -309,13 +316,20 @@ pub struct SingleView {
     pub correct: u64,
     /// With no true object within [`MATCH_RADIUS_M`] (not scored).
     pub unmatched: u64,
+    /// Within [`ON_OBJECT_M`] of a true object: real objects, not wall or door pieces
+    /// (issue #19, item 4).
+    pub on_objects: u64,
 }
 
 impl SingleView {
     /// Scores one observation.
     pub fn add(&mut self, obs: &Observation, truth: &[TruthObject]) {
         self.observations += 1;
-        match nearest(truth, [obs.position[0], obs.position[1]]) {
+        let near = nearest(truth, [obs.position[0], obs.position[1]]);
+        if near.is_some_and(|(_, d)| d <= ON_OBJECT_M) {
+            self.on_objects += 1;
+        }
+        match near {
             Some((i, d)) if d <= MATCH_RADIUS_M => {
                 if obs
                     .candidates
@@ -329,6 +343,15 @@ impl SingleView {
         }
     }
 
+    /// The share of the observations within [`ON_OBJECT_M`] of a true object (1 with none).
+    pub fn on_object_share(&self) -> f64 {
+        if self.observations == 0 {
+            1.0
+        } else {
+            self.on_objects as f64 / self.observations as f64
+        }
+    }
+
     /// `correct / matched` (0 with none).
     pub fn accuracy(&self) -> f64 {
         let matched = self.observations - self.unmatched;
@@ -338,6 +361,118 @@ impl SingleView {
             self.correct as f64 / matched as f64
         }
     }
+}
+
+/// The run's state at one instant (sampled every second): what the report's `series` and the
+/// `--plot` SVG hold (issue #19: time to a right map).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Progress {
+    /// Seconds since the agents started.
+    pub t_s: f64,
+    /// True objects some confirmed object matches.
+    pub found: usize,
+    /// Objects resolved (any class).
+    pub resolved: usize,
+    /// Objects resolved with their true class.
+    pub right: usize,
+    /// Objects seen at least 3 times.
+    pub eligible: usize,
+    /// Fused accuracy on those (`right` among them / `eligible`).
+    pub fused_accuracy: f64,
+    /// Single-view accuracy of the observations published so far.
+    pub single_view_accuracy: f64,
+    /// Observations scored for it (those near a true object).
+    pub single_view_observations: u64,
+}
+
+impl Progress {
+    /// The state of `objects` against `truth` at `t_s`, with the single-view accuracy so far.
+    pub fn of(
+        t_s: f64,
+        objects: &[FusedObject],
+        truth: &[TruthObject],
+        single_view: &SingleView,
+    ) -> Self {
+        let any = score(objects, truth, 1);
+        let seen3 = score(objects, truth, 3);
+        Self {
+            t_s,
+            found: any.truth_found,
+            resolved: any.correct + any.wrong,
+            right: any.correct,
+            eligible: seen3.eligible,
+            fused_accuracy: seen3.accuracy(),
+            single_view_accuracy: single_view.accuracy(),
+            single_view_observations: single_view.observations - single_view.unmatched,
+        }
+    }
+}
+
+/// The SVG plot of a run (plotters): fused accuracy (objects seen 3 times or more) and
+/// single-view accuracy against time, and the share of the true objects resolved with their
+/// right class.
+pub fn plot_svg(series: &[Progress], truth: usize, title: &str) -> Result<String, DemoError> {
+    use plotters::prelude::*;
+    let plot_err = |e: &dyn std::fmt::Display| DemoError::Io(format!("plot: {e}"));
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (800, 450)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| plot_err(&e))?;
+        let t_max = series.last().map_or(1.0, |p| p.t_s).max(1.0);
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(50)
+            .build_cartesian_2d(0.0..t_max, 0.0..100.0)
+            .map_err(|e| plot_err(&e))?;
+        chart
+            .configure_mesh()
+            .x_desc("time (s)")
+            .y_desc("%")
+            .draw()
+            .map_err(|e| plot_err(&e))?;
+        // Each curve from its first defined point (an accuracy of nothing is not 0).
+        type Curve<'a> = Box<dyn Fn(&Progress) -> Option<f64> + 'a>;
+        let lines: [(&str, RGBColor, Curve<'_>); 3] = [
+            (
+                "fused accuracy (objects seen ≥ 3 times)",
+                RGBColor(31, 119, 180),
+                Box::new(|p: &Progress| (p.eligible > 0).then_some(100.0 * p.fused_accuracy)),
+            ),
+            (
+                "single-view accuracy",
+                RGBColor(214, 39, 40),
+                Box::new(|p: &Progress| {
+                    (p.single_view_observations > 0).then_some(100.0 * p.single_view_accuracy)
+                }),
+            ),
+            (
+                "true objects resolved right",
+                RGBColor(44, 160, 44),
+                Box::new(move |p: &Progress| Some(100.0 * p.right as f64 / truth.max(1) as f64)),
+            ),
+        ];
+        for (label, colour, value) in lines {
+            chart
+                .draw_series(LineSeries::new(
+                    series.iter().filter_map(|p| value(p).map(|v| (p.t_s, v))),
+                    colour.stroke_width(2),
+                ))
+                .map_err(|e| plot_err(&e))?
+                .label(label)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerRight)
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| plot_err(&e))?;
+        root.present().map_err(|e| plot_err(&e))?;
+    }
+    Ok(svg)
 }
 
 /// The simulation of the demo's parameters.
@@ -487,6 +622,8 @@ pub struct DemoReport {
     pub score: Score,
     /// The classifier alone, one view at a time.
     pub single_view: SingleView,
+    /// The run second by second (issue #19: time to a right map).
+    pub series: Vec<Progress>,
     /// Process CPU time over wall time (1.0 = one core busy), when known.
     pub cpu_cores_used: Option<f64>,
     /// Per robot: id, frames processed, frames dropped, observations published.
@@ -580,7 +717,7 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
         zenoh: zenoh_config(std::slice::from_ref(&endpoint), &[], None)?,
         replay: true,
         log: true,
-        walls: Some(walls_of(&sim)),
+        walls: opts.floorplan.then(|| walls_of(&sim)),
     })
     .await?;
     let single_view = Arc::new(Mutex::new(SingleView::default()));
@@ -630,6 +767,24 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
         cpu_at_start,
         opts,
     })
+}
+
+impl Demo {
+    /// The run's state now.
+    pub fn sample(&self) -> Progress {
+        let objects = self.server.shared.world().objects(&ObjectFilter::default());
+        let sv = self
+            .single_view
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .clone();
+        Progress::of(
+            self.started.elapsed().as_secs_f64(),
+            &objects,
+            &self.truth,
+            &sv,
+        )
+    }
 }
 
 /// One line of progress: frames, observations, objects and the accuracy so far.
@@ -683,8 +838,14 @@ impl Demo {
     ) -> Result<(DemoReport, Running), DemoError> {
         let agents = std::mem::take(&mut self.agents);
         let mut last_print = Instant::now();
+        let mut series = vec![self.sample()];
+        let mut next_sample = Duration::from_secs(1);
         while agents.iter().any(|a| !a.is_finished()) {
             tokio::time::sleep(Duration::from_millis(100)).await;
+            if self.started.elapsed() >= next_sample {
+                series.push(self.sample());
+                next_sample += Duration::from_secs(1);
+            }
             if let Some(every) = self.opts.progress_every
                 && last_print.elapsed() >= every
             {
@@ -723,6 +884,7 @@ impl Demo {
             }
             tokio::time::sleep(Duration::from_millis(50)).await;
         }
+        series.push(self.sample());
         let (objects, counts) = {
             let w = self.server.shared.world();
             (w.objects(&ObjectFilter::default()), w.counts())
@@ -752,6 +914,7 @@ impl Demo {
             rejected,
             score: score(&objects, &truth, 3),
             single_view,
+            series,
             cpu_cores_used: cpu,
             per_robot,
             log_dir: opts.log_dir,
@@ -802,6 +965,14 @@ pub fn summary_table(r: &DemoReport) -> String {
             "{:.1} % of {} observations",
             100.0 * r.single_view.accuracy(),
             r.single_view.observations - r.single_view.unmatched
+        ),
+    );
+    row(
+        "observations on a true object (≤ 0.3 m)",
+        format!(
+            "{:.1} % of {}",
+            100.0 * r.single_view.on_object_share(),
+            r.single_view.observations
         ),
     );
     row(

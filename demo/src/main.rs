@@ -65,9 +65,16 @@ struct DemoArgs {
     /// After the run, keep the server (and the map page) up until Ctrl-C.
     #[arg(long)]
     stay: bool,
+    /// Do not give the server the arena's floor plan (its walls are then not masked: the
+    /// map gets whatever wall and door pieces the agents publish).
+    #[arg(long)]
+    no_floorplan: bool,
     /// Print the final report as JSON instead of the table.
     #[arg(long)]
     json: bool,
+    /// Write an SVG plot of the fused and single-view accuracy over the run here.
+    #[arg(long, value_name = "FILE")]
+    plot: Option<PathBuf>,
 }
 
 async fn demo(a: DemoArgs) -> Result<()> {
@@ -92,6 +99,7 @@ async fn demo(a: DemoArgs) -> Result<()> {
         cache_dir: a.cache_dir.unwrap_or_else(demo::default_cache_dir),
         zenoh_port: a.zenoh_port.unwrap_or(0),
         unpaced: a.unpaced,
+        floorplan: !a.no_floorplan,
         progress_every: Some(std::time::Duration::from_secs_f64(a.progress)),
     };
     eprintln!(
@@ -115,6 +123,15 @@ async fn demo(a: DemoArgs) -> Result<()> {
         .run_to_end(std::time::Duration::from_secs(10))
         .await
         .context("running the demo")?;
+    if let Some(path) = &a.plot {
+        let title = format!(
+            "{} robots, {} objects, arena {}",
+            report.robots, report.score.truth, report.seed
+        );
+        let svg = demo::plot_svg(&report.series, report.score.truth, &title)?;
+        std::fs::write(path, svg).with_context(|| format!("writing {}", path.display()))?;
+        eprintln!("demo: plot written to {}", path.display());
+    }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {

@@ -4,3 +4,4 @@
 
 mod loadgen;
 mod secure;
+mod timeline;

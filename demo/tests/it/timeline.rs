@@ -1,0 +1,43 @@
+//! Issue #19, item 5: a real demo run (the server and two simulated robots in one process)
+//! records its state every second, and its report's series draws as an SVG plot.
+
+use cartomatic_demo::demo::{self, DemoOptions};
+use std::time::Duration;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_demo_run_records_its_accuracy_every_second_and_plots_it() {
+    let dir = std::env::temp_dir().join(format!("cartomatic-timeline-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let opts = DemoOptions {
+        robots: 2,
+        objects: 8,
+        seed: 11,
+        duration_s: 4.0,
+        http: "127.0.0.1:0".into(),
+        log_dir: dir.join("logs"),
+        cache_dir: dir.join("cache"),
+        progress_every: None,
+        ..DemoOptions::default()
+    };
+    let d = demo::start(opts).await.unwrap();
+    let report = d.finish(Duration::from_secs(10)).await.unwrap();
+    let s = &report.series;
+    // A sample at the start, one a second, one at the end.
+    assert!(s.len() >= 4, "{} samples", s.len());
+    assert!(s.windows(2).all(|w| w[0].t_s <= w[1].t_s));
+    assert_eq!(s[0].resolved, 0);
+    let last = s.last().unwrap();
+    // The last sample is the final map's.
+    assert_eq!(last.found, report.score.truth_found);
+    assert_eq!(last.eligible, report.score.eligible);
+    assert!((last.fused_accuracy - report.score.accuracy()).abs() < 1e-12);
+    assert!((last.single_view_accuracy - report.single_view.accuracy()).abs() < 1e-12);
+    assert!(last.right <= last.resolved && last.resolved <= report.score.objects);
+    let svg = demo::plot_svg(s, report.score.truth, "test run").unwrap();
+    assert!(svg.starts_with("<svg"), "{}", &svg[..60.min(svg.len())]);
+    // One line per curve (a polyline each) and the legend's labels.
+    assert!(svg.matches("<polyline").count() >= 3, "{svg}");
+    assert!(svg.contains("single-view accuracy"));
+    assert!(svg.contains("fused accuracy"));
+    std::fs::remove_dir_all(&dir).ok();
+}
