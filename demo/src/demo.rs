@@ -94,6 +94,8 @@ pub struct DemoOptions {
     pub zenoh_port: u16,
     /// Agents process frames as fast as they can (tests): the run is not real time.
     pub unpaced: bool,
+    /// The harder arena ([`SimConfig::hard`]: objects in touching clusters, SLAM-like drift).
+    pub hard: bool,
     /// Give the server the arena's floor plan, whose walls it masks (the default); without
     /// it, wall and door pieces the agents publish reach the map unless they reject them.
     pub floorplan: bool,
@@ -116,6 +118,7 @@ impl Default for DemoOptions {
             cache_dir: default_cache_dir(),
             zenoh_port: 0,
             unpaced: false,
+            hard: false,
             floorplan: true,
             progress_every: Some(Duration::from_secs(5)),
         }
@@ -240,6 +243,8 @@ pub struct Score {
     pub max_position_error_m: f64,
     /// Mean floor-plane error of those (m).
     pub mean_position_error_m: f64,
+    /// Median floor-plane error of those (m).
+    pub median_position_error_m: f64,
     /// Confirmed objects on a true object another confirmed object already claims.
     pub duplicates: usize,
     /// Confirmed objects with no true object within [`MATCH_RADIUS_M`].
@@ -270,6 +275,7 @@ pub fn score(objects: &[FusedObject], truth: &[TruthObject], min_views: u64) -> 
     };
     let mut claimed = vec![false; truth.len()];
     let mut err_sum = 0.0;
+    let mut errors = Vec::new();
     for o in objects {
         let Some((i, d)) = nearest(truth, [o.position[0], o.position[1]]) else {
             continue;
@@ -287,6 +293,7 @@ pub fn score(objects: &[FusedObject], truth: &[TruthObject], min_views: u64) -> 
         if o.observations >= min_views {
             s.eligible += 1;
             err_sum += d;
+            errors.push(d);
             s.max_position_error_m = s.max_position_error_m.max(d);
             if d > 0.25 {
                 s.far += 1;
@@ -303,6 +310,13 @@ pub fn score(objects: &[FusedObject], truth: &[TruthObject], min_views: u64) -> 
     s.truth_found = claimed.iter().filter(|&&c| c).count();
     if s.eligible > 0 {
         s.mean_position_error_m = err_sum / s.eligible as f64;
+        errors.sort_by(f64::total_cmp);
+        let n = errors.len();
+        s.median_position_error_m = if n % 2 == 1 {
+            errors[n / 2]
+        } else {
+            (errors[n / 2 - 1] + errors[n / 2]) / 2.0
+        };
     }
     s
 }
@@ -483,6 +497,18 @@ pub fn simulation(seed: u64, robots: usize, objects: usize) -> Simulation {
     };
     cfg.arena.objects = objects;
     Simulation::new(seed, &cfg)
+}
+
+/// The simulation of a run's options: [`simulation`], or with `hard` the harder arena of
+/// [`SimConfig::hard`] (its clusters and drift) with the given robots and objects.
+pub fn simulation_of(opts: &DemoOptions) -> Simulation {
+    if opts.hard {
+        let mut cfg = SimConfig::hard(opts.robots);
+        cfg.arena.objects = opts.objects;
+        Simulation::new(opts.seed, &cfg)
+    } else {
+        simulation(opts.seed, opts.robots, opts.objects)
+    }
 }
 
 /// The server configuration of a demo on `sim`: the arena's bounds, the log folder, the
@@ -698,7 +724,7 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
             .await
             .map_err(|e| DemoError::Model(e.to_string()))??
     };
-    let sim = simulation(opts.seed, opts.robots, opts.objects);
+    let sim = simulation_of(&opts);
     let truth = truth_of(&sim);
     if let Some(path) = &opts.truth_out {
         let json = serde_json::to_vec_pretty(&sim.arena.ground_truth())
@@ -976,10 +1002,10 @@ pub fn summary_table(r: &DemoReport) -> String {
         ),
     );
     row(
-        "position error, mean / max",
+        "position error, median / mean / max",
         format!(
-            "{:.3} / {:.3} m",
-            s.mean_position_error_m, s.max_position_error_m
+            "{:.3} / {:.3} / {:.3} m",
+            s.median_position_error_m, s.mean_position_error_m, s.max_position_error_m
         ),
     );
     row(
@@ -1058,6 +1084,10 @@ mod tests {
         assert_eq!((s.duplicates, s.false_objects, s.truth_found), (1, 1, 2));
         assert_eq!(s.far, 2);
         assert!((s.accuracy() - 1.0 / 3.0).abs() < 1e-12);
+        // Three eligible errors: the median is the middle one, below the mean (one far).
+        assert!(s.median_position_error_m > 0.0);
+        assert!(s.median_position_error_m < s.mean_position_error_m);
+        assert!(s.median_position_error_m < s.max_position_error_m);
     }
 
     #[test]

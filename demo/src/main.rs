@@ -65,6 +65,11 @@ struct DemoArgs {
     /// After the run, keep the server (and the map page) up until Ctrl-C.
     #[arg(long)]
     stay: bool,
+    /// The harder arena: objects in clusters that touch and a SLAM-like localisation drift
+    /// (σ 0.15 m and 3°, slowly varying) instead of 5 cm; use it with --robots 3 --objects 60
+    /// (the setting) and a shorter --duration.
+    #[arg(long)]
+    hard: bool,
     /// Do not give the server the arena's floor plan (its walls are then not masked: the
     /// map gets whatever wall and door pieces the agents publish).
     #[arg(long)]
@@ -99,6 +104,7 @@ async fn demo(a: DemoArgs) -> Result<()> {
         cache_dir: a.cache_dir.unwrap_or_else(demo::default_cache_dir),
         zenoh_port: a.zenoh_port.unwrap_or(0),
         unpaced: a.unpaced,
+        hard: a.hard,
         floorplan: !a.no_floorplan,
         progress_every: Some(std::time::Duration::from_secs_f64(a.progress)),
     };

@@ -45,6 +45,11 @@ pub struct SimConfig {
     pub camera_tilt_deg: f64,
 }
 
+/// The standard deviation of [`robots::RobotConfig`]'s drift per unit of amplitude: each axis
+/// is the mean of two sinusoids of amplitude U(0.5, 1), so its variance is
+/// 2 · E[a²] · ½ / 4 = 0.1458 (E[a²] = 7/12).
+pub const DRIFT_SIGMA_PER_AMPLITUDE: f32 = 0.381_88;
+
 impl Default for SimConfig {
     fn default() -> Self {
         Self {
@@ -59,6 +64,25 @@ impl Default for SimConfig {
 }
 
 impl SimConfig {
+    /// A harder arena than the thesis's (issue #19, item 2), for `robots` robots (3 in the
+    /// issue): 60 objects, most of them in clusters that touch (60 % placed 0 to 0.2 m from
+    /// another's footprint, none kept apart), and a SLAM-like localisation error instead of the
+    /// LIDAR's 5 cm: a drift of σ 0.15 m per axis and 3° in heading that varies slowly (sums of
+    /// sinusoids of 40 to 90 s periods, [`robots`]), plus the same white noise. The drift's
+    /// σ is 0.382 × its amplitude (two sinusoids of amplitude U(0.5, 1), averaged).
+    pub fn hard(robots: usize) -> Self {
+        let mut c = Self {
+            robots,
+            ..Self::default()
+        };
+        c.arena.objects = 60;
+        c.arena.beside_other = 0.6;
+        c.arena.clearance_m = 0.0;
+        c.robot.position_drift_m = 0.15 / DRIFT_SIGMA_PER_AMPLITUDE;
+        c.robot.heading_drift_rad = 3f32.to_radians() / DRIFT_SIGMA_PER_AMPLITUDE;
+        c
+    }
+
     /// The perception parameters for this simulated robot: the defaults, with footprint
     /// merging on (the parts of one object standing on the floor join; nothing is stacked in the
     /// arena), groups up to 0.7 m across joined (the arena keeps objects `clearance_m` = 0.3 m
