@@ -21,6 +21,7 @@ pub mod classes;
 pub mod dedup;
 pub mod floorplan;
 pub mod fusion;
+pub mod look;
 pub mod records;
 pub mod validate;
 pub mod wallgrid;

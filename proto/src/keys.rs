@@ -16,6 +16,9 @@ pub const SERVER_UPDATES: &str = "cartomatic/v1/server/updates";
 /// The admin actions the active server applied (one `AdminRecord` JSON each), which a standby
 /// server applies too.
 pub const SERVER_ADMIN: &str = "cartomatic/v1/server/admin";
+/// The look requests (`{"requests": [LookRequest]}` JSON, every second, from the active
+/// server): where robots should look next to resolve the map.
+pub const SERVER_LOOK_REQUESTS: &str = "cartomatic/v1/server/look_requests";
 /// Every active server's liveliness token (`.../server/active/{name}`): at most one holds it.
 pub const ALL_SERVER_ACTIVE: &str = "cartomatic/v1/server/active/*";
 

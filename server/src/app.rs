@@ -159,6 +159,7 @@ pub async fn start(opts: ServeOptions) -> Result<Running, StartError> {
     world.set_walls(plan.walls.clone());
     let (shared, rx) = Shared::new(world, token);
     shared.admission.configure(cfg.admission());
+    shared.set_look_config(cfg.look.clone());
     *shared
         .floorplan
         .write()

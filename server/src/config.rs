@@ -99,6 +99,8 @@ pub struct ServerConfig {
     pub foxglove: crate::foxglove::FoxgloveConfig,
     /// Primary or standby ([`crate::failover`]).
     pub failover: crate::failover::FailoverConfig,
+    /// Look requests ([`cartomatic_fusion::look`]).
+    pub look: cartomatic_fusion::look::LookConfig,
 }
 
 /// The `[classes]` table: the names the server accepts, in this order. Empty (the default):

@@ -550,14 +550,19 @@ pub struct Outputs {
     _objects: zenoh::query::Queryable<()>,
     updates: tokio::task::JoinHandle<()>,
     admin: tokio::task::JoinHandle<()>,
+    look: tokio::task::JoinHandle<()>,
 }
 
 impl Drop for Outputs {
     fn drop(&mut self) {
         self.updates.abort();
         self.admin.abort();
+        self.look.abort();
     }
 }
+
+/// How often the look requests are put.
+const LOOK_PERIOD: std::time::Duration = std::time::Duration::from_secs(1);
 
 impl ZenohIngest {
     /// Declares the outputs on the session. First, the updates that bring the clients of
@@ -649,10 +654,34 @@ impl ZenohIngest {
                 }
             }
         });
+        let look_pub = session
+            .declare_publisher(keys::SERVER_LOOK_REQUESTS)
+            .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
+            .await
+            .map_err(z)?;
+        let s = Arc::clone(shared);
+        let look = tokio::spawn(async move {
+            let mut tick = tokio::time::interval(LOOK_PERIOD);
+            loop {
+                tick.tick().await;
+                let s = Arc::clone(&s);
+                let Ok(requests) =
+                    tokio::task::spawn_blocking(move || s.look_requests(&s.look_config())).await
+                else {
+                    continue;
+                };
+                let body = crate::http::LookRequestsBody { requests };
+                let json = serde_json::to_vec(&body).unwrap_or_default();
+                if let Err(e) = look_pub.put(json).await {
+                    tracing::warn!("look requests publish failed: {e}");
+                }
+            }
+        });
         Ok(Outputs {
             _objects: objects,
             updates,
             admin,
+            look,
         })
     }
 }

@@ -49,6 +49,8 @@ pub struct Shared {
     active: AtomicBool,
     /// Each admin action as the core applied it, for the active server to pass on to a standby.
     pub admin_applied: tokio::sync::broadcast::Sender<Arc<cartomatic_fusion::records::AdminRecord>>,
+    /// How look requests are made (`[look]`).
+    look: std::sync::RwLock<cartomatic_fusion::look::LookConfig>,
     /// When the server started.
     pub started: Instant,
     /// The log file being written, for `/health`.
@@ -122,6 +124,7 @@ impl Shared {
             ready: AtomicBool::new(false),
             active: AtomicBool::new(true),
             admin_applied,
+            look: std::sync::RwLock::new(cartomatic_fusion::look::LookConfig::default()),
             started: Instant::now(),
             log_path: Mutex::new(None),
             snapshot: std::sync::RwLock::new(None),
@@ -287,6 +290,60 @@ impl Shared {
                     .objects(&cartomatic_fusion::world::ObjectFilter::default()),
             ),
         }
+    }
+
+    /// How look requests are made.
+    pub fn look_config(&self) -> cartomatic_fusion::look::LookConfig {
+        self.look
+            .read()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .clone()
+    }
+
+    /// Sets how look requests are made (`[look]`, at start).
+    pub fn set_look_config(&self, cfg: cartomatic_fusion::look::LookConfig) {
+        *self
+            .look
+            .write()
+            .unwrap_or_else(std::sync::PoisonError::into_inner) = cfg;
+    }
+
+    /// The look requests of the map now ([`cartomatic_fusion::look`]): its tentative and
+    /// ambiguous objects, with the robot positions of their recent observations, against the
+    /// floor plan. The world is locked only to copy those objects' recent observations.
+    pub fn look_requests(
+        &self,
+        cfg: &cartomatic_fusion::look::LookConfig,
+    ) -> Vec<cartomatic_fusion::look::LookRequest> {
+        use cartomatic_proto::ObjectStatus;
+        let objects = self.current_objects();
+        let open: Vec<&FusedObject> = objects
+            .iter()
+            .filter(|o| matches!(o.status, ObjectStatus::Tentative | ObjectStatus::Ambiguous))
+            .collect();
+        let recent: Vec<Vec<cartomatic_fusion::associate::Recent>> = {
+            let world = self.world();
+            open.iter()
+                .map(|o| world.object_raw(&o.id).map(|(_, r)| r).unwrap_or_default())
+                .collect()
+        };
+        let seen = recent.iter().map(|r| {
+            r.iter()
+                .filter_map(|r| r.decode())
+                .map(|obs| [obs.robot_pose.position[0], obs.robot_pose.position[1]])
+                .collect::<Vec<_>>()
+        });
+        let plan = self
+            .floorplan
+            .read()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .clone();
+        cartomatic_fusion::look::look_requests(
+            open.into_iter().zip(seen),
+            &plan.arena,
+            &plan.walls,
+            cfg,
+        )
     }
 
     /// Marks the server ready.

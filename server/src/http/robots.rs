@@ -39,3 +39,21 @@ pub(super) async fn list_classes(State(shared): State<Arc<Shared>>) -> Json<Clas
         .collect();
     Json(ClassListBody { classes })
 }
+
+/// Where the robots should look next (issue #19, active disambiguation): each object still
+/// `tentative` or `ambiguous`, its remaining candidates and the viewpoints that would separate
+/// them (the sides not yet seen, at the distance the classifier knows best), the most
+/// ambiguous first. The same list is put on `cartomatic/v1/server/look_requests` every second.
+#[utoipa::path(
+    get,
+    path = "/api/v1/look-requests",
+    tag = "robots",
+    responses((status = 200, description = "The look requests", body = LookRequestsBody))
+)]
+pub(super) async fn look_requests(State(shared): State<Arc<Shared>>) -> Json<LookRequestsBody> {
+    let cfg = shared.look_config();
+    let requests = tokio::task::spawn_blocking(move || shared.look_requests(&cfg))
+        .await
+        .unwrap_or_default();
+    Json(LookRequestsBody { requests })
+}

@@ -15,6 +15,7 @@ pub(super) fn routes(request_timeout: Duration) -> OpenApiRouter<Arc<Shared>> {
         .routes(routes!(get_object))
         .routes(routes!(list_robots))
         .routes(routes!(list_classes))
+        .routes(routes!(look_requests))
         .routes(routes!(health))
         .routes(routes!(floorplan))
         .routes(routes!(openapi_json))

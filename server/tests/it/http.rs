@@ -1063,8 +1063,9 @@ async fn real_server() {
 // The OpenAPI document against the routes
 
 /// Every route the router serves (method, path template), listed by hand.
-const ROUTES: [(&str, &str); 14] = [
+const ROUTES: [(&str, &str); 15] = [
     ("get", "/api/v1/objects"),
+    ("get", "/api/v1/look-requests"),
     ("get", "/api/v1/objects.geojson"),
     ("get", "/api/v1/floorplan"),
     ("get", "/api/v1/objects/{id}"),

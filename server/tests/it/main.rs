@@ -13,6 +13,7 @@ mod hostile;
 mod http;
 mod log;
 mod logging;
+mod look;
 mod recovery;
 mod ros2;
 mod server_zenoh;

@@ -1,0 +1,156 @@
+//! Issue #19, item 3 (the server's side): look requests. An object seen only from its west,
+//! with two candidates left, is asked for from its east, over HTTP and on
+//! `cartomatic/v1/server/look_requests`; once seen from every side and resolved, it is not.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use crate::common;
+use cartomatic_proto::{Observation, keys};
+use std::time::{Duration, Instant};
+
+fn observation(frame: u64, robot_at: [f64; 2], classes: &[&str]) -> Observation {
+    let mut o: Observation =
+        serde_json::from_str(include_str!("../../../data/observation.json")).unwrap();
+    o.robot_id = "r1".into();
+    o.frame_seq = frame;
+    o.object_index = 0;
+    o.stamp_ns = 1_765_560_000_000_000_000 + frame * 200_000_000;
+    o.robot_pose.position = [robot_at[0], robot_at[1], 0.0];
+    o.position = [5.0, 3.0, 0.2];
+    o.candidates = classes
+        .iter()
+        .map(|c| cartomatic_proto::Candidate {
+            class: (*c).into(),
+            score: 0.9,
+            member: true,
+        })
+        .collect();
+    o
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_ambiguous_object_seen_from_one_side_is_asked_for_from_the_other() {
+    use cartomatic_server::app::{self, ServeOptions};
+    use cartomatic_server::config::ServerConfig;
+    let port = common::free_port();
+    let mut config = ServerConfig::default();
+    config.http.bind = "127.0.0.1:0".into();
+    config.arena.min = [0.0, 0.0, -0.5];
+    config.arena.max = [10.0, 6.0, 2.0];
+    let mut zenoh = zenoh::Config::default();
+    zenoh
+        .insert_json5("scouting/multicast/enabled", "false")
+        .unwrap();
+    zenoh
+        .insert_json5("listen/endpoints", &format!("[\"tcp/127.0.0.1:{port}\"]"))
+        .unwrap();
+    let server = app::start(ServeOptions {
+        config,
+        zenoh,
+        replay: false,
+        log: false,
+        walls: None,
+    })
+    .await
+    .unwrap();
+    let base = format!("http://{}", server.http_addr);
+    let client = tokio::task::spawn_blocking(move || common::session_connected_to(port))
+        .await
+        .unwrap();
+    let (tx, rx) = flume::unbounded();
+    let _sub = client
+        .declare_subscriber(keys::SERVER_LOOK_REQUESTS)
+        .callback(move |s| {
+            let _ = tx.send(s.payload().to_bytes().into_owned());
+        })
+        .await
+        .unwrap();
+    let publisher = client
+        .declare_publisher(keys::observations("r1").unwrap())
+        .await
+        .unwrap();
+    // Three views from 2 m west, each with both boxes in the set: ambiguous.
+    for frame in 0..3 {
+        let o = observation(
+            frame,
+            [3.0, 3.0 + 0.1 * frame as f64],
+            &["white_box", "blue_box"],
+        );
+        publisher
+            .put(serde_json::to_vec(&o).unwrap())
+            .await
+            .unwrap();
+    }
+    let requests = |base: String| async move {
+        tokio::task::spawn_blocking(move || {
+            let (_, body) = common::http_get(&format!("{base}/api/v1/look-requests"));
+            serde_json::from_str::<serde_json::Value>(&body).unwrap()
+        })
+        .await
+        .unwrap()
+    };
+    let start = Instant::now();
+    let got = loop {
+        let v = requests(base.clone()).await;
+        if v["requests"].as_array().is_some_and(|r| !r.is_empty()) {
+            break v;
+        }
+        assert!(start.elapsed() < Duration::from_secs(10), "no request: {v}");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    };
+    let r = &got["requests"][0];
+    assert_eq!(r["status"], "ambiguous", "{got}");
+    assert_eq!(r["views"], 3);
+    let classes: Vec<&str> = r["candidates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["class"].as_str().unwrap())
+        .collect();
+    assert!(
+        classes.contains(&"white_box") && classes.contains(&"blue_box"),
+        "{r}"
+    );
+    let v = &r["viewpoints"][0];
+    assert_eq!(v["reason"], "unseen_side");
+    // East of the object (x 5), at the training set's median distance, facing west.
+    let (x, y) = (v["x"].as_f64().unwrap(), v["y"].as_f64().unwrap());
+    assert!(x > 6.5 && (y - 3.0).abs() < 0.5, "{v}");
+    assert!(v["yaw"].as_f64().unwrap().abs() > 2.5, "{v}");
+    // The same list on Zenoh, within a period or two.
+    let start = Instant::now();
+    let zenoh_body = loop {
+        let body = rx.recv_timeout(Duration::from_secs(3)).unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&body).unwrap();
+        if v["requests"].as_array().is_some_and(|r| !r.is_empty()) {
+            break v;
+        }
+        assert!(start.elapsed() < Duration::from_secs(10));
+    };
+    assert_eq!(zenoh_body["requests"][0]["object_id"], r["object_id"]);
+    // Seen from the east and north and south too, as a white box only: resolved, no request.
+    for (k, at) in [[7.0, 3.0], [5.0, 5.0], [5.0, 1.0], [7.0, 3.2], [5.2, 5.0]]
+        .iter()
+        .enumerate()
+    {
+        let o = observation(10 + k as u64, *at, &["white_box"]);
+        publisher
+            .put(serde_json::to_vec(&o).unwrap())
+            .await
+            .unwrap();
+    }
+    let start = Instant::now();
+    loop {
+        let v = requests(base.clone()).await;
+        if v["requests"].as_array().is_some_and(|r| r.is_empty()) {
+            break;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "still asked: {v}"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    drop(publisher);
+    let _ = client.close().await;
+    server.shutdown().await;
+}
