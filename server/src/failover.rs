@@ -172,7 +172,14 @@ impl Ctx {
                 return Err(e.to_string());
             }
         };
-        let extras = (self.extras)(Arc::clone(&self.shared), session.clone()).await?;
+        let extras = match (self.extras)(Arc::clone(&self.shared), session.clone()).await {
+            Ok(e) => e,
+            Err(e) => {
+                // The token and the outputs go with this frame: a standby again.
+                self.shared.set_active(false);
+                return Err(e);
+            }
+        };
         *self
             .foxglove_port
             .lock()
