@@ -116,7 +116,15 @@ impl ClassifierSpec {
             Self::RbfSplitMerge(p) => {
                 Trained::RbfSplitMerge(SplitMergeClassifier::train(data, sets, p)?)
             }
-            Self::Classomatic(p) => Trained::Classomatic(Classomatic::train(data, p)?),
+            Self::Classomatic(p) => {
+                // The support-vector frontier's SVM takes the width its preset gives this
+                // layout, as the SVM classifier does.
+                let mut p = p.clone();
+                if let super::classomatic::Frontier::SupportVectors { svm } = &mut p.frontier {
+                    *svm = svm.for_sets(sets);
+                }
+                Trained::Classomatic(Classomatic::train(data, &p)?)
+            }
             Self::Svm(p) => Trained::Svm(Svm::train(data, &p.for_sets(sets))?),
         })
     }

@@ -117,14 +117,13 @@ pub fn look_request(
             (dy.atan2(dx), dx.hypot(dy))
         })
         .collect();
-    let mut candidates: Vec<(f64, f64)> = Vec::new(); // (bearing, rank key), with reasons
-    let mut reasons = Vec::new();
-    for (bearing, width) in unseen_sides(&views.iter().map(|v| v.0).collect::<Vec<_>>()) {
-        if width >= cfg.min_gap_deg.to_radians() {
-            candidates.push((bearing, width));
-            reasons.push("unseen_side");
-        }
-    }
+    // (middle bearing, width of the gap around it, why), best first.
+    let mut candidates: Vec<(f64, f64, &str)> =
+        unseen_sides(&views.iter().map(|v| v.0).collect::<Vec<_>>())
+            .into_iter()
+            .filter(|(_, width)| *width >= cfg.min_gap_deg.to_radians())
+            .map(|(bearing, width)| (bearing, width, "unseen_side"))
+            .collect();
     // Seen only from outside the band: the best-seen side again, at the right distance.
     let in_band = |d: f64| (cfg.band_m[0]..=cfg.band_m[1]).contains(&d);
     if !views.is_empty() && !views.iter().any(|v| in_band(v.1)) {
@@ -134,12 +133,11 @@ pub fn look_request(
                 .total_cmp(&(b.1 - cfg.distance_m).abs())
         });
         if let Some(v) = nearest {
-            candidates.push((v.0, 0.0));
-            reasons.push("distance");
+            candidates.push((v.0, 0.0, "distance"));
         }
     }
     let mut viewpoints = Vec::new();
-    for ((middle, width), reason) in candidates.iter().zip(reasons) {
+    for &(middle, width, reason) in &candidates {
         if viewpoints.len() >= cfg.max_viewpoints {
             break;
         }
@@ -224,8 +222,7 @@ fn wrap(a: f64) -> f64 {
     (a + PI).rem_euclid(TAU) - PI
 }
 
-/// Whether the segment `a`–`b` crosses the wall (its centre line, widened by half its
-/// thickness at the ends is ignored: a wall is a segment here).
+/// Whether the segment `a`–`b` crosses the wall's centre line (its thickness is ignored).
 fn crosses(w: &Wall, a: [f64; 2], b: [f64; 2]) -> bool {
     let cross = |o: [f64; 2], p: [f64; 2], q: [f64; 2]| {
         (p[0] - o[0]) * (q[1] - o[1]) - (p[1] - o[1]) * (q[0] - o[0])

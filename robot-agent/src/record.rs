@@ -18,6 +18,7 @@
 
 use cartomatic_perception::PointCloud;
 use cartomatic_proto::Observation;
+use prost::Message as _;
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
@@ -77,14 +78,6 @@ fn foxglove_schema<T: foxglove::Encode>() -> (String, String, Vec<u8>) {
         || (String::new(), String::new(), Vec::new()),
         |s| (s.name, s.encoding, s.data.into_owned()),
     )
-}
-
-/// `message` in the `foxglove` crate's protobuf encoding.
-fn encode<T: foxglove::Encode>(message: &T) -> Vec<u8> {
-    let mut buf = Vec::with_capacity(message.encoded_len().unwrap_or(256));
-    // Encoding into a growable Vec cannot run out of room.
-    let _ = message.encode(&mut buf);
-    buf
 }
 
 fn stamp(ns: u64) -> Option<foxglove::messages::Timestamp> {
@@ -333,16 +326,16 @@ impl Recorder {
         let camera = format!("{}/camera", self.robot_id);
         let base = format!("{}/base_link", self.robot_id);
         let msg = point_cloud(cloud, &camera, pose.stamp_ns);
-        self.write(channel, pose.frame_seq, pose.stamp_ns, &encode(&msg))?;
+        self.write(channel, pose.frame_seq, pose.stamp_ns, &msg.encode_to_vec())?;
         let placed = nalgebra::Isometry3::new(
             nalgebra::Vector3::new(pose.x, pose.y, 0.0),
             nalgebra::Vector3::z() * pose.yaw,
         );
         let tf = self.tf;
         let at = transform("map", &base, &placed, pose.stamp_ns);
-        self.write(tf, pose.frame_seq, pose.stamp_ns, &encode(&at))?;
+        self.write(tf, pose.frame_seq, pose.stamp_ns, &at.encode_to_vec())?;
         let mount = transform(&base, &camera, robot_from_camera, pose.stamp_ns);
-        self.write(tf, pose.frame_seq, pose.stamp_ns, &encode(&mount))
+        self.write(tf, pose.frame_seq, pose.stamp_ns, &mount.encode_to_vec())
     }
 
     /// Records an observation.
@@ -396,7 +389,6 @@ impl Recording {
                 m.channel.message_encoding.as_str(),
             ) {
                 ("/frames", "protobuf") => {
-                    use prost::Message;
                     let shape = m
                         .channel
                         .metadata
@@ -414,15 +406,12 @@ impl Recording {
                     }
                 }
                 ("/tf", "protobuf") => {
-                    use prost::Message;
                     match foxglove::messages::FrameTransform::decode(&*m.data) {
                         // The pose is the transform from `map`; the camera's mount is not read.
                         Ok(t) if t.parent_frame_id == "map" => {
                             let p = t.translation.unwrap_or_default();
                             let q = t.rotation.unwrap_or_default();
-                            let ns = t.timestamp.map_or(0, |s| {
-                                u64::from(s.sec()) * 1_000_000_000 + u64::from(s.nsec())
-                            });
+                            let ns = t.timestamp.map_or(0, |s| s.total_nanos());
                             let seq = u64::from(m.sequence);
                             poses.insert(
                                 seq,

@@ -74,11 +74,6 @@ impl Running {
         self.failover.foxglove_port()
     }
 
-    /// This server's name in the active server's token (`[failover].name`, or its Zenoh id).
-    pub fn name(&self) -> &str {
-        &self.failover.name
-    }
-
     /// The Zenoh session (for its id and peers).
     pub fn session(&self) -> &zenoh::Session {
         &self.zenoh.session
@@ -235,16 +230,15 @@ pub async fn start(opts: ServeOptions) -> Result<Running, StartError> {
         .await
         .map_err(|e| StartError::Zenoh(e.to_string()))?;
     let zenoh = Arc::new(zenoh);
-    let (ros2_cfg, foxglove_cfg) = (cfg.ros2.clone(), cfg.foxglove.clone());
-    let extras: crate::failover::StartExtras = Arc::new(move |shared, session| {
-        let (ros2_cfg, foxglove_cfg) = (ros2_cfg.clone(), foxglove_cfg.clone());
-        Box::pin(async move { start_extras(shared, session, ros2_cfg, foxglove_cfg).await })
-    });
+    let outputs = crate::failover::OutputsConfig {
+        ros2: cfg.ros2.clone(),
+        foxglove: cfg.foxglove.clone(),
+    };
     let failover = crate::failover::start(
         Arc::clone(&shared),
         Arc::clone(&zenoh),
         &cfg.failover,
-        extras,
+        outputs,
     )
     .await
     .map_err(StartError::Zenoh)?;
@@ -260,40 +254,6 @@ pub async fn start(opts: ServeOptions) -> Result<Running, StartError> {
         http,
         stop_http,
     })
-}
-
-/// The outputs besides Zenoh's that only the active server runs: the ROS 2 map and the live
-/// Foxglove scene, as configured.
-async fn start_extras(
-    shared: Arc<Shared>,
-    session: zenoh::Session,
-    ros2: crate::ros2::Ros2Config,
-    foxglove: crate::foxglove::FoxgloveConfig,
-) -> Result<crate::failover::Extras, String> {
-    let mut extras = crate::failover::Extras::default();
-    if ros2.enabled {
-        let out = crate::ros2::start(Arc::clone(&shared), &session, &ros2)
-            .await
-            .map_err(|e| e.to_string())?;
-        tracing::info!(
-            namespace = %ros2.namespace,
-            domain = ros2.domain,
-            "publishing the map to ROS 2 (markers, objects)"
-        );
-        extras.ros2 = Some(out);
-    }
-    if foxglove.enabled {
-        let live = crate::foxglove::start(shared, &foxglove)
-            .await
-            .map_err(|e| e.to_string())?;
-        tracing::info!(
-            port = live.port,
-            "live scene for Foxglove on ws://{}",
-            foxglove.bind
-        );
-        extras.foxglove = Some(live);
-    }
-    Ok(extras)
 }
 
 /// Resolves at Ctrl-C or, on Unix, SIGTERM (systemd's stop).

@@ -14,9 +14,7 @@
 //! changed objects on `/objects`, a `foxglove.SceneUpdate` on `/scene`, and flushes the log.
 
 use crate::admission::{RobotMap, TokenBucket};
-use crate::log::{
-    Channel, LogError, LogWriter, encode, frame_transform, log_message, scene_update,
-};
+use crate::log::{Channel, LogError, LogWriter, frame_transform, log_message, scene_update};
 use crate::precheck::{check, rejected};
 use crate::queue::Checked;
 use crate::service::{Input, ObjectEvent, Refetch, Shared, now_ns};
@@ -24,6 +22,7 @@ use cartomatic_fusion::records::AdminRecord;
 use cartomatic_fusion::validate::{Limits, Reason, Rejection};
 use cartomatic_fusion::world::{AdminError, Ingested, WorldCounts};
 use cartomatic_proto::{FusedObject, ObjectStatus};
+use prost::Message as _;
 use std::collections::BTreeSet;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -370,7 +369,9 @@ impl Core {
                             entries.push(Entry::Raw(
                                 Channel::Tf,
                                 received_ns,
-                                encode(&frame_transform(&st.robot_id, pose, st.stamp_ns)).into(),
+                                frame_transform(&st.robot_id, pose, st.stamp_ns)
+                                    .encode_to_vec()
+                                    .into(),
                             ));
                         }
                         // What the robot says its cache lost in an outage is lost: recorded,
@@ -453,13 +454,9 @@ impl Core {
                         entries.push(Entry::Raw(
                             Channel::Log,
                             t,
-                            encode(&log_message(
-                                2,
-                                "presence",
-                                &format!("robot {robot} {text}"),
-                                t,
-                            ))
-                            .into(),
+                            log_message(2, "presence", &format!("robot {robot} {text}"), t)
+                                .encode_to_vec()
+                                .into(),
                         ));
                     }
                     Checked::Admin(action, actor, reply) => {
@@ -516,7 +513,9 @@ impl Core {
                                 entries.push(Entry::Raw(
                                     Channel::Log,
                                     received_ns,
-                                    encode(&log_message(2, "wall_map", &text, received_ns)).into(),
+                                    log_message(2, "wall_map", &text, received_ns)
+                                        .encode_to_vec()
+                                        .into(),
                                 ));
                             }
                             Err(e) => {
@@ -687,7 +686,7 @@ impl Core {
                 t,
                 &self.opts.limits.classes,
             );
-            entries.push(Entry::Raw(Channel::Scene, t, encode(&scene).into()));
+            entries.push(Entry::Raw(Channel::Scene, t, scene.encode_to_vec().into()));
             self.write_all(entries);
         }
         self.flush_log();

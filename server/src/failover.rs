@@ -75,16 +75,14 @@ impl Default for FailoverConfig {
     }
 }
 
-/// Starts the outputs of an active server (ROS 2, Foxglove; the Zenoh ones are the ingest's).
-pub type StartExtras = Arc<
-    dyn Fn(
-            Arc<Shared>,
-            zenoh::Session,
-        )
-            -> std::pin::Pin<Box<dyn std::future::Future<Output = Result<Extras, String>> + Send>>
-        + Send
-        + Sync,
->;
+/// What the outputs besides Zenoh's are, as configured.
+#[derive(Debug, Clone)]
+pub struct OutputsConfig {
+    /// `[ros2]`.
+    pub ros2: crate::ros2::Ros2Config,
+    /// `[foxglove]`.
+    pub foxglove: crate::foxglove::FoxgloveConfig,
+}
 
 /// The outputs besides Zenoh's that only the active server runs.
 #[derive(Default)]
@@ -107,6 +105,45 @@ impl Extras {
     }
 }
 
+/// Starts the outputs besides Zenoh's that only the active server runs: the ROS 2 map and the
+/// live Foxglove scene, as configured.
+async fn start_extras(
+    shared: Arc<Shared>,
+    session: &zenoh::Session,
+    cfg: &OutputsConfig,
+) -> Result<Extras, String> {
+    let mut extras = Extras::default();
+    if cfg.ros2.enabled {
+        let out = crate::ros2::start(Arc::clone(&shared), session, &cfg.ros2)
+            .await
+            .map_err(|e| e.to_string())?;
+        tracing::info!(
+            namespace = %cfg.ros2.namespace,
+            domain = cfg.ros2.domain,
+            "publishing the map to ROS 2 (markers, objects)"
+        );
+        extras.ros2 = Some(out);
+    }
+    if cfg.foxglove.enabled {
+        let started = crate::foxglove::start(shared, &cfg.foxglove).await;
+        let live = match started {
+            Ok(l) => l,
+            Err(e) => {
+                // What started already stops: a standby again, with nothing left running.
+                extras.stop();
+                return Err(e.to_string());
+            }
+        };
+        tracing::info!(
+            port = live.port,
+            "live scene for Foxglove on ws://{}",
+            cfg.foxglove.bind
+        );
+        extras.foxglove = Some(live);
+    }
+    Ok(extras)
+}
+
 /// What an active server holds.
 struct Active {
     _token: zenoh::liveliness::LivelinessToken,
@@ -120,8 +157,6 @@ pub struct Failover {
     task: tokio::task::JoinHandle<()>,
     state: Arc<tokio::sync::Mutex<Option<Active>>>,
     foxglove_port: Arc<std::sync::Mutex<Option<u16>>>,
-    /// This server's name in its token.
-    pub name: String,
 }
 
 impl Failover {
@@ -146,7 +181,7 @@ struct Ctx {
     shared: Arc<Shared>,
     ingest: Arc<ZenohIngest>,
     key: String,
-    extras: StartExtras,
+    outputs: OutputsConfig,
     state: Arc<tokio::sync::Mutex<Option<Active>>>,
     foxglove_port: Arc<std::sync::Mutex<Option<u16>>>,
 }
@@ -172,7 +207,7 @@ impl Ctx {
                 return Err(e.to_string());
             }
         };
-        let extras = match (self.extras)(Arc::clone(&self.shared), session.clone()).await {
+        let extras = match start_extras(Arc::clone(&self.shared), session, &self.outputs).await {
             Ok(e) => e,
             Err(e) => {
                 // The token and the outputs go with this frame: a standby again.
@@ -211,7 +246,7 @@ pub async fn start(
     shared: Arc<Shared>,
     ingest: Arc<ZenohIngest>,
     cfg: &FailoverConfig,
-    extras: StartExtras,
+    outputs: OutputsConfig,
 ) -> Result<Failover, String> {
     let name = if cfg.name.is_empty() {
         ingest.session.zid().to_string()
@@ -236,7 +271,7 @@ pub async fn start(
         shared: Arc::clone(&shared),
         ingest,
         key,
-        extras,
+        outputs,
         state: Arc::new(tokio::sync::Mutex::new(None)),
         foxglove_port: Arc::new(std::sync::Mutex::new(None)),
     });
@@ -317,7 +352,6 @@ pub async fn start(
         task,
         state: Arc::clone(&ctx.state),
         foxglove_port: Arc::clone(&ctx.foxglove_port),
-        name,
     })
 }
 

@@ -456,7 +456,10 @@ pub async fn start(
                         },
                     );
                 }
-                Err(e) => tracing::warn!("admin action from the active server refused: {e}"),
+                Err(e) => {
+                    s.metrics.reject(Reason::InvalidJson);
+                    tracing::warn!("admin action from the active server refused: {e}");
+                }
             }
         })
         .await

@@ -13,7 +13,8 @@
 //! use cartomatic_server::log::{self, Channel, LogConfig, LogWriter};
 //! let cfg = LogConfig::default();
 //! let mut w = LogWriter::create(&cfg)?;
-//! w.write(Channel::Log, 1, &log::encode(&log::log_message(2, "server", "hi", 1)))?;
+//! use prost::Message as _; // the Foxglove channels hold the messages' protobuf
+//! w.write(Channel::Log, 1, &log::log_message(2, "server", "hi", 1).encode_to_vec())?;
 //! w.finish()?;
 //! for path in log::log_files(&cfg.dir)? {
 //!     let report = log::read_file(&path, |rec| println!("{:?} {}", rec.channel, rec.log_time_ns))?;

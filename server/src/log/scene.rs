@@ -57,14 +57,6 @@ fn pose_at(p: [f64; 3]) -> Option<foxglove::messages::Pose> {
     })
 }
 
-/// `message` in the `foxglove` crate's encoding (protobuf), as the log stores it.
-pub fn encode<T: foxglove::Encode>(message: &T) -> Vec<u8> {
-    let mut buf = Vec::with_capacity(message.encoded_len().unwrap_or(256));
-    // Encoding into a growable Vec cannot run out of room.
-    let _ = message.encode(&mut buf);
-    buf
-}
-
 /// Smallest drawn cube side (m), so that a point-like object stays visible.
 pub const MIN_CUBE_SIDE: f64 = 0.05;
 

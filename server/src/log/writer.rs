@@ -154,7 +154,7 @@ impl LogWriter {
     }
 
     /// Writes one message; `data` is already encoded (JSON, or protobuf for the Foxglove
-    /// channels: [`encode`]) and is stored as given. Log and publish time
+    /// channels: the `foxglove` message's `prost::Message::encode_to_vec`) and is stored as given. Log and publish time
     /// are `log_time_ns`; the sequence number counts the channel's messages from 0 (across
     /// rotations). The channel and its schema are registered on first use in each file. When
     /// the file reaches [`LogConfig::rotate_bytes`] it is finished and a new one started; when

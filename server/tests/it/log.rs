@@ -14,6 +14,7 @@ use cartomatic_proto::{
 use cartomatic_server::log::{
     self, Channel, FileReport, LogConfig, LogError, LogWriter, ReplayRecord, log_files, read_file,
 };
+use prost::Message as _;
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -174,7 +175,7 @@ fn sample(channel: Channel, i: u64) -> Vec<u8> {
         })
         .unwrap(),
         Channel::Scene => {
-            return log::encode(&log::scene_update(
+            return log::scene_update(
                 &[
                     fused_object(i, Some("red_ball"), ObjectStatus::Resolved),
                     fused_object(i + 1, None, ObjectStatus::Ambiguous),
@@ -182,16 +183,12 @@ fn sample(channel: Channel, i: u64) -> Vec<u8> {
                 &[format!("obj-{}", i + 100)],
                 stamp,
                 &ClassList::thesis(),
-            ));
+            )
+            .encode_to_vec();
         }
-        Channel::Tf => return log::encode(&log::frame_transform("r1", &pose, stamp)),
+        Channel::Tf => return log::frame_transform("r1", &pose, stamp).encode_to_vec(),
         Channel::Log => {
-            return log::encode(&log::log_message(
-                2,
-                "server",
-                &format!("message {i}"),
-                stamp,
-            ));
+            return log::log_message(2, "server", &format!("message {i}"), stamp).encode_to_vec();
         }
         Channel::WallMap => serde_json::to_value(cartomatic_fusion::records::WallMapRecord {
             stamp_ns: stamp,
@@ -756,7 +753,6 @@ fn the_file_holds_the_proto_schemas_and_messages_match_them() {
             assert_eq!(message.channel.message_encoding, "protobuf");
             assert_eq!(schema.encoding, "protobuf");
             assert_eq!(schema.data.as_ref(), channel.schema_data().unwrap());
-            use prost::Message;
             let ok = match channel {
                 Channel::Scene => foxglove::messages::SceneUpdate::decode(&*message.data).is_ok(),
                 Channel::Tf => foxglove::messages::FrameTransform::decode(&*message.data).is_ok(),
@@ -837,8 +833,7 @@ fn foxglove_builders() {
     assert_eq!(scene.deletions[0].id, "obj-9");
     assert_eq!(scene.deletions[0].r#type, 0);
     // Encoded and decoded again by the crate's own protobuf.
-    use prost::Message;
-    let back = foxglove::messages::SceneUpdate::decode(&*log::encode(&scene)).unwrap();
+    let back = foxglove::messages::SceneUpdate::decode(&*scene.encode_to_vec()).unwrap();
     assert_eq!(back, scene);
 
     // Ten distinct class colours, grey for none or an unknown class.
@@ -980,7 +975,7 @@ fn the_foxglove_check_catches_a_wrong_message_and_a_wrong_schema() {
         .unwrap();
     // A Log where a SceneUpdate belongs: field 1 (timestamp) is not a SceneEntityDeletion
     // list, field 3 (message) is unknown to SceneUpdate.
-    let wrong = log::encode(&log::log_message(2, "server", "not a scene", 7));
+    let wrong = log::log_message(2, "server", "not a scene", 7).encode_to_vec();
     let header = |sequence| mcap::records::MessageHeader {
         channel_id: ch,
         sequence,
