@@ -99,6 +99,12 @@ pub struct DemoOptions {
     /// Give the server the arena's floor plan, whose walls it masks (the default); without
     /// it, wall and door pieces the agents publish reach the map unless they reject them.
     pub floorplan: bool,
+    /// The agents follow the server's look requests (issue #19, item 3): they go and look
+    /// at the objects it is unsure of, between their exploration waypoints.
+    pub active: bool,
+    /// Train the demo's model with a `background` class ([`demo_model_with`]): the agents
+    /// then publish only what is not background.
+    pub background: bool,
     /// Print a progress line this often (none: quiet).
     pub progress_every: Option<Duration>,
 }
@@ -120,6 +126,8 @@ impl Default for DemoOptions {
             unpaced: false,
             hard: false,
             floorplan: true,
+            active: false,
+            background: false,
             progress_every: Some(Duration::from_secs(5)),
         }
     }
@@ -145,17 +153,68 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 /// The model of the demo: `path` if given, else the cached one trained on the embedded
 /// simulated database (trained and cached on first use). Returns it and its file.
 pub fn demo_model(path: Option<&Path>, cache_dir: &Path) -> Result<(Model, PathBuf), DemoError> {
+    demo_model_with(path, cache_dir, false)
+}
+
+/// Background segments in the demo's training set when asked for ([`demo_model_with`]):
+/// views per training arena, and the most samples kept (evenly spread over those found, about
+/// twice a class's share of the object database).
+const BACKGROUND_VIEWS: usize = 120;
+const BACKGROUND_SAMPLES: usize = 150;
+
+/// [`demo_model`], with `background` an 11th class, `background`, trained on what the walls and
+/// furniture of the training arenas give the pipeline
+/// ([`cartomatic_sim::dataset::background`]); the agents drop what it scores best (issue #19,
+/// item 4: no floor plan needed to keep wall pieces out of the map).
+pub fn demo_model_with(
+    path: Option<&Path>,
+    cache_dir: &Path,
+    background: bool,
+) -> Result<(Model, PathBuf), DemoError> {
     if let Some(p) = path {
         let m = Model::load(p).map_err(|e| DemoError::Model(format!("{}: {e}", p.display())))?;
         return Ok((m, p.to_owned()));
     }
     let (name, param) = DEMO_CLASSIFIER;
-    let key = fnv1a(format!("{SIM_DB_TRAIN}\n{name} {param}").as_bytes());
+    let key = fnv1a(
+        format!(
+            "{SIM_DB_TRAIN}\n{name} {param}{}",
+            if background {
+                format!(" background {BACKGROUND_VIEWS} {BACKGROUND_SAMPLES}")
+            } else {
+                String::new()
+            }
+        )
+        .as_bytes(),
+    );
     let file = cache_dir.join(format!("demo-model-{key:016x}.json"));
     if let Ok(m) = Model::load(&file) {
         return Ok((m, file));
     }
-    let data = Dataset::parse_csv(SIM_DB_TRAIN, Path::new("data/sim-db/train.csv"))
+    let mut text = SIM_DB_TRAIN.to_owned();
+    if background {
+        let found = cartomatic_sim::dataset::background(
+            &cartomatic_sim::dataset::DatasetConfig::default(),
+            &SimConfig::default(),
+            BACKGROUND_VIEWS,
+            AgentConfig::new("r1").min_points,
+        );
+        let step = (found.len() as f64 / BACKGROUND_SAMPLES as f64).max(1.0);
+        let columns = SIM_DB_TRAIN
+            .lines()
+            .next()
+            .map_or(0, |h| h.split(',').count());
+        for k in 0..BACKGROUND_SAMPLES.min(found.len()) {
+            let f = &found[(k as f64 * step) as usize];
+            let mut row = vec![cartomatic_sim::dataset::BACKGROUND.to_owned()];
+            row.extend(f.iter().map(|v| format!("{v:.6}")));
+            // The bookkeeping columns the classifiers ignore.
+            row.resize(columns, "0".to_owned());
+            text.push_str(&row.join(","));
+            text.push('\n');
+        }
+    }
+    let data = Dataset::parse_csv(&text, Path::new("data/sim-db/train.csv"))
         .map_err(|e| DemoError::Model(e.to_string()))?;
     let spec = ClassifierSpec::parse(name, &[param.to_owned()])
         .map_err(|e| DemoError::Model(e.to_string()))?;
@@ -251,6 +310,9 @@ pub struct Score {
     pub false_objects: usize,
     /// True objects some confirmed object matches.
     pub truth_found: usize,
+    /// True objects some object within [`MATCH_RADIUS_M`] resolves with their class (seen
+    /// any number of times; a duplicate does not count twice).
+    pub truth_right: usize,
     /// True objects in the arena.
     pub truth: usize,
 }
@@ -274,12 +336,19 @@ pub fn score(objects: &[FusedObject], truth: &[TruthObject], min_views: u64) -> 
         ..Score::default()
     };
     let mut claimed = vec![false; truth.len()];
+    let mut right = vec![false; truth.len()];
     let mut err_sum = 0.0;
     let mut errors = Vec::new();
     for o in objects {
         let Some((i, d)) = nearest(truth, [o.position[0], o.position[1]]) else {
             continue;
         };
+        if o.status == ObjectStatus::Resolved
+            && d <= MATCH_RADIUS_M
+            && o.class.as_deref() == Some(THESIS_CLASSES[truth[i].class])
+        {
+            right[i] = true;
+        }
         if o.status != ObjectStatus::Tentative {
             s.confirmed += 1;
             if d > MATCH_RADIUS_M {
@@ -308,6 +377,7 @@ pub fn score(objects: &[FusedObject], truth: &[TruthObject], min_views: u64) -> 
         }
     }
     s.truth_found = claimed.iter().filter(|&&c| c).count();
+    s.truth_right = right.iter().filter(|&&c| c).count();
     if s.eligible > 0 {
         s.mean_position_error_m = err_sum / s.eligible as f64;
         errors.sort_by(f64::total_cmp);
@@ -387,11 +457,11 @@ pub struct Progress {
     pub found: usize,
     /// Objects resolved (any class).
     pub resolved: usize,
-    /// Objects resolved with their true class.
+    /// True objects resolved with their class ([`Score::truth_right`]).
     pub right: usize,
     /// Objects seen at least 3 times.
     pub eligible: usize,
-    /// Fused accuracy on those (`right` among them / `eligible`).
+    /// Fused accuracy on those (resolved right among them / `eligible`).
     pub fused_accuracy: f64,
     /// Single-view accuracy of the observations published so far.
     pub single_view_accuracy: f64,
@@ -413,7 +483,7 @@ impl Progress {
             t_s,
             found: any.truth_found,
             resolved: any.correct + any.wrong,
-            right: any.correct,
+            right: any.truth_right,
             eligible: seen3.eligible,
             fused_accuracy: seen3.accuracy(),
             single_view_accuracy: single_view.accuracy(),
@@ -426,13 +496,56 @@ impl Progress {
 /// single-view accuracy against time, and the share of the true objects resolved with their
 /// right class.
 pub fn plot_svg(series: &[Progress], truth: usize, title: &str) -> Result<String, DemoError> {
+    // Each curve from its first defined point (an accuracy of nothing is not 0).
+    let curve = |value: &dyn Fn(&Progress) -> Option<f64>| -> Vec<(f64, f64)> {
+        series
+            .iter()
+            .filter_map(|p| value(p).map(|v| (p.t_s, v)))
+            .collect()
+    };
+    plot_curves_svg(
+        &[
+            (
+                "fused accuracy (objects seen ≥ 3 times)",
+                curve(&|p| (p.eligible > 0).then_some(100.0 * p.fused_accuracy)),
+            ),
+            (
+                "single-view accuracy",
+                curve(&|p| {
+                    (p.single_view_observations > 0).then_some(100.0 * p.single_view_accuracy)
+                }),
+            ),
+            (
+                "true objects resolved right",
+                curve(&|p| Some(100.0 * p.right as f64 / truth.max(1) as f64)),
+            ),
+        ],
+        title,
+    )
+}
+
+/// An SVG plot (plotters) of named curves `(t s, %)` on one time axis: the active against
+/// passive comparison (`cartomatic-active`).
+pub fn plot_curves_svg(
+    curves: &[(&str, Vec<(f64, f64)>)],
+    title: &str,
+) -> Result<String, DemoError> {
     use plotters::prelude::*;
     let plot_err = |e: &dyn std::fmt::Display| DemoError::Io(format!("plot: {e}"));
+    let colours = [
+        RGBColor(31, 119, 180),
+        RGBColor(214, 39, 40),
+        RGBColor(44, 160, 44),
+        RGBColor(255, 127, 14),
+    ];
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (800, 450)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| plot_err(&e))?;
-        let t_max = series.last().map_or(1.0, |p| p.t_s).max(1.0);
+        let t_max = curves
+            .iter()
+            .flat_map(|c| c.1.iter().map(|p| p.0))
+            .fold(1.0f64, f64::max);
         let mut chart = ChartBuilder::on(&root)
             .caption(title, ("sans-serif", 20))
             .margin(12)
@@ -446,35 +559,15 @@ pub fn plot_svg(series: &[Progress], truth: usize, title: &str) -> Result<String
             .y_desc("%")
             .draw()
             .map_err(|e| plot_err(&e))?;
-        // Each curve from its first defined point (an accuracy of nothing is not 0).
-        type Curve<'a> = Box<dyn Fn(&Progress) -> Option<f64> + 'a>;
-        let lines: [(&str, RGBColor, Curve<'_>); 3] = [
-            (
-                "fused accuracy (objects seen ≥ 3 times)",
-                RGBColor(31, 119, 180),
-                Box::new(|p: &Progress| (p.eligible > 0).then_some(100.0 * p.fused_accuracy)),
-            ),
-            (
-                "single-view accuracy",
-                RGBColor(214, 39, 40),
-                Box::new(|p: &Progress| {
-                    (p.single_view_observations > 0).then_some(100.0 * p.single_view_accuracy)
-                }),
-            ),
-            (
-                "true objects resolved right",
-                RGBColor(44, 160, 44),
-                Box::new(move |p: &Progress| Some(100.0 * p.right as f64 / truth.max(1) as f64)),
-            ),
-        ];
-        for (label, colour, value) in lines {
+        for (k, (label, points)) in curves.iter().enumerate() {
+            let colour = colours[k % colours.len()];
             chart
                 .draw_series(LineSeries::new(
-                    series.iter().filter_map(|p| value(p).map(|v| (p.t_s, v))),
+                    points.iter().copied(),
                     colour.stroke_width(2),
                 ))
                 .map_err(|e| plot_err(&e))?
-                .label(label)
+                .label(*label)
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
         }
         chart
@@ -590,11 +683,25 @@ pub fn spawn_agent(
     phase: Duration,
     linger: Duration,
 ) -> Result<AgentHandle, DemoError> {
-    let robot_id = Simulation::robot_id(robot);
-    let mut cfg = AgentConfig::new(&robot_id);
+    let mut cfg = AgentConfig::new(&Simulation::robot_id(robot));
     cfg.rate_hz = rate_hz;
     cfg.max_frames = Some(frames);
     cfg.unpaced = unpaced;
+    spawn_agent_with(sim, robot, model, zenoh, cfg, phase, linger)
+}
+
+/// [`spawn_agent`] with an agent configuration of its own (`cfg.robot_id` is robot `robot`'s
+/// id).
+pub fn spawn_agent_with(
+    sim: &Simulation,
+    robot: usize,
+    model: &Model,
+    zenoh: zenoh::Config,
+    cfg: AgentConfig,
+    phase: Duration,
+    linger: Duration,
+) -> Result<AgentHandle, DemoError> {
+    let robot_id = cfg.robot_id.clone();
     let source = Source::Sim {
         sim: Box::new(sim.clone()),
         robot,
@@ -650,6 +757,13 @@ pub struct DemoReport {
     pub single_view: SingleView,
     /// The run second by second (issue #19: time to a right map).
     pub series: Vec<Progress>,
+    /// Look requests the robots took as goals (`--active`).
+    pub look_goals: u64,
+    /// Segments the agents' background class took (`--background`): not published.
+    pub background_rejected: u64,
+    /// Seconds until 95 % of the true objects were resolved with their right class (none:
+    /// never in the run).
+    pub time_to_95_right_s: Option<f64>,
     /// Process CPU time over wall time (1.0 = one core busy), when known.
     pub cpu_cores_used: Option<f64>,
     /// Per robot: id, frames processed, frames dropped, observations published.
@@ -720,7 +834,8 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
     }
     let (model, model_file) = {
         let (m, c) = (opts.model.clone(), opts.cache_dir.clone());
-        tokio::task::spawn_blocking(move || demo_model(m.as_deref(), &c))
+        let b = opts.background;
+        tokio::task::spawn_blocking(move || demo_model_with(m.as_deref(), &c, b))
             .await
             .map_err(|e| DemoError::Model(e.to_string()))??
     };
@@ -769,14 +884,17 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
     let mut agents = Vec::with_capacity(opts.robots);
     for r in 0..opts.robots {
         let z = zenoh_config(&[], std::slice::from_ref(&endpoint), None)?;
-        agents.push(spawn_agent(
+        let mut cfg = AgentConfig::new(&Simulation::robot_id(r));
+        cfg.rate_hz = opts.rate_hz;
+        cfg.max_frames = Some(frames);
+        cfg.unpaced = opts.unpaced;
+        cfg.look = opts.active.then(robot_agent::look::LookFollow::default);
+        agents.push(spawn_agent_with(
             &sim,
             r,
             &model,
             z,
-            opts.rate_hz,
-            frames,
-            opts.unpaced,
+            cfg,
             Duration::from_secs_f64(r as f64 / (opts.robots as f64 * opts.rate_hz)),
             Duration::ZERO,
         )?);
@@ -880,7 +998,7 @@ impl Demo {
             }
         }
         let mut per_robot = Vec::new();
-        let (mut frames, mut dropped, mut published) = (0, 0, 0);
+        let (mut frames, mut dropped, mut published, mut goals, mut background) = (0, 0, 0, 0, 0);
         for a in agents {
             let id = a.robot_id.clone();
             let st = a
@@ -889,6 +1007,8 @@ impl Demo {
             frames += st.frames_processed;
             dropped += st.frames_dropped;
             published += st.observations_published;
+            goals += st.look_goals;
+            background += st.background_rejected;
             per_robot.push((
                 id,
                 st.frames_processed,
@@ -940,6 +1060,9 @@ impl Demo {
             rejected,
             score: score(&objects, &truth, 3),
             single_view,
+            look_goals: goals,
+            background_rejected: background,
+            time_to_95_right_s: time_to_right(&series, truth.len(), 0.95),
             series,
             cpu_cores_used: cpu,
             per_robot,
@@ -948,6 +1071,16 @@ impl Demo {
         };
         Ok((report, server))
     }
+}
+
+/// The first time in `series` at which `share` of the `truth` objects were resolved with their
+/// right class.
+pub fn time_to_right(series: &[Progress], truth: usize, share: f64) -> Option<f64> {
+    let need = (share * truth as f64).ceil() as usize;
+    series
+        .iter()
+        .find(|p| truth > 0 && p.right >= need)
+        .map(|p| p.t_s)
 }
 
 /// The end-of-run table.
@@ -1011,6 +1144,16 @@ pub fn summary_table(r: &DemoReport) -> String {
     row(
         "duplicates / false objects",
         format!("{} / {}", s.duplicates, s.false_objects),
+    );
+    row(
+        "95 % of the objects right after",
+        r.time_to_95_right_s
+            .map_or("not reached".into(), |t| format!("{t:.0} s")),
+    );
+    row("look requests taken (--active)", r.look_goals.to_string());
+    row(
+        "segments taken as background (--background)",
+        r.background_rejected.to_string(),
     );
     if let Some(c) = r.cpu_cores_used {
         row("CPU (cores busy on average)", format!("{c:.2}"));

@@ -74,6 +74,15 @@ struct DemoArgs {
     /// map gets whatever wall and door pieces the agents publish).
     #[arg(long)]
     no_floorplan: bool,
+    /// The robots follow the server's look requests: between exploration waypoints they go
+    /// and look at the objects still tentative or ambiguous, from the sides not yet seen.
+    #[arg(long)]
+    active: bool,
+    /// Train the model with a `background` class (segments of the training arenas' walls and
+    /// furniture): the agents do not publish what it scores best, so wall pieces stay out of
+    /// the map without a floor plan.
+    #[arg(long)]
+    background: bool,
     /// Print the final report as JSON instead of the table.
     #[arg(long)]
     json: bool,
@@ -106,6 +115,8 @@ async fn demo(a: DemoArgs) -> Result<()> {
         unpaced: a.unpaced,
         hard: a.hard,
         floorplan: !a.no_floorplan,
+        active: a.active,
+        background: a.background,
         progress_every: Some(std::time::Duration::from_secs_f64(a.progress)),
     };
     eprintln!(

@@ -18,6 +18,7 @@
 
 pub mod associate;
 pub mod classes;
+pub mod coverage;
 pub mod dedup;
 pub mod floorplan;
 pub mod fusion;

@@ -22,6 +22,7 @@
 
 use crate::floorplan::{ArenaRect, Wall};
 use cartomatic_proto::{ClassProbability, FusedObject, ObjectStatus};
+pub use cartomatic_proto::{LookRequest, LookRequests, Viewpoint};
 use serde::{Deserialize, Serialize};
 
 /// How look requests are made.
@@ -41,6 +42,8 @@ pub struct LookConfig {
     pub min_probability: f64,
     /// Most requests in a list (the highest priority first).
     pub max_requests: usize,
+    /// How the arena's coverage is counted and its explore targets made (`[look.explore]`).
+    pub explore: crate::coverage::CoverageConfig,
 }
 
 impl Default for LookConfig {
@@ -52,45 +55,9 @@ impl Default for LookConfig {
             max_viewpoints: 2,
             min_probability: 0.05,
             max_requests: 100,
+            explore: crate::coverage::CoverageConfig::default(),
         }
     }
-}
-
-/// Where to stand, facing an object.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
-pub struct Viewpoint {
-    /// Position in `map` (m).
-    pub x: f64,
-    /// Position in `map` (m).
-    pub y: f64,
-    /// Heading that faces the object (rad, `map`).
-    pub yaw: f64,
-    /// Distance to the object (m).
-    pub distance_m: f64,
-    /// Why: `unseen_side` (a side no robot has seen it from) or `distance` (seen only from
-    /// outside the reliable band).
-    pub reason: String,
-}
-
-/// A request to look at one object again.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
-pub struct LookRequest {
-    /// The object's id.
-    pub object_id: String,
-    /// `tentative` or `ambiguous`.
-    pub status: ObjectStatus,
-    /// The object's position in `map` (m).
-    pub position: [f64; 3],
-    /// Its remaining candidates, most probable first.
-    pub candidates: Vec<ClassProbability>,
-    /// Views it has had (its recent observations).
-    pub views: usize,
-    /// 1 − the best class's probability: higher first.
-    pub priority: f64,
-    /// Where to look from, best first.
-    pub viewpoints: Vec<Viewpoint>,
 }
 
 /// The look request for `object`, seen from the robot positions `seen_from` (one per recent
@@ -223,7 +190,7 @@ fn wrap(a: f64) -> f64 {
 }
 
 /// Whether the segment `a`–`b` crosses the wall's centre line (its thickness is ignored).
-fn crosses(w: &Wall, a: [f64; 2], b: [f64; 2]) -> bool {
+pub(crate) fn crosses(w: &Wall, a: [f64; 2], b: [f64; 2]) -> bool {
     let cross = |o: [f64; 2], p: [f64; 2], q: [f64; 2]| {
         (p[0] - o[0]) * (q[1] - o[1]) - (p[1] - o[1]) * (q[0] - o[0])
     };

@@ -174,6 +174,8 @@ pub struct World {
     removed: Vec<String>,
     counts: WorldCounts,
     walls: Vec<crate::floorplan::Wall>,
+    /// What the robots' cameras have seen ([`World::set_coverage`]).
+    coverage: Option<crate::coverage::Coverage>,
     /// The live occupancy map's wall mask, and how a grid becomes one.
     grid: Option<crate::wallgrid::WallGrid>,
     grid_params: crate::wallgrid::GridParams,
@@ -223,6 +225,7 @@ impl World {
             removed: Vec::new(),
             counts: WorldCounts::default(),
             walls: Vec::new(),
+            coverage: None,
             grid: None,
             grid_params: crate::wallgrid::GridParams::default(),
             audits: std::collections::HashMap::new(),
@@ -254,6 +257,21 @@ impl World {
     /// server does, so that a replay decides the same.
     pub fn set_walls(&mut self, walls: Vec<crate::floorplan::Wall>) {
         self.walls = walls;
+    }
+
+    /// Counts what the robots' cameras see of `arena` from their status poses
+    /// ([`crate::coverage`]), for the look requests' explore targets. Set after the walls.
+    pub fn set_coverage(
+        &mut self,
+        arena: crate::floorplan::ArenaRect,
+        cfg: crate::coverage::CoverageConfig,
+    ) {
+        self.coverage = Some(crate::coverage::Coverage::new(arena, cfg));
+    }
+
+    /// The arena's coverage, when counted.
+    pub fn coverage(&self) -> Option<&crate::coverage::Coverage> {
+        self.coverage.as_ref()
     }
 
     /// How an occupancy grid becomes a wall mask ([`World::set_occupancy`]). Set before
@@ -581,13 +599,20 @@ impl World {
     /// Records a robot's status report.
     pub fn robot_status(&mut self, st: RobotStatus) {
         let r = self.robot_entry(&st.robot_id);
+        let mut fresh = None;
         if st.stamp_ns >= r.last_seen_ns {
             r.last_seen_ns = st.stamp_ns;
-            if st.pose.is_some() {
-                r.pose = st.pose.clone();
+            if let Some(p) = &st.pose {
+                r.pose = Some(p.clone());
+                fresh = Some(p.clone());
             }
         }
         r.status = Some(st);
+        if let (Some(c), Some(p)) = (self.coverage.as_mut(), fresh) {
+            let [x, y, z, w] = p.orientation;
+            let yaw = (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z));
+            c.look([p.position[0], p.position[1]], yaw, &self.walls);
+        }
     }
 
     /// The end-to-end loss check, run on each status report of a robot while the ingest queue

@@ -195,6 +195,58 @@ pub struct FusedObject {
     pub last_seen_ns: u64,
 }
 
+/// Where to stand, facing an object.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+pub struct Viewpoint {
+    /// Position in `map` (m).
+    pub x: f64,
+    /// Position in `map` (m).
+    pub y: f64,
+    /// Heading that faces the object (rad, `map`).
+    pub yaw: f64,
+    /// Distance to the object (m).
+    pub distance_m: f64,
+    /// Why: `unseen_side` (a side no robot has seen it from) or `distance` (seen only from
+    /// outside the reliable band).
+    pub reason: String,
+}
+
+/// A request to look at one object again.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+pub struct LookRequest {
+    /// The object's id.
+    pub object_id: String,
+    /// `tentative` or `ambiguous`.
+    pub status: ObjectStatus,
+    /// The object's position in `map` (m).
+    pub position: [f64; 3],
+    /// Its remaining candidates, most probable first.
+    pub candidates: Vec<ClassProbability>,
+    /// Views it has had (its recent observations).
+    pub views: usize,
+    /// 1 − the best class's probability: higher first.
+    pub priority: f64,
+    /// Where to look from, best first.
+    pub viewpoints: Vec<Viewpoint>,
+}
+
+/// What the active server puts on `cartomatic/v1/server/look_requests` every second and
+/// answers on `GET /api/v1/look-requests`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+pub struct LookRequests {
+    /// The objects still tentative or ambiguous with somewhere left to look from, the most
+    /// ambiguous first.
+    pub requests: Vec<LookRequest>,
+    /// The parts of the arena no robot's camera has seen yet, the most unseen first: stand
+    /// there facing `yaw` (`reason` `unexplored`, `distance_m` 0). Empty from a server that
+    /// does not count coverage.
+    #[serde(default)]
+    pub explore: Vec<Viewpoint>,
+}
+
 /// The JSON Schema of each wire type, by file name (`proto/schemas/<name>.json`).
 pub fn schemas() -> Vec<(&'static str, serde_json::Value)> {
     let value = |s: schemars::Schema| s.to_value();
@@ -202,5 +254,6 @@ pub fn schemas() -> Vec<(&'static str, serde_json::Value)> {
         ("observation", value(schemars::schema_for!(Observation))),
         ("robot_status", value(schemars::schema_for!(RobotStatus))),
         ("fused_object", value(schemars::schema_for!(FusedObject))),
+        ("look_requests", value(schemars::schema_for!(LookRequests))),
     ]
 }

@@ -3,8 +3,9 @@
 //! go through perception ([`cartomatic_perception`]), a model ([`cartomatic_classify`]) and
 //! placement, and out as observations on Zenoh ([`node`]); [`record`] writes and reads MCAP
 //! recordings of a run; [`ros2`] makes the agent a node of the robot's ROS 2 graph over
-//! rmw_zenoh.
+//! rmw_zenoh; [`look`] follows the server's look requests.
 
+pub mod look;
 pub mod node;
 pub mod record;
 pub mod ros2;

@@ -124,6 +124,11 @@ fn point_cloud(c: cartomatic_ros::cloud::Cloud) -> PointCloud {
     }
 }
 
+/// The simulation time of frame `k` at `rate_hz` from `start_s` (s).
+fn sim_time(start_s: f32, k: u64, rate_hz: f64) -> f64 {
+    start_s as f64 + k as f64 / rate_hz
+}
+
 /// One frame from a source.
 #[derive(Debug)]
 pub struct SourceFrame {
@@ -205,7 +210,7 @@ impl Source {
                 robot,
                 start_s,
             } => {
-                let t = *start_s as f64 + k as f64 / rate_hz;
+                let t = sim_time(*start_s, k, rate_hz);
                 let f = sim.frame_with(renderer, *robot, t as f32);
                 Next::Frame(SourceFrame {
                     cloud: f.cloud,
@@ -305,6 +310,44 @@ impl Source {
         })
     }
 
+    /// Sends the robot to look from `viewpoint` (issue #19, item 3), at the time of frame `k`
+    /// at `rate_hz` (sim) or of the last frame, `now` (s, source time). Returns the source time
+    /// until which the robot is busy with it, or `None` when this source cannot move (recorded
+    /// sources) or the goal is unreachable.
+    pub fn go_to(
+        &mut self,
+        k: u64,
+        rate_hz: f64,
+        now: f64,
+        viewpoint: &cartomatic_proto::Viewpoint,
+        follow: &crate::look::LookFollow,
+    ) -> Result<Option<f64>, NodeError> {
+        match self {
+            Source::Sim {
+                sim,
+                robot,
+                start_s,
+            } => {
+                let t = sim_time(*start_s, k, rate_hz);
+                let goal = cartomatic_sim::Pose2 {
+                    x: viewpoint.x as f32,
+                    y: viewpoint.y as f32,
+                    yaw: viewpoint.yaw as f32,
+                };
+                let Simulation { arena, robots, .. } = sim.as_mut();
+                let arrived = robots
+                    .get_mut(*robot)
+                    .and_then(|traj| traj.divert(arena, t as f32, goal, follow.dwell_s as f32));
+                Ok(arrived.map(|a| a as f64 + follow.dwell_s))
+            }
+            Source::Ros2 { node } => {
+                node.publish_goal(viewpoint)?;
+                Ok(Some(now + follow.goal_timeout_s))
+            }
+            _ => Ok(None),
+        }
+    }
+
     /// Whether the source paces itself (the agent then neither paces nor drops its frames).
     fn self_paced(&self) -> bool {
         matches!(self, Source::Rosbag { .. } | Source::Ros2 { .. })
@@ -351,6 +394,8 @@ pub struct AgentConfig {
     pub record: Option<PathBuf>,
     /// Also publish objects with an empty candidate set (no class accepts them).
     pub publish_unrecognised: bool,
+    /// Follow the server's look requests ([`crate::look`]); `None`: explore only.
+    pub look: Option<crate::look::LookFollow>,
 }
 
 impl AgentConfig {
@@ -370,6 +415,7 @@ impl AgentConfig {
             min_points: 200,
             record: None,
             publish_unrecognised: false,
+            look: None,
         }
     }
 }
@@ -386,6 +432,10 @@ pub struct AgentStats {
     /// Of those, evicted from the publication cache before any subscriber could take them
     /// ([`CacheWatch`]).
     pub observations_evicted: u64,
+    /// Look requests taken as goals ([`crate::look`]).
+    pub look_goals: u64,
+    /// Segments the model's `background` class took: not objects, not published.
+    pub background_rejected: u64,
     /// Errors by kind.
     pub errors: BTreeMap<String, u64>,
     /// Per-frame processing times of the last frames (ms).
@@ -405,6 +455,8 @@ pub struct AgentFile {
     pub placement: Option<cartomatic_perception::placement::PlacementConfig>,
     /// `[extrinsic]`.
     pub extrinsic: Option<Extrinsic>,
+    /// `[look]`: follow the server's look requests with these settings.
+    pub look: Option<crate::look::LookFollow>,
 }
 
 impl AgentFile {
@@ -425,6 +477,9 @@ impl AgentFile {
         }
         if let Some(e) = self.extrinsic {
             config.extrinsic = e;
+        }
+        if let Some(l) = self.look {
+            config.look = Some(l);
         }
     }
 }
@@ -529,9 +584,17 @@ pub struct FrameProcessor {
     placement: PlacementConfig,
     min_points: usize,
     publish_unrecognised: bool,
+    /// The model's `background` class, if it has one.
+    background: Option<usize>,
+    /// Segments the background class took (not published).
+    pub background_rejected: u64,
     /// The agent run its observations carry (`Observation::session`); 0 until set.
     pub session: u32,
 }
+
+/// The class name that means "not an object" in a model ([`FrameProcessor`] drops what it
+/// scores best): `cartomatic_sim::dataset::BACKGROUND`.
+pub const BACKGROUND_CLASS: &str = cartomatic_sim::dataset::BACKGROUND;
 
 /// A fresh `Observation::session`: random, non-zero, different at each call (std's randomly
 /// keyed hasher over the time, the process and a counter; no RNG crate needed for 32 bits of
@@ -561,13 +624,15 @@ impl FrameProcessor {
         let rc = config.extrinsic.robot_from_camera();
         Ok(Self {
             perception: Perception::new(config.perception.clone()),
-            model,
             robot_from_camera: rc,
             floor: FloorMode::Calibrated(rc),
             placement: config.placement.clone(),
             min_points: config.min_points,
             publish_unrecognised: config.publish_unrecognised,
+            background: model.classes.iter().position(|c| c == BACKGROUND_CLASS),
+            background_rejected: 0,
             session: 0,
+            model,
         })
     }
 
@@ -636,6 +701,19 @@ impl FrameProcessor {
             if !self.publish_unrecognised && !prediction.members.iter().any(|&m| m) {
                 continue;
             }
+            // A model with a `background` class (issue #19, item 4: trained on what walls and
+            // furniture give the pipeline) says "not an object" when that class scores best.
+            if let Some(b) = self.background
+                && prediction
+                    .scores
+                    .iter()
+                    .enumerate()
+                    .max_by(|x, y| x.1.total_cmp(y.1))
+                    .is_some_and(|(k, _)| k == b)
+            {
+                self.background_rejected += 1;
+                continue;
+            }
             let placed = place(&o, &m, &self.robot_from_camera, &self.placement);
             let obs = observation(
                 &ctx,
@@ -691,6 +769,23 @@ pub fn run_agent(
         None => None,
     };
     let mut stats = AgentStats::default();
+    let mut follower = config.look.clone().map(crate::look::Follower::new);
+    let _looks = match &follower {
+        Some(f) => {
+            if let Source::Ros2 { node } = &mut source {
+                node.advertise_goals(&f.cfg.goal_topic)?;
+            }
+            let receive = f.receiver();
+            Some(
+                session
+                    .declare_subscriber(keys::SERVER_LOOK_REQUESTS)
+                    .callback(move |sample| receive(&sample.payload().to_bytes()))
+                    .wait()
+                    .map_err(zerr)?,
+            )
+        }
+        None => None,
+    };
     let mut cache_watch = CacheWatch::new(config.cache_samples);
     let mut renderer = Renderer::default();
     let started = Instant::now();
@@ -719,6 +814,9 @@ pub fn run_agent(
         }
         let next = source.frame(&mut renderer, k, config.rate_hz);
         stats.errors.extend(source.refused());
+        if let Some(m) = follower.as_ref().map(|f| f.malformed()).filter(|&m| m > 0) {
+            stats.errors.insert("look_requests_malformed".into(), m);
+        }
         let frame = match next {
             Next::Frame(f) => f,
             Next::Bad(kind) => {
@@ -796,12 +894,30 @@ pub fn run_agent(
                     Err(_) => stats.error("encode"),
                 }
             }
+            stats.background_rejected = processor.background_rejected;
             cache_watch.warn(&config.robot_id);
             stats.observations_evicted = cache_watch.evicted();
             last_pose = Some(Pose {
                 position: [frame.pose[0], frame.pose[1], 0.0],
                 orientation: cartomatic_perception::placement::yaw_quaternion(frame.pose[2]),
             });
+            if let Some(f) = follower.as_mut()
+                && let Some((object, viewpoint)) =
+                    f.next_goal(frame.time_s, [frame.pose[0], frame.pose[1]])
+            {
+                match source.go_to(k + 1, config.rate_hz, frame.time_s, &viewpoint, &f.cfg) {
+                    Ok(Some(until)) => {
+                        f.busy_until(until);
+                        stats.look_goals = f.goals;
+                        tracing::debug!(robot = %config.robot_id, %object, x = viewpoint.x, y = viewpoint.y, "going to look");
+                    }
+                    Ok(None) => {}
+                    Err(e) => {
+                        tracing::warn!("look goal: {e}");
+                        stats.error("look_goal");
+                    }
+                }
+            }
         }
         stats.frames_processed += 1;
         stats.record(t0.elapsed().as_secs_f64() * 1e3);

@@ -12,6 +12,9 @@
 //! - **Out**: each frame's objects as a `vision_msgs/msg/Detection3DArray` on
 //!   `<namespace>/detections` (in `map`), with rmw_zenoh's attachment (sequence number, source
 //!   time, the publisher's GID).
+//! - **Goals** (when the agent follows look requests, [`crate::look`]): each taken as a
+//!   `geometry_msgs/msg/PoseStamped` in `map` on the goal topic (Nav2's `goal_pose`, which its
+//!   BT navigator takes as a new navigation goal).
 //! - **Graph**: liveliness tokens for the node, its subscriptions and its publication, so that
 //!   `ros2 node list` and `ros2 topic list` on the robot show the agent.
 
@@ -41,9 +44,20 @@ pub struct Ros2Node {
     publisher: zenoh::pubsub::Publisher<'static>,
     publisher_gid: [u8; 16],
     sequence: i64,
+    session: zenoh::Session,
+    next_entity: u32,
+    goals: Option<GoalPublisher>,
     _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
     _latched: Vec<zenoh_ext::AdvancedSubscriber<()>>,
     _tokens: Vec<zenoh::liveliness::LivelinessToken>,
+}
+
+/// The goal topic's publisher.
+struct GoalPublisher {
+    publisher: zenoh::pubsub::Publisher<'static>,
+    gid: [u8; 16],
+    sequence: i64,
+    _token: zenoh::liveliness::LivelinessToken,
 }
 
 impl std::fmt::Debug for Ros2Node {
@@ -180,10 +194,89 @@ impl Ros2Node {
             publisher,
             publisher_gid: gid(&pub_token),
             sequence: 0,
+            session: session.clone(),
+            next_entity: entity + 1,
+            goals: None,
             _subscribers: subscribers,
             _latched: latched,
             _tokens: tokens,
         })
+    }
+
+    /// Declares the publication of navigation goals on `topic` (a `PoseStamped` publisher in
+    /// the graph, as `ros2 topic info` shows it).
+    pub fn advertise_goals(&mut self, topic: &str) -> Result<(), NodeError> {
+        let ty: &MsgType = &types::POSE_STAMPED;
+        let zid = self.session.zid().to_string();
+        let token = self
+            .graph
+            .entity_token(
+                &zid,
+                0,
+                self.next_entity,
+                Entity::Publisher,
+                topic,
+                ty,
+                &Qos::DEFAULT,
+            )
+            .map_err(name_err)?;
+        self.next_entity += 1;
+        let publisher = self
+            .session
+            .declare_publisher(self.graph.topic_key(topic, ty).map_err(name_err)?)
+            .wait()
+            .map_err(zerr)?;
+        let live = self
+            .session
+            .liveliness()
+            .declare_token(token.clone())
+            .wait()
+            .map_err(zerr)?;
+        self.goals = Some(GoalPublisher {
+            publisher,
+            gid: gid(&token),
+            sequence: 0,
+            _token: live,
+        });
+        Ok(())
+    }
+
+    /// Sends a navigation goal: stand at `viewpoint`, facing its object (`map`, stamped now).
+    /// An error when [`Ros2Node::advertise_goals`] was not called.
+    pub fn publish_goal(
+        &mut self,
+        viewpoint: &cartomatic_proto::Viewpoint,
+    ) -> Result<(), NodeError> {
+        let Some(g) = self.goals.as_mut() else {
+            return Err(NodeError::Zenoh("no goal topic advertised".into()));
+        };
+        let stamp = crate::node::now_ns();
+        let half = viewpoint.yaw / 2.0;
+        let msg = cartomatic_ros::msg::PoseStamped {
+            header: cartomatic_ros::msg::Header {
+                stamp: cartomatic_ros::msg::Time::from_ns(stamp),
+                frame_id: "map".into(),
+            },
+            pose: cartomatic_ros::msg::Pose {
+                position: cartomatic_ros::msg::Point {
+                    x: viewpoint.x,
+                    y: viewpoint.y,
+                    z: 0.0,
+                },
+                orientation: cartomatic_ros::msg::Quaternion {
+                    x: 0.0,
+                    y: 0.0,
+                    z: half.sin(),
+                    w: half.cos(),
+                },
+            },
+        };
+        let attachment = Attachment::next(&mut g.sequence, stamp, g.gid);
+        g.publisher
+            .put(cartomatic_ros::cdr::encode(&msg))
+            .attachment(attachment.encode().to_vec())
+            .wait()
+            .map_err(zerr)
     }
 
     /// The next frame, waiting at most `wait`.

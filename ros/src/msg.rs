@@ -183,6 +183,16 @@ pub struct PoseWithCovarianceStamped<'a> {
     pub pose: PoseWithCovariance,
 }
 
+/// `geometry_msgs/msg/PoseStamped` (a navigation goal on Nav2's `goal_pose`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PoseStamped<'a> {
+    /// Stamp, and the frame the pose is in (`map`).
+    #[serde(borrow)]
+    pub header: Header<'a>,
+    /// The pose.
+    pub pose: Pose,
+}
+
 /// `geometry_msgs/msg/Twist`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Twist {

@@ -108,6 +108,13 @@ pub const DETECTION3D_ARRAY: MsgType = MsgType {
     definition: include_str!("../msg/vision_msgs__Detection3DArray.msg"),
 };
 
+/// `geometry_msgs/msg/PoseStamped` (a navigation goal: Nav2's `goal_pose`).
+pub const POSE_STAMPED: MsgType = MsgType {
+    name: "geometry_msgs/msg/PoseStamped",
+    hash: "RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8",
+    definition: include_str!("../msg/geometry_msgs__PoseStamped.msg"),
+};
+
 /// Every type above.
 pub const ALL: &[&MsgType] = &[
     &POINT_CLOUD2,
@@ -115,6 +122,7 @@ pub const ALL: &[&MsgType] = &[
     &CAMERA_INFO,
     &TF_MESSAGE,
     &POSE_WITH_COVARIANCE_STAMPED,
+    &POSE_STAMPED,
     &ODOMETRY,
     &OCCUPANCY_GRID,
     &MARKER_ARRAY,

@@ -152,6 +152,7 @@ pub async fn start(opts: ServeOptions) -> Result<Running, StartError> {
     };
     // Before the replay, so that it refuses the same wall pieces as the live ingest.
     world.set_walls(plan.walls.clone());
+    world.set_coverage(plan.arena, cfg.look.explore.clone());
     let (shared, rx) = Shared::new(world, token);
     shared.admission.configure(cfg.admission());
     shared.set_look_config(cfg.look.clone());

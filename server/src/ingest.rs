@@ -668,12 +668,11 @@ impl ZenohIngest {
             loop {
                 tick.tick().await;
                 let s = Arc::clone(&s);
-                let Ok(requests) =
+                let Ok(body) =
                     tokio::task::spawn_blocking(move || s.look_requests(&s.look_config())).await
                 else {
                     continue;
                 };
-                let body = crate::http::LookRequestsBody { requests };
                 let json = serde_json::to_vec(&body).unwrap_or_default();
                 if let Err(e) = look_pub.put(json).await {
                     tracing::warn!("look requests publish failed: {e}");

@@ -314,18 +314,21 @@ impl Shared {
     pub fn look_requests(
         &self,
         cfg: &cartomatic_fusion::look::LookConfig,
-    ) -> Vec<cartomatic_fusion::look::LookRequest> {
+    ) -> cartomatic_proto::LookRequests {
         use cartomatic_proto::ObjectStatus;
         let objects = self.current_objects();
         let open: Vec<&FusedObject> = objects
             .iter()
             .filter(|o| matches!(o.status, ObjectStatus::Tentative | ObjectStatus::Ambiguous))
             .collect();
-        let recent: Vec<Vec<cartomatic_fusion::associate::Recent>> = {
+        let (recent, explore): (Vec<Vec<cartomatic_fusion::associate::Recent>>, _) = {
             let world = self.world();
-            open.iter()
-                .map(|o| world.object_raw(&o.id).map(|(_, r)| r).unwrap_or_default())
-                .collect()
+            (
+                open.iter()
+                    .map(|o| world.object_raw(&o.id).map(|(_, r)| r).unwrap_or_default())
+                    .collect(),
+                world.coverage().map(|c| c.targets()).unwrap_or_default(),
+            )
         };
         let seen = recent.iter().map(|r| {
             r.iter()
@@ -338,12 +341,13 @@ impl Shared {
             .read()
             .unwrap_or_else(std::sync::PoisonError::into_inner)
             .clone();
-        cartomatic_fusion::look::look_requests(
+        let requests = cartomatic_fusion::look::look_requests(
             open.into_iter().zip(seen),
             &plan.arena,
             &plan.walls,
             cfg,
-        )
+        );
+        cartomatic_proto::LookRequests { requests, explore }
     }
 
     /// Marks the server ready.

@@ -245,6 +245,82 @@ pub fn build(
     (samples, report)
 }
 
+/// The name of the class of what is not an object (issue #19, item 4).
+pub const BACKGROUND: &str = "background";
+
+/// Features of what is *not* an object (issue #19, item 4): the segments that walls, door
+/// frames and furniture edges give the real perception pipeline, seen as a robot sees them.
+///
+/// For each arena `config.seed .. config.seed + config.arenas` (the training arenas, never the
+/// demo's), `views` camera poses at random free places facing random directions (robots do not
+/// aim at objects while exploring); each frame goes through floor removal and segmentation, and
+/// every segment of at least `min_points` points of which at most 5 % belong to any object is
+/// one sample. An explicit background class trained on them lets the classifier say "none of
+/// the objects" with evidence, where the thesis's closed Gaussian boundaries alone still admit
+/// wall pieces to some class (§3.1's rejection argument holds in the training set's span only).
+pub fn background(
+    config: &DatasetConfig,
+    sim_config: &SimConfig,
+    views: usize,
+    min_points: usize,
+) -> Vec<[f64; FEATURE_DIM]> {
+    let mut perception = Perception::new(sim_config.perception());
+    let floor_mode = FloorMode::Calibrated(sim_config.extrinsic().robot_from_camera());
+    let mut renderer = super::Renderer::default();
+    let mut out = Vec::new();
+    for a in 0..config.arenas {
+        let seed = config.seed + a as u64;
+        let mut sim_cfg = sim_config.clone();
+        sim_cfg.robots = 1;
+        let sim = Simulation::new(seed, &sim_cfg);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0BAC_6A0D);
+        let rc: Isometry3<f32> = nalgebra::convert(sim_cfg.extrinsic().robot_from_camera());
+        let (w, d) = (sim.arena.config.width_m, sim.arena.config.depth_m);
+        let ids: std::collections::HashSet<u32> = sim.arena.objects.iter().map(|o| o.id).collect();
+        for view in 0..views {
+            let Some(xy) = (0..100)
+                .map(|_| [rng.gen_range(0.0..w), rng.gen_range(0.0..d)])
+                .find(|xy| sim.arena.is_free(*xy, 0.25))
+            else {
+                continue;
+            };
+            let yaw = rng.gen_range(0.0..std::f32::consts::TAU);
+            let map_from_robot = Isometry3::from_parts(
+                Translation3::new(xy[0], xy[1], 0.0),
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+            );
+            let frame = renderer.render(
+                &sim.arena,
+                &(map_from_robot * rc),
+                &sim_cfg.sensor,
+                seed ^ 0xB6 ^ ((view as u64) << 20),
+            );
+            let Some(labels) = frame.labels.as_ref() else {
+                continue;
+            };
+            let result = perception.process(&frame, &floor_mode);
+            for segment in &result.objects {
+                let n = segment.indices.len();
+                if n < min_points {
+                    continue;
+                }
+                let object_points = segment
+                    .indices
+                    .iter()
+                    .filter(|&&i| ids.contains(&labels[i as usize]))
+                    .count();
+                if object_points as f64 > 0.05 * n as f64 {
+                    continue;
+                }
+                if let Some(f) = extract(&frame, &segment.indices) {
+                    out.push(f.features.to_vector());
+                }
+            }
+        }
+    }
+    out
+}
+
 /// Accuracy of a 1-nearest-neighbour classifier (Euclidean on z-scored features, statistics from
 /// the training set) on the testing set: a yardstick of how separable the classes are.
 pub fn one_nn_accuracy(samples: &[Sample]) -> Option<f64> {

@@ -121,6 +121,33 @@ impl Grid {
                 .is_some_and(|i| self.free[i])
         })
     }
+    /// The free cell nearest `xy` within `within` (m), if any.
+    fn nearest_free(&self, xy: [f32; 2], within: f32) -> Option<usize> {
+        if let Some(i) = self.index(xy).filter(|&i| self.free[i]) {
+            return Some(i);
+        }
+        let r = (within / self.cell).ceil() as isize;
+        let (u0, v0) = (
+            (xy[0] / self.cell).floor() as isize,
+            (xy[1] / self.cell).floor() as isize,
+        );
+        let mut best: Option<(f32, usize)> = None;
+        for dv in -r..=r {
+            for du in -r..=r {
+                let (u, v) = (u0 + du, v0 + dv);
+                if u < 0 || v < 0 || u >= self.w as isize || v >= self.h as isize {
+                    continue;
+                }
+                let i = v as usize * self.w + u as usize;
+                let c = self.centre(i);
+                let d = (c[0] - xy[0]).hypot(c[1] - xy[1]);
+                if self.free[i] && d <= within && best.is_none_or(|b| d < b.0) {
+                    best = Some((d, i));
+                }
+            }
+        }
+        best.map(|b| b.1)
+    }
     /// Breadth-first path (8-connected) from `a` to `b`, as cell centres.
     fn path(&self, a: usize, b: usize) -> Option<Vec<[f32; 2]>> {
         let mut prev = vec![usize::MAX; self.w * self.h];
@@ -168,6 +195,77 @@ impl Grid {
     }
 }
 
+/// Drives `pose` along `path` (cell centres), shortened by line of sight: a turn on the spot
+/// then a straight drive per leg, each a keyframe.
+fn drive(
+    grid: &Grid,
+    path: &[[f32; 2]],
+    pose: &mut Pose2,
+    t: &mut f32,
+    config: &RobotConfig,
+    keys: &mut Vec<(f32, Pose2)>,
+) {
+    let mut waypoints = Vec::new();
+    let mut anchor = 0;
+    while anchor + 1 < path.len() {
+        let mut next = anchor + 1;
+        while next + 1 < path.len() && grid.line_free(path[anchor], path[next + 1]) {
+            next += 1;
+        }
+        waypoints.push(path[next]);
+        anchor = next;
+    }
+    for wp in waypoints {
+        let (dx, dy) = (wp[0] - pose.x, wp[1] - pose.y);
+        let len = (dx * dx + dy * dy).sqrt();
+        if len < 1e-3 {
+            continue;
+        }
+        turn(pose, dy.atan2(dx), t, config, keys);
+        *t += len / config.speed_mps;
+        pose.x = wp[0];
+        pose.y = wp[1];
+        keys.push((*t, *pose));
+    }
+}
+
+/// Turns on the spot to `yaw`.
+fn turn(
+    pose: &mut Pose2,
+    yaw: f32,
+    t: &mut f32,
+    config: &RobotConfig,
+    keys: &mut Vec<(f32, Pose2)>,
+) {
+    *t += wrap(yaw - pose.yaw).abs() / config.turn_rate;
+    pose.yaw = yaw;
+    keys.push((*t, *pose));
+}
+
+/// Exploration from `cell` at time `t` until the horizon: random free goals, each reached by
+/// the shortest path.
+fn explore(
+    grid: &Grid,
+    free_cells: &[usize],
+    rng: &mut ChaCha8Rng,
+    mut cell: usize,
+    mut pose: Pose2,
+    mut t: f32,
+    config: &RobotConfig,
+    keys: &mut Vec<(f32, Pose2)>,
+) {
+    let mut failures = 0;
+    while t < config.horizon_s && failures < 50 && !free_cells.is_empty() {
+        let goal = free_cells[rng.gen_range(0..free_cells.len())];
+        let Some(path) = grid.path(cell, goal).filter(|p| p.len() > 5) else {
+            failures += 1;
+            continue;
+        };
+        drive(grid, &path, &mut pose, &mut t, config, keys);
+        cell = goal;
+    }
+}
+
 impl Trajectory {
     /// Plans robot `index` (0-based) of the arena, deterministically from `seed`.
     pub fn plan(arena: &Arena, index: usize, seed: u64, config: &RobotConfig) -> Self {
@@ -176,51 +274,24 @@ impl Trajectory {
         let free_cells: Vec<usize> = (0..grid.free.len()).filter(|&i| grid.free[i]).collect();
         let mut keys = Vec::new();
         if let Some(&start) = free_cells.get(rng.gen_range(0..free_cells.len().max(1))) {
-            let mut t = 0.0f32;
+            let t = 0.0f32;
             let p = grid.centre(start);
-            let mut pose = Pose2 {
+            let pose = Pose2 {
                 x: p[0],
                 y: p[1],
                 yaw: rng.gen_range(-3.1..3.1),
             };
             keys.push((t, pose));
-            let mut cell = start;
-            let mut failures = 0;
-            while t < config.horizon_s && failures < 50 {
-                let goal = free_cells[rng.gen_range(0..free_cells.len())];
-                let Some(path) = grid.path(cell, goal).filter(|p| p.len() > 5) else {
-                    failures += 1;
-                    continue;
-                };
-                // Line-of-sight shortening.
-                let mut waypoints = Vec::new();
-                let mut anchor = 0;
-                while anchor + 1 < path.len() {
-                    let mut next = anchor + 1;
-                    while next + 1 < path.len() && grid.line_free(path[anchor], path[next + 1]) {
-                        next += 1;
-                    }
-                    waypoints.push(path[next]);
-                    anchor = next;
-                }
-                for wp in waypoints {
-                    let (dx, dy) = (wp[0] - pose.x, wp[1] - pose.y);
-                    let len = (dx * dx + dy * dy).sqrt();
-                    if len < 1e-3 {
-                        continue;
-                    }
-                    let yaw = dy.atan2(dx);
-                    let turn = wrap(yaw - pose.yaw).abs();
-                    t += turn / config.turn_rate;
-                    pose.yaw = yaw;
-                    keys.push((t, pose));
-                    t += len / config.speed_mps;
-                    pose.x = wp[0];
-                    pose.y = wp[1];
-                    keys.push((t, pose));
-                }
-                cell = goal;
-            }
+            explore(
+                &grid,
+                &free_cells,
+                &mut rng,
+                start,
+                pose,
+                t,
+                config,
+                &mut keys,
+            );
         }
         let drift = std::array::from_fn(|_| {
             (
@@ -235,6 +306,49 @@ impl Trajectory {
             noise_seed: rng.r#gen(),
             config: config.clone(),
         }
+    }
+
+    /// Sends the robot, from where it is at time `t`, to `goal` by the shortest free path (to
+    /// the nearest free cell within half a metre when `goal` itself is too close to something),
+    /// turns it to `goal.yaw`, holds it there `dwell_s`, then lets it explore again from there
+    /// (new random goals, drawn from the seed and `t`). What was planned after `t` is replaced.
+    /// Returns the time it is in place, facing the goal; `None` (and nothing changed) when the
+    /// goal cannot be reached.
+    ///
+    /// This is how a simulated robot takes a look request (issue #19, item 3).
+    pub fn divert(&mut self, arena: &Arena, t: f32, goal: Pose2, dwell_s: f32) -> Option<f32> {
+        let grid = Grid::new(arena, self.config.radius_m);
+        let here = self.pose_at(t);
+        let from = grid.nearest_free([here.x, here.y], 0.5)?;
+        let to = grid.nearest_free([goal.x, goal.y], 0.5)?;
+        let path = grid.path(from, to)?;
+        let keep = self.keys.partition_point(|(kt, _)| *kt <= t);
+        let mut keys = self.keys[..keep].to_vec();
+        let (mut pose, mut now) = (here, t);
+        keys.push((now, pose));
+        drive(&grid, &path, &mut pose, &mut now, &self.config, &mut keys);
+        turn(&mut pose, goal.yaw, &mut now, &self.config, &mut keys);
+        let arrived = now;
+        now += dwell_s.max(0.0);
+        keys.push((now, pose));
+        let free_cells: Vec<usize> = (0..grid.free.len()).filter(|&i| grid.free[i]).collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(self.noise_seed ^ u64::from(t.to_bits()) << 16);
+        let horizon = RobotConfig {
+            horizon_s: self.config.horizon_s.max(now + 60.0),
+            ..self.config.clone()
+        };
+        explore(
+            &grid,
+            &free_cells,
+            &mut rng,
+            to,
+            pose,
+            now,
+            &horizon,
+            &mut keys,
+        );
+        self.keys = keys;
+        Some(arrived)
     }
 
     /// Duration planned (s).
@@ -308,9 +422,33 @@ pub fn wrap(a: f32) -> f32 {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests {
     use super::*;
     use crate::arena::ArenaConfig;
+
+    /// Checks every 0.1 s of `traj` from step `from` to `to`: clear of walls and objects, and
+    /// never faster than its speed.
+    fn drives_free_at_speed(
+        traj: &Trajectory,
+        arena: &Arena,
+        config: &RobotConfig,
+        from: u32,
+        to: u32,
+    ) {
+        let mut prev = traj.pose_at(from as f32 * 0.1);
+        for k in from + 1..to {
+            let t = k as f32 * 0.1;
+            let p = traj.pose_at(t);
+            assert!(
+                arena.is_free([p.x, p.y], config.radius_m * 0.6),
+                "hits something at t={t}"
+            );
+            let step = (p.x - prev.x).hypot(p.y - prev.y);
+            assert!(step <= config.speed_mps * 0.1 + 1e-4, "too fast at t={t}");
+            prev = p;
+        }
+    }
 
     #[test]
     fn robots_drive_collision_free_at_their_speed() {
@@ -326,25 +464,57 @@ mod tests {
                 "robot {r} stopped at {}",
                 traj.duration()
             );
-            let mut prev = traj.pose_at(0.0);
-            for k in 1..2000 {
-                let t = k as f32 * 0.1;
-                let p = traj.pose_at(t);
-                assert!(
-                    arena.is_free([p.x, p.y], config.radius_m * 0.6),
-                    "robot {r} hits something at t={t}"
-                );
-                let step = ((p.x - prev.x).powi(2) + (p.y - prev.y).powi(2)).sqrt();
-                assert!(
-                    step <= config.speed_mps * 0.1 + 1e-4,
-                    "robot {r} too fast at t={t}"
-                );
-                prev = p;
-            }
+            drives_free_at_speed(&traj, &arena, &config, 0, 2000);
             let (p, q) = (traj.pose_at(50.0), traj.reported_pose_at(50.0));
             let err = ((p.x - q.x).powi(2) + (p.y - q.y).powi(2)).sqrt();
             assert!(err < 0.15, "localisation error {err}");
             assert_eq!(q, traj.reported_pose_at(50.0));
         }
+    }
+
+    #[test]
+    fn a_diverted_robot_reaches_its_goal_facing_it_and_explores_on() {
+        let arena = Arena::generate(3, &ArenaConfig::default());
+        let config = RobotConfig {
+            horizon_s: 200.0,
+            ..RobotConfig::default()
+        };
+        let mut traj = Trajectory::plan(&arena, 0, 3, &config);
+        let before = traj.pose_at(20.0);
+        // A goal across the arena, somewhere free.
+        let goal = (0..400)
+            .map(|k| Pose2 {
+                x: arena.config.width_m * ((k % 20) as f32 + 0.5) / 20.0,
+                y: arena.config.depth_m * ((k / 20) as f32 + 0.5) / 20.0,
+                yaw: 1.0,
+            })
+            .filter(|g| arena.is_free([g.x, g.y], config.radius_m))
+            .max_by(|a, b| {
+                let d = |g: &Pose2| (g.x - before.x).hypot(g.y - before.y);
+                d(a).total_cmp(&d(b))
+            })
+            .expect("a free goal");
+        let arrived = traj.divert(&arena, 20.0, goal, 2.0).expect("reachable");
+        assert!(arrived > 20.0);
+        assert_eq!(traj.pose_at(20.0), before, "the past is kept");
+        for t in [arrived, arrived + 1.0] {
+            let p = traj.pose_at(t);
+            assert!(
+                (p.x - goal.x).hypot(p.y - goal.y) < 0.15,
+                "at the goal at {t}: {p:?}"
+            );
+            assert!(wrap(p.yaw - goal.yaw).abs() < 1e-3, "facing it at {t}");
+        }
+        drives_free_at_speed(&traj, &arena, &config, 200, 2000);
+        assert!(traj.duration() >= 200.0, "it explores on");
+        // Into a wall: refused, nothing changed.
+        let plan = traj.clone();
+        let wall = Pose2 {
+            x: -5.0,
+            y: -5.0,
+            yaw: 0.0,
+        };
+        assert_eq!(traj.divert(&arena, 30.0, wall, 1.0), None);
+        assert_eq!(traj.pose_at(100.0), plan.pose_at(100.0));
     }
 }

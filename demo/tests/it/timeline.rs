@@ -41,3 +41,31 @@ async fn a_demo_run_records_its_accuracy_every_second_and_plots_it() {
     assert!(svg.contains("fused accuracy"));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Issue #19, item 3, end to end: robots run with `active` follow the server's look requests
+/// (here the explore targets of the arena nobody has seen yet, and the objects seen once):
+/// they take goals and still build the map.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn active_robots_take_the_servers_look_requests_as_goals() {
+    let dir = std::env::temp_dir().join(format!("cartomatic-active-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let opts = DemoOptions {
+        robots: 2,
+        objects: 8,
+        seed: 11,
+        duration_s: 30.0,
+        http: "127.0.0.1:0".into(),
+        log_dir: dir.join("logs"),
+        cache_dir: dir.join("cache"),
+        unpaced: true,
+        active: true,
+        progress_every: None,
+        ..DemoOptions::default()
+    };
+    let d = demo::start(opts).await.unwrap();
+    let report = d.finish(Duration::from_secs(10)).await.unwrap();
+    assert!(report.look_goals >= 2, "{} goals", report.look_goals);
+    assert!(report.score.truth_found >= 1, "{:?}", report.score);
+    assert!(report.observations_fused > 0);
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -54,9 +54,16 @@ pub struct RunArgs {
     /// Stop after this many frames.
     #[arg(long)]
     frames: Option<u64>,
+    /// Follow the server's look requests (`cartomatic/v1/server/look_requests`): go and look at
+    /// the objects it is unsure of, between exploration waypoints. The `sim` source drives its
+    /// robot there; the `ros2` source sends each goal to the robot's navigation as a
+    /// `geometry_msgs/msg/PoseStamped` on `goal_pose` (the config file's `[look]` table sets
+    /// the distance, dwell, topic and timeouts, and turns this on too).
+    #[arg(long)]
+    follow_looks: bool,
     /// TOML file with `[extrinsic]` (the camera on the robot), `[perception]` (floor and
-    /// segmentation) and `[placement]` (localisation and depth uncertainties) tables; flags
-    /// override it.
+    /// segmentation), `[placement]` (localisation and depth uncertainties) and `[look]`
+    /// (following look requests) tables; flags override it.
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
     #[command(flatten)]
@@ -157,6 +164,9 @@ pub fn run(a: RunArgs) -> Result<()> {
     config.max_frames = a.frames;
     config.record = a.record.clone();
     config.unpaced = a.unpaced;
+    if a.follow_looks {
+        config.look.get_or_insert_default();
+    }
     let session = a.zenoh.open().context("opening the Zenoh session")?;
     // The `ros2` source's own session, when the robot's graph is reached elsewhere.
     let ros_session = if a.source == "ros2" && !a.ros.ros_connect.is_empty() {

@@ -72,3 +72,20 @@ pub fn python() -> PathBuf {
 pub fn script(name: &str) -> PathBuf {
     PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/python")).join(name)
 }
+
+/// Runs `tests/python/ros_peer.py` with `args` (ROS 2's own code, Fast DDS's rmw as the wheels
+/// hold); its stdout, after it succeeded.
+pub fn ros_peer(args: &[&std::ffi::OsStr]) -> Vec<u8> {
+    let out = std::process::Command::new(python())
+        .arg(script("ros_peer.py"))
+        .args(args)
+        .env_remove("RMW_IMPLEMENTATION")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "ros_peer.py {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out.stdout
+}

@@ -3,7 +3,9 @@
 //! the eclipse-zenoh Python client on rmw_zenoh's keys with its attachment) gives the agent the
 //! `pcd:` source's observations; the agent's node, subscription and publication are in the
 //! ROS graph (`@ros2_lv` liveliness, what `ros2 node list` reads); its `Detection3DArray`s
-//! decode with mcap-ros2-support given the vision_msgs definitions.
+//! decode with mcap-ros2-support given the vision_msgs definitions. Following look requests
+//! (issue #19, item 3), it hands each goal to the robot's navigation as a
+//! `geometry_msgs/msg/PoseStamped` on `goal_pose`, which rclpy decodes.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use crate::common;
@@ -44,6 +46,63 @@ fn live(images: bool) {
     config.publish_unrecognised = true;
     config.max_frames = Some(3);
     config.record = Some(dir.join("run.mcap"));
+    // The cloud variant also follows look requests: a server's list, put every 100 ms, with
+    // one viewpoint (any distance is within reach here).
+    let look = (!images).then(|| {
+        config.look = Some(robot_agent::look::LookFollow {
+            max_distance_m: 1e6,
+            ..Default::default()
+        });
+        let body = cartomatic_proto::LookRequests {
+            requests: vec![cartomatic_proto::LookRequest {
+                object_id: "o-7".into(),
+                status: cartomatic_proto::ObjectStatus::Ambiguous,
+                position: [2.0, 1.0, 0.3],
+                candidates: vec![],
+                views: 2,
+                priority: 0.5,
+                viewpoints: vec![cartomatic_proto::Viewpoint {
+                    x: 0.25,
+                    y: -1.5,
+                    yaw: 1.25,
+                    distance_m: 1.96,
+                    reason: "unseen_side".into(),
+                }],
+            }],
+            ..Default::default()
+        };
+        let goal_key = graph_goal_key();
+        let received = Arc::new(std::sync::Mutex::new(Vec::<Vec<u8>>::new()));
+        let sub = {
+            let received = Arc::clone(&received);
+            session
+                .declare_subscriber(goal_key)
+                .callback(move |s| {
+                    received
+                        .lock()
+                        .unwrap()
+                        .push(s.payload().to_bytes().to_vec())
+                })
+                .wait()
+                .unwrap()
+        };
+        let publisher = session.clone();
+        let stop = Arc::new(AtomicBool::new(false));
+        let putter = {
+            let stop = Arc::clone(&stop);
+            let json = serde_json::to_vec(&body).unwrap();
+            std::thread::spawn(move || {
+                while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    publisher
+                        .put(cartomatic_proto::keys::SERVER_LOOK_REQUESTS, json.clone())
+                        .wait()
+                        .unwrap();
+                    std::thread::sleep(std::time::Duration::from_millis(100));
+                }
+            })
+        };
+        (received, sub, stop, putter)
+    });
     let graph = Graph::new(0, "/", "cartomatic_agent").unwrap();
     let mut frames = FrameConfig::cloud_with_tf("/camera/depth/points");
     if images {
@@ -85,6 +144,30 @@ fn live(images: bool) {
     let (stats, _session) = agent.join().unwrap();
     let stats = stats.unwrap();
     assert_eq!(stats.frames_processed, 3, "{stats:?}");
+    if let Some((received, _sub, stop, putter)) = look {
+        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        putter.join().unwrap();
+        // One goal (the next waits for the navigation's timeout), as ROS 2 decodes it.
+        assert_eq!(stats.look_goals, 1, "{stats:?}");
+        let goals = received.lock().unwrap().clone();
+        assert_eq!(goals.len(), 1);
+        let file = dir.join("goal.cdr");
+        std::fs::write(&file, &goals[0]).unwrap();
+        let out = common::ros_peer(&[
+            "decode".as_ref(),
+            file.as_os_str(),
+            "geometry_msgs/msg/PoseStamped".as_ref(),
+        ]);
+        let goal: serde_json::Value = serde_json::from_slice(&out).unwrap();
+        assert_eq!(goal["header"]["frame_id"], "map", "{goal}");
+        let (p, q) = (&goal["pose"]["position"], &goal["pose"]["orientation"]);
+        assert_eq!(
+            (p["x"].as_f64(), p["y"].as_f64(), p["z"].as_f64()),
+            (Some(0.25), Some(-1.5), Some(0.0))
+        );
+        let yaw = 2.0 * q["z"].as_f64().unwrap().atan2(q["w"].as_f64().unwrap());
+        assert!((yaw - 1.25).abs() < 1e-9, "{goal}");
+    }
 
     // The graph as rmw_zenoh's graph cache reads it.
     let graph: Vec<String> = serde_json::from_str(
@@ -117,6 +200,15 @@ fn live(images: bool) {
         ),
         "{graph:?}"
     );
+    if !images {
+        assert!(
+            has(
+                "/MP/",
+                "/%goal_pose/geometry_msgs::msg::dds_::PoseStamped_/RIHS01_10f3786d"
+            ),
+            "{graph:?}"
+        );
+    }
 
     // The observations equal the pcd: source's for the same files, poses and extrinsic.
     let recorded = Recording::read(&dir.join("run.mcap")).unwrap();
@@ -161,6 +253,14 @@ fn live(images: bool) {
     }
     assert_eq!(n, recorded.observations.len());
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// rmw_zenoh's key of `/goal_pose` (`geometry_msgs/msg/PoseStamped`) in domain 0.
+fn graph_goal_key() -> String {
+    Graph::new(0, "/", "cartomatic_agent")
+        .unwrap()
+        .topic_key("goal_pose", &cartomatic_ros::types::POSE_STAMPED)
+        .unwrap()
 }
 
 /// `/tf_static` is TRANSIENT_LOCAL in ROS: rmw_zenoh's publisher (robot_state_publisher's, sent

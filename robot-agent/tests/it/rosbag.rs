@@ -9,7 +9,6 @@ use cartomatic_ros::frames::FrameConfig;
 use cartomatic_sim::Renderer;
 use robot_agent::node::{AgentConfig, FrameProcessor, Next, Source};
 use std::path::PathBuf;
-use std::process::Command;
 
 const FRAMES: [&str; 3] = [
     "scenes/grabber_frame_20121214T142255.814212.pcd",
@@ -107,17 +106,7 @@ pub(crate) fn prepare(name: &str) -> (PathBuf, PathBuf, Extrinsic) {
 fn a_ros2_bag_of_real_frames_and_tf_gives_the_pcd_sources_observations() {
     let (dir, pcd_dir, extrinsic) = prepare("rosbag");
     let bag = dir.join("bag.mcap");
-    let out = Command::new(common::python())
-        .arg(common::script("ros_peer.py"))
-        .args(["bag".as_ref(), dir.as_os_str(), bag.as_os_str()])
-        .env_remove("RMW_IMPLEMENTATION")
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::ros_peer(&["bag".as_ref(), dir.as_os_str(), bag.as_os_str()]);
 
     let mut config = AgentConfig::new("r1");
     config.extrinsic = extrinsic;

@@ -367,5 +367,5 @@ fn the_type_hashes_are_those_the_ros_packages_ship() {
             ),
         }
     }
-    assert_eq!(checked, 7);
+    assert_eq!(checked, 8);
 }

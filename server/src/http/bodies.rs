@@ -2,14 +2,6 @@
 
 use super::*;
 
-/// `GET /api/v1/look-requests` (and each put on `cartomatic/v1/server/look_requests`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-pub struct LookRequestsBody {
-    /// The objects still tentative or ambiguous with somewhere left to look from, the most
-    /// ambiguous first.
-    pub requests: Vec<cartomatic_fusion::look::LookRequest>,
-}
-
 /// `GET /api/v1/classes`.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 pub struct ClassListBody {

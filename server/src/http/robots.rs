@@ -48,12 +48,14 @@ pub(super) async fn list_classes(State(shared): State<Arc<Shared>>) -> Json<Clas
     get,
     path = "/api/v1/look-requests",
     tag = "robots",
-    responses((status = 200, description = "The look requests", body = LookRequestsBody))
+    responses((status = 200, description = "The look requests", body = cartomatic_proto::LookRequests))
 )]
-pub(super) async fn look_requests(State(shared): State<Arc<Shared>>) -> Json<LookRequestsBody> {
+pub(super) async fn look_requests(
+    State(shared): State<Arc<Shared>>,
+) -> Json<cartomatic_proto::LookRequests> {
     let cfg = shared.look_config();
-    let requests = tokio::task::spawn_blocking(move || shared.look_requests(&cfg))
+    let body = tokio::task::spawn_blocking(move || shared.look_requests(&cfg))
         .await
         .unwrap_or_default();
-    Json(LookRequestsBody { requests })
+    Json(body)
 }

@@ -1,6 +1,8 @@
 //! Issue #19, item 3 (the server's side): look requests. An object seen only from its west,
 //! with two candidates left, is asked for from its east, over HTTP and on
 //! `cartomatic/v1/server/look_requests`; once seen from every side and resolved, it is not.
+//! The arena's unseen parts are the explore targets; a robot's status pose removes those its
+//! camera sees.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use crate::common;
@@ -147,6 +149,58 @@ async fn an_ambiguous_object_seen_from_one_side_is_asked_for_from_the_other() {
         assert!(
             start.elapsed() < Duration::from_secs(10),
             "still asked: {v}"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+
+    // Explore targets: no robot has reported a pose yet, so the whole 10 × 6 m arena, in
+    // blocks of 1.5 m (7 × 4).
+    let all = requests(base.clone()).await;
+    assert_eq!(
+        all["explore"].as_array().unwrap().len(),
+        16,
+        "the most kept: {all}"
+    );
+    assert!(
+        all["explore"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|v| v["reason"] == "unexplored")
+    );
+    // A robot at the west end facing east, at y 2.25 then 3.75, sees up to 3.5 m: the two
+    // targets 1.75 m ahead of it go.
+    for (k, y) in [2.25, 3.75].into_iter().enumerate() {
+        let status = serde_json::json!({
+            "robot_id": "r1", "stamp_ns": 1_765_560_010_000_000_000u64 + k as u64,
+            "pose": {"position": [0.5, y, 0.0], "orientation": [0.0, 0.0, 0.0, 1.0]},
+            "frames_processed": 10, "frames_dropped": 0, "observations_published": 8,
+            "observations_evicted": 0, "frame_rate_hz": 5.0, "processing_ms_p50": 10.0,
+            "processing_ms_p99": 20.0, "errors": {}, "model_id": "sha256:00", "version": "0.1.0"
+        });
+        client
+            .put(
+                keys::status("r1").unwrap(),
+                serde_json::to_vec(&status).unwrap(),
+            )
+            .await
+            .unwrap();
+    }
+    let in_view = |v: &serde_json::Value| {
+        let (x, y) = (v["x"].as_f64().unwrap(), v["y"].as_f64().unwrap());
+        (x - 2.25).abs() < 0.1 && ((y - 2.25).abs() < 0.1 || (y - 3.75).abs() < 0.1)
+    };
+    let before = all["explore"].as_array().unwrap();
+    assert_eq!(before.iter().filter(|v| in_view(v)).count(), 2, "{all}");
+    let start = Instant::now();
+    loop {
+        let v = requests(base.clone()).await;
+        if !v["explore"].as_array().unwrap().iter().any(in_view) {
+            break;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "still unexplored: {v}"
         );
         tokio::time::sleep(Duration::from_millis(100)).await;
     }

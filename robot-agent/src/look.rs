@@ -1,0 +1,288 @@
+//! Following the server's look requests (issue #19, item 3: the CARTOMATIC idea made active).
+//!
+//! The active server puts its look requests on `cartomatic/v1/server/look_requests` every
+//! second ([`cartomatic_proto::LookRequests`]): the objects still tentative or ambiguous, and
+//! where to stand to tell their candidates apart. An agent that follows them takes, whenever it
+//! is free, the best request within reach as its next goal, between its own exploration
+//! waypoints:
+//!
+//! - a simulated robot ([`crate::node::Source::Sim`]) drives there, turns to face the object,
+//!   holds still [`LookFollow::dwell_s`] and explores on ([`cartomatic_sim::Trajectory::divert`]);
+//! - a real robot's agent ([`crate::node::Source::Ros2`]) hands the goal to its navigation as a
+//!   `geometry_msgs/msg/PoseStamped` on [`LookFollow::goal_topic`] (Nav2's `goal_pose`), in
+//!   `map`, and waits [`LookFollow::goal_timeout_s`] before it sends another;
+//! - recorded sources (PCD folders, recordings, bags) cannot move and ignore the requests.
+//!
+//! Which request: first the objects. Among the viewpoints within [`LookFollow::max_distance_m`] of the robot, the
+//! one with the highest priority per metre of travel, `priority / (1 + distance / 2 m)`
+//! (a nearby doubtful object beats a distant slightly more doubtful one); an object this robot
+//! went to look at less than [`LookFollow::revisit_s`] ago is skipped, so that a viewpoint that
+//! did not settle it does not hold the robot. With no object to look at within reach, the
+//! nearest of the server's explore targets (the parts of the arena no camera has seen yet,
+//! [`LookRequests::explore`]) not taken in the last `revisit_s`: the fleet covers the arena
+//! instead of wandering over what it has seen. Robots choose independently: spread over the
+//! arena, each takes the requests nearest to it, and two robots sent to the same object see it
+//! from the two sides the server asked for.
+
+use cartomatic_proto::{LookRequest, LookRequests, Viewpoint};
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, PoisonError};
+
+/// How an agent follows look requests (`[look]` in the agent's TOML file).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LookFollow {
+    /// Viewpoints farther than this from the robot are left to others (m).
+    pub max_distance_m: f64,
+    /// Time held still at a viewpoint, facing the object (s).
+    pub dwell_s: f64,
+    /// An object looked at is not taken again for this long (s).
+    pub revisit_s: f64,
+    /// Requests older than this are stale and not followed (s of wall time).
+    pub stale_s: f64,
+    /// ROS 2 sources: the topic the goals go out on (relative to the node's namespace).
+    pub goal_topic: String,
+    /// ROS 2 sources: time given to the navigation to reach a goal before the next (s).
+    pub goal_timeout_s: f64,
+}
+
+impl Default for LookFollow {
+    fn default() -> Self {
+        Self {
+            max_distance_m: 3.0,
+            dwell_s: 1.0,
+            revisit_s: 30.0,
+            stale_s: 5.0,
+            goal_topic: "goal_pose".into(),
+            goal_timeout_s: 30.0,
+        }
+    }
+}
+
+/// The request and viewpoint to take next from `requests`, for a robot at `at` (m, `map`) at
+/// source time `now` (s), skipping the objects of `visited` (object id → when it was taken)
+/// taken less than `revisit_s` ago.
+pub fn choose<'a>(
+    requests: &'a [LookRequest],
+    at: [f64; 2],
+    visited: &HashMap<String, f64>,
+    now: f64,
+    cfg: &LookFollow,
+) -> Option<(&'a LookRequest, &'a Viewpoint)> {
+    requests
+        .iter()
+        .filter(|r| {
+            visited
+                .get(&r.object_id)
+                .is_none_or(|&t| now - t >= cfg.revisit_s)
+        })
+        .flat_map(|r| r.viewpoints.iter().map(move |v| (r, v)))
+        .filter_map(|(r, v)| {
+            let d = (v.x - at[0]).hypot(v.y - at[1]);
+            (d.is_finite() && d <= cfg.max_distance_m && r.priority.is_finite())
+                .then(|| (r, v, r.priority / (1.0 + d / 2.0)))
+        })
+        .max_by(|a, b| a.2.total_cmp(&b.2))
+        .map(|(r, v, _)| (r, v))
+}
+
+/// The key under which an explore target is remembered as visited: its place to half a metre
+/// (targets are blocks of the coverage grid; a block's target moves little as it is seen).
+fn explore_key(v: &Viewpoint) -> String {
+    format!("explore:{:.0},{:.0}", v.x * 2.0, v.y * 2.0)
+}
+
+/// The nearest of the explore targets `explore` for a robot at `at`, skipping those visited
+/// less than `revisit_s` ago.
+pub fn choose_explore<'a>(
+    explore: &'a [Viewpoint],
+    at: [f64; 2],
+    visited: &HashMap<String, f64>,
+    now: f64,
+    cfg: &LookFollow,
+) -> Option<&'a Viewpoint> {
+    explore
+        .iter()
+        .filter(|v| {
+            visited
+                .get(&explore_key(v))
+                .is_none_or(|&t| now - t >= cfg.revisit_s)
+        })
+        .filter(|v| v.x.is_finite() && v.y.is_finite())
+        .min_by(|a, b| {
+            let d = |v: &Viewpoint| (v.x - at[0]).hypot(v.y - at[1]);
+            d(a).total_cmp(&d(b))
+        })
+}
+
+/// An agent's following state: the latest requests (kept by the subscriber's callback), what
+/// it has taken and until when it is busy.
+#[derive(Debug)]
+pub struct Follower {
+    /// The settings.
+    pub cfg: LookFollow,
+    latest: Arc<Mutex<Option<(std::time::Instant, LookRequests)>>>,
+    visited: HashMap<String, f64>,
+    busy_until: f64,
+    /// Goals taken.
+    pub goals: u64,
+    /// Look-request messages that did not decode.
+    pub malformed: Arc<Mutex<u64>>,
+}
+
+impl Follower {
+    /// A follower with nothing received yet.
+    pub fn new(cfg: LookFollow) -> Self {
+        Self {
+            cfg,
+            latest: Arc::default(),
+            visited: HashMap::new(),
+            busy_until: f64::NEG_INFINITY,
+            goals: 0,
+            malformed: Arc::default(),
+        }
+    }
+
+    /// The subscriber callback's side: decodes a `LookRequests` message and keeps it as the
+    /// latest (a message that does not decode is counted and changes nothing).
+    pub fn receiver(&self) -> impl Fn(&[u8]) + Send + Sync + 'static {
+        let (latest, malformed) = (Arc::clone(&self.latest), Arc::clone(&self.malformed));
+        move |bytes: &[u8]| match serde_json::from_slice::<LookRequests>(bytes) {
+            Ok(body) => {
+                *latest.lock().unwrap_or_else(PoisonError::into_inner) =
+                    Some((std::time::Instant::now(), body));
+            }
+            Err(_) => *malformed.lock().unwrap_or_else(PoisonError::into_inner) += 1,
+        }
+    }
+
+    /// The goal to take now, at source time `now` for a robot at `at`, if it is free and a
+    /// fresh request is within reach; marks its object visited.
+    pub fn next_goal(&mut self, now: f64, at: [f64; 2]) -> Option<(String, Viewpoint)> {
+        if now < self.busy_until {
+            return None;
+        }
+        let latest = self.latest.lock().unwrap_or_else(PoisonError::into_inner);
+        let (received, body) = latest.as_ref()?;
+        if received.elapsed().as_secs_f64() > self.cfg.stale_s {
+            return None;
+        }
+        let out = match choose(&body.requests, at, &self.visited, now, &self.cfg) {
+            Some((r, v)) => (r.object_id.clone(), v.clone()),
+            None => {
+                let v = choose_explore(&body.explore, at, &self.visited, now, &self.cfg)?;
+                (explore_key(v), v.clone())
+            }
+        };
+        drop(latest);
+        self.visited.insert(out.0.clone(), now);
+        Some(out)
+    }
+
+    /// The robot is busy with a goal until source time `until`.
+    pub fn busy_until(&mut self, until: f64) {
+        self.busy_until = until;
+        self.goals += 1;
+    }
+
+    /// The messages that did not decode.
+    pub fn malformed(&self) -> u64 {
+        *self
+            .malformed
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests {
+    use super::*;
+    use cartomatic_proto::ObjectStatus;
+
+    fn request(id: &str, priority: f64, at: [f64; 2]) -> LookRequest {
+        LookRequest {
+            object_id: id.into(),
+            status: ObjectStatus::Ambiguous,
+            position: [at[0] + 1.96, at[1], 0.2],
+            candidates: vec![],
+            views: 2,
+            priority,
+            viewpoints: vec![Viewpoint {
+                x: at[0],
+                y: at[1],
+                yaw: 0.0,
+                distance_m: 1.96,
+                reason: "unseen_side".into(),
+            }],
+        }
+    }
+
+    #[test]
+    fn the_nearest_doubtful_object_within_reach_is_taken_once() {
+        let cfg = LookFollow::default();
+        let requests = vec![
+            request("far", 1.0, [10.0, 0.0]),
+            request("near_sure", 0.1, [1.0, 0.0]),
+            request("near_doubtful", 0.5, [2.0, 0.0]),
+        ];
+        let none = HashMap::new();
+        let (r, _) = choose(&requests, [0.0, 0.0], &none, 0.0, &cfg).expect("one in reach");
+        assert_eq!(r.object_id, "near_doubtful");
+        // Out of reach: nothing.
+        assert!(choose(&requests[..1], [0.0, 0.0], &none, 0.0, &cfg).is_none());
+        // Visited recently: the next best; long ago: again.
+        let visited = HashMap::from([("near_doubtful".to_string(), 0.0)]);
+        let (r, _) = choose(&requests, [0.0, 0.0], &visited, 10.0, &cfg).expect("the next");
+        assert_eq!(r.object_id, "near_sure");
+        let (r, _) = choose(&requests, [0.0, 0.0], &visited, 31.0, &cfg).expect("again");
+        assert_eq!(r.object_id, "near_doubtful");
+    }
+
+    #[test]
+    fn with_no_object_in_reach_the_nearest_unexplored_place_is_taken() {
+        let mut f = Follower::new(LookFollow::default());
+        let receive = f.receiver();
+        let target = |x: f64| Viewpoint {
+            x,
+            y: 0.0,
+            yaw: 0.0,
+            distance_m: 0.0,
+            reason: "unexplored".into(),
+        };
+        let body = LookRequests {
+            requests: vec![request("far", 1.0, [10.0, 0.0])],
+            explore: vec![target(8.0), target(5.0)],
+        };
+        receive(&serde_json::to_vec(&body).expect("json"));
+        let (id, v) = f.next_goal(0.0, [0.0, 0.0]).expect("a goal");
+        assert_eq!((id.as_str(), v.x), ("explore:10,0", 5.0));
+        let (_, v) = f.next_goal(1.0, [0.0, 0.0]).expect("the other");
+        assert_eq!(v.x, 8.0);
+        assert_eq!(f.next_goal(2.0, [0.0, 0.0]), None, "both taken");
+        // An object within reach comes first.
+        let (id, _) = f.next_goal(2.0, [9.0, 0.0]).expect("the object");
+        assert_eq!(id, "far");
+    }
+
+    #[test]
+    fn a_follower_waits_while_busy_and_ignores_what_does_not_decode() {
+        let mut f = Follower::new(LookFollow::default());
+        let receive = f.receiver();
+        receive(b"{not json");
+        assert_eq!(f.malformed(), 1);
+        assert_eq!(f.next_goal(0.0, [0.0, 0.0]), None, "nothing received");
+        let body = LookRequests {
+            requests: vec![request("a", 0.5, [1.0, 0.0]), request("b", 0.4, [1.0, 1.0])],
+            ..Default::default()
+        };
+        receive(&serde_json::to_vec(&body).expect("json"));
+        let (id, v) = f.next_goal(0.0, [0.0, 0.0]).expect("a goal");
+        assert_eq!((id.as_str(), v.x), ("a", 1.0));
+        f.busy_until(5.0);
+        assert_eq!(f.next_goal(4.0, [0.0, 0.0]), None, "busy");
+        let (id, _) = f.next_goal(5.0, [0.0, 0.0]).expect("free again");
+        assert_eq!(id, "b", "a was just visited");
+        assert_eq!(f.goals, 1);
+    }
+}
