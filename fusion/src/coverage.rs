@@ -175,6 +175,7 @@ impl Coverage {
                     },
                     distance_m: 0.0,
                     reason: "unexplored".into(),
+                    nearest_robot: None,
                 }
             })
             .collect()

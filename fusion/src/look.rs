@@ -130,6 +130,7 @@ pub fn look_request(
             yaw: wrap(bearing + std::f64::consts::PI),
             distance_m: cfg.distance_m,
             reason: reason.to_owned(),
+            nearest_robot: None,
         });
     }
     if viewpoints.is_empty() {

@@ -210,6 +210,10 @@ pub struct Viewpoint {
     /// Why: `unseen_side` (a side no robot has seen it from) or `distance` (seen only from
     /// outside the reliable band).
     pub reason: String,
+    /// Explore targets: the online robot nearest to it (its share of the arena: robots take
+    /// their own targets first, so that they spread out).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub nearest_robot: Option<String>,
 }
 
 /// A request to look at one object again.

@@ -92,27 +92,32 @@ fn explore_key(v: &Viewpoint) -> String {
     format!("explore:{:.0},{:.0}", v.x * 2.0, v.y * 2.0)
 }
 
-/// The nearest of the explore targets `explore` for a robot at `at`, skipping those visited
-/// less than `revisit_s` ago.
+/// The nearest of the explore targets `explore` for robot `me` at `at`, skipping those visited
+/// less than `revisit_s` ago: among those the server found `me` the nearest robot to, if any
+/// (each robot covers its own share of the arena), else among all.
 pub fn choose_explore<'a>(
     explore: &'a [Viewpoint],
+    me: &str,
     at: [f64; 2],
     visited: &HashMap<String, f64>,
     now: f64,
     cfg: &LookFollow,
 ) -> Option<&'a Viewpoint> {
-    explore
-        .iter()
-        .filter(|v| {
-            visited
-                .get(&explore_key(v))
-                .is_none_or(|&t| now - t >= cfg.revisit_s)
-        })
-        .filter(|v| v.x.is_finite() && v.y.is_finite())
-        .min_by(|a, b| {
-            let d = |v: &Viewpoint| (v.x - at[0]).hypot(v.y - at[1]);
-            d(a).total_cmp(&d(b))
-        })
+    let open = || {
+        explore
+            .iter()
+            .filter(|v| {
+                visited
+                    .get(&explore_key(v))
+                    .is_none_or(|&t| now - t >= cfg.revisit_s)
+            })
+            .filter(|v| v.x.is_finite() && v.y.is_finite())
+    };
+    let d = |v: &&Viewpoint| (v.x - at[0]).hypot(v.y - at[1]);
+    open()
+        .filter(|v| v.nearest_robot.as_deref() == Some(me))
+        .min_by(|a, b| d(a).total_cmp(&d(b)))
+        .or_else(|| open().min_by(|a, b| d(a).total_cmp(&d(b))))
 }
 
 /// An agent's following state: the latest requests (kept by the subscriber's callback), what
@@ -121,6 +126,8 @@ pub fn choose_explore<'a>(
 pub struct Follower {
     /// The settings.
     pub cfg: LookFollow,
+    /// This robot's id.
+    me: String,
     latest: Arc<Mutex<Option<(std::time::Instant, LookRequests)>>>,
     visited: HashMap<String, f64>,
     busy_until: f64,
@@ -131,10 +138,11 @@ pub struct Follower {
 }
 
 impl Follower {
-    /// A follower with nothing received yet.
-    pub fn new(cfg: LookFollow) -> Self {
+    /// Robot `me`'s follower, with nothing received yet.
+    pub fn new(me: &str, cfg: LookFollow) -> Self {
         Self {
             cfg,
+            me: me.to_owned(),
             latest: Arc::default(),
             visited: HashMap::new(),
             busy_until: f64::NEG_INFINITY,
@@ -170,7 +178,7 @@ impl Follower {
         let out = match choose(&body.requests, at, &self.visited, now, &self.cfg) {
             Some((r, v)) => (r.object_id.clone(), v.clone()),
             None => {
-                let v = choose_explore(&body.explore, at, &self.visited, now, &self.cfg)?;
+                let v = choose_explore(&body.explore, &self.me, at, &self.visited, now, &self.cfg)?;
                 (explore_key(v), v.clone())
             }
         };
@@ -214,6 +222,7 @@ mod tests {
                 yaw: 0.0,
                 distance_m: 1.96,
                 reason: "unseen_side".into(),
+                nearest_robot: None,
             }],
         }
     }
@@ -241,7 +250,7 @@ mod tests {
 
     #[test]
     fn with_no_object_in_reach_the_nearest_unexplored_place_is_taken() {
-        let mut f = Follower::new(LookFollow::default());
+        let mut f = Follower::new("r1", LookFollow::default());
         let receive = f.receiver();
         let target = |x: f64| Viewpoint {
             x,
@@ -249,6 +258,7 @@ mod tests {
             yaw: 0.0,
             distance_m: 0.0,
             reason: "unexplored".into(),
+            nearest_robot: None,
         };
         let body = LookRequests {
             requests: vec![request("far", 1.0, [10.0, 0.0])],
@@ -260,6 +270,18 @@ mod tests {
         let (_, v) = f.next_goal(1.0, [0.0, 0.0]).expect("the other");
         assert_eq!(v.x, 8.0);
         assert_eq!(f.next_goal(2.0, [0.0, 0.0]), None, "both taken");
+        // The server's share: r1 takes its own target first, though it is farther.
+        let mine = Viewpoint {
+            nearest_robot: Some("r1".into()),
+            ..target(-9.0)
+        };
+        let theirs = Viewpoint {
+            nearest_robot: Some("r2".into()),
+            ..target(-2.0)
+        };
+        let both = [theirs, mine];
+        let picked = choose_explore(&both, "r1", [0.0, 0.0], &HashMap::new(), 0.0, &f.cfg);
+        assert_eq!(picked.map(|v| v.x), Some(-9.0));
         // An object within reach comes first.
         let (id, _) = f.next_goal(2.0, [9.0, 0.0]).expect("the object");
         assert_eq!(id, "far");
@@ -267,7 +289,7 @@ mod tests {
 
     #[test]
     fn a_follower_waits_while_busy_and_ignores_what_does_not_decode() {
-        let mut f = Follower::new(LookFollow::default());
+        let mut f = Follower::new("r1", LookFollow::default());
         let receive = f.receiver();
         receive(b"{not json");
         assert_eq!(f.malformed(), 1);

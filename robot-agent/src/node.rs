@@ -769,7 +769,10 @@ pub fn run_agent(
         None => None,
     };
     let mut stats = AgentStats::default();
-    let mut follower = config.look.clone().map(crate::look::Follower::new);
+    let mut follower = config
+        .look
+        .clone()
+        .map(|l| crate::look::Follower::new(&config.robot_id, l));
     let _looks = match &follower {
         Some(f) => {
             if let Source::Ros2 { node } = &mut source {

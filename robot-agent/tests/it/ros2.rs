@@ -67,6 +67,7 @@ fn live(images: bool) {
                     yaw: 1.25,
                     distance_m: 1.96,
                     reason: "unseen_side".into(),
+                    nearest_robot: None,
                 }],
             }],
             ..Default::default()

@@ -1,8 +1,8 @@
 //! Issue #19, item 3 (the server's side): look requests. An object seen only from its west,
 //! with two candidates left, is asked for from its east, over HTTP and on
 //! `cartomatic/v1/server/look_requests`; once seen from every side and resolved, it is not.
-//! The arena's unseen parts are the explore targets; a robot's status pose removes those its
-//! camera sees.
+//! The arena's unseen parts are the explore targets, each naming its nearest robot; a robot's
+//! status pose removes those its camera sees.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use crate::common;
@@ -91,9 +91,10 @@ async fn an_ambiguous_object_seen_from_one_side_is_asked_for_from_the_other() {
         .unwrap()
     };
     let start = Instant::now();
+    // Until the three views are fused (the first alone gives a tentative object's request).
     let got = loop {
         let v = requests(base.clone()).await;
-        if v["requests"].as_array().is_some_and(|r| !r.is_empty()) {
+        if v["requests"][0]["views"] == 3 {
             break v;
         }
         assert!(start.elapsed() < Duration::from_secs(10), "no request: {v}");
@@ -196,6 +197,15 @@ async fn an_ambiguous_object_seen_from_one_side_is_asked_for_from_the_other() {
     loop {
         let v = requests(base.clone()).await;
         if !v["explore"].as_array().unwrap().iter().any(in_view) {
+            // Each target names its nearest robot: the only one with a pose.
+            assert!(
+                v["explore"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .all(|t| t["nearest_robot"] == "r1"),
+                "{v}"
+            );
             break;
         }
         assert!(
