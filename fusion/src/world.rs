@@ -604,14 +604,12 @@ impl World {
             r.last_seen_ns = st.stamp_ns;
             if let Some(p) = &st.pose {
                 r.pose = Some(p.clone());
-                fresh = Some(p.clone());
+                fresh = Some(([p.position[0], p.position[1]], p.yaw()));
             }
         }
         r.status = Some(st);
-        if let (Some(c), Some(p)) = (self.coverage.as_mut(), fresh) {
-            let [x, y, z, w] = p.orientation;
-            let yaw = (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z));
-            c.look([p.position[0], p.position[1]], yaw, &self.walls);
+        if let (Some(c), Some((xy, yaw))) = (self.coverage.as_mut(), fresh) {
+            c.look(xy, yaw, &self.walls);
         }
     }
 

@@ -42,6 +42,14 @@ pub struct Pose {
     pub orientation: [f64; 4],
 }
 
+impl Pose {
+    /// The heading about `z` (rad, the yaw of a ZYX decomposition).
+    pub fn yaw(&self) -> f64 {
+        let [x, y, z, w] = self.orientation;
+        (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
+    }
+}
+
 /// One class of a candidate set.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]

@@ -703,14 +703,7 @@ impl FrameProcessor {
             }
             // A model with a `background` class (issue #19, item 4: trained on what walls and
             // furniture give the pipeline) says "not an object" when that class scores best.
-            if let Some(b) = self.background
-                && prediction
-                    .scores
-                    .iter()
-                    .enumerate()
-                    .max_by(|x, y| x.1.total_cmp(y.1))
-                    .is_some_and(|(k, _)| k == b)
-            {
+            if self.background.is_some() && prediction.best() == self.background {
                 self.background_rejected += 1;
                 continue;
             }

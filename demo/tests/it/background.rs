@@ -10,12 +10,7 @@ use cartomatic_sim::dataset::{BACKGROUND, DatasetConfig, background};
 
 fn best_is_background(model: &cartomatic_classify::model::Model, x: &[f64]) -> bool {
     let b = model.classes.iter().position(|c| c == BACKGROUND).unwrap();
-    let p = model.predict(x).unwrap();
-    p.scores
-        .iter()
-        .enumerate()
-        .max_by(|x, y| x.1.total_cmp(y.1))
-        .is_some_and(|(k, _)| k == b)
+    model.predict(x).unwrap().best() == Some(b)
 }
 
 #[test]
