@@ -25,7 +25,8 @@ use cartomatic_fusion::world::ObjectFilter;
 use cartomatic_proto::{FusedObject, ObjectStatus, Observation, THESIS_CLASSES, keys};
 use cartomatic_server::app::{self, Running, ServeOptions, StartError};
 use cartomatic_server::config::ServerConfig;
-use cartomatic_sim::{SimConfig, Simulation};
+use cartomatic_sim::robots::RobotConfig;
+use cartomatic_sim::{DRIFT_SIGMA_PER_AMPLITUDE, SimConfig, Simulation};
 use cartomatic_zenoh::ZenohArgs;
 use robot_agent::node::{AgentConfig, AgentStats, Source, run_agent};
 use serde::Serialize;
@@ -614,6 +615,15 @@ pub fn server_config(sim: &Simulation, http: &str, log_dir: &Path, model: &Path)
     cfg.http.bind = http.to_owned();
     cfg.log.dir = log_dir.to_owned();
     cfg.fusion.models = vec![model.to_owned()];
+    // A drifting localisation (the hard arena's SLAM): the server estimates each robot's drift
+    // from the others' views, with the simulator's own σ as its prior (the heading's stays the
+    // default's: see `DriftConfig::heading_sigma_deg`).
+    let robot = &sim.config.robot;
+    if robot.position_drift_m > RobotConfig::default().position_drift_m {
+        let d = &mut cfg.association.drift;
+        d.enabled = true;
+        d.position_sigma_m = f64::from(robot.position_drift_m * DRIFT_SIGMA_PER_AMPLITUDE);
+    }
     cfg
 }
 

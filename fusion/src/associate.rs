@@ -22,6 +22,7 @@
 //! the updated one (within the gate of each other, compatible classes, never seen in one frame)
 //! merge into the older one.
 
+use crate::drift::{Drift, DriftConfig};
 use crate::fusion::{ClassVector, posterior};
 use cartomatic_proto::Observation;
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
@@ -78,6 +79,10 @@ pub struct AssociationConfig {
     /// [`crate::world::EXPIRY_EVERY`] observations of the robot, from the robots' own stamps
     /// (so a replay expires the same tracks).
     pub tentative_expiry_s: u64,
+    /// Each robot's localisation drift, estimated from the other robots' views and corrected
+    /// before association ([`crate::drift`]; off by default: a LIDAR's localisation does not
+    /// drift).
+    pub drift: DriftConfig,
 }
 
 impl Default for AssociationConfig {
@@ -96,6 +101,7 @@ impl Default for AssociationConfig {
             max_tracks: 10_000,
             max_tracks_per_robot: 1_000,
             tentative_expiry_s: 600,
+            drift: DriftConfig::default(),
         }
     }
 }
@@ -139,6 +145,7 @@ impl AssociationConfig {
                 "max_tracks and max_tracks_per_robot must be > 0",
             ));
         }
+        self.drift.validate()?;
         if self.recent_observations > 1000 {
             return Err(crate::ConfigError::new(
                 "association.recent_observations",
@@ -167,6 +174,22 @@ pub fn information(r: &Matrix3<f64>, floor: f64) -> Matrix3<f64> {
         }),
     }
 }
+
+/// The floor-plane information matrix of a 2 × 2 covariance (as [`information`]).
+fn information2(r: &Matrix2<f64>, floor: f64) -> Matrix2<f64> {
+    match r.cholesky() {
+        Some(ch) => ch.inverse(),
+        None => Matrix2::from_diagonal(&Vector2::new(
+            1.0 / r[(0, 0)].max(floor).max(f64::MIN_POSITIVE),
+            1.0 / r[(1, 1)].max(floor).max(f64::MIN_POSITIVE),
+        )),
+    }
+}
+
+/// Objects farther than this from the robot (m) are not drift-corrected and do not measure
+/// the drift: no depth camera sees that far (a Kinect to about 5 m), and the heading's lever
+/// arm would make a wrong pose's correction arbitrary.
+pub const MAX_DRIFT_LEVER_M: f64 = 8.0;
 
 /// Frames remembered per track for the one-observation-per-frame rule.
 const FRAME_RING: usize = 16;
@@ -219,6 +242,19 @@ pub struct Track {
     /// Class set by hand (admin), if any.
     pub class_override: Option<usize>,
     cell: (i32, i32),
+    /// Per robot: the floor-plane information (`Σ R⁻¹`, `Σ R⁻¹ x`) of its observations, so
+    /// that the other robots' view of the track is at hand (the drift's reference).
+    by_robot: Vec<ByRobot>,
+}
+
+/// One robot's part of a track (see `Track::by_robot`).
+#[derive(Debug, Clone)]
+struct ByRobot {
+    robot: String,
+    info: Matrix2<f64>,
+    info_mean: Vector2<f64>,
+    /// When its views last measured the robot's drift (ns).
+    measured_ns: Option<u64>,
 }
 
 impl Track {
@@ -243,6 +279,55 @@ impl Track {
 
     fn cov_xy(&self) -> Matrix2<f64> {
         self.cov.fixed_view::<2, 2>(0, 0).into_owned()
+    }
+
+    /// Where the robots other than `robot` put the track (floor plane) and its covariance;
+    /// `None` if no other robot saw it.
+    fn seen_by_others(&self, robot: &str) -> Option<(Vector2<f64>, Matrix2<f64>)> {
+        let (mut info, mut info_mean) = (Matrix2::zeros(), Vector2::zeros());
+        for b in &self.by_robot {
+            if b.robot != robot {
+                info += b.info;
+                info_mean += b.info_mean;
+            }
+        }
+        let cov = info.cholesky()?.inverse();
+        Some((cov * info_mean, cov))
+    }
+
+    fn by_robot_mut(&mut self, robot: &str) -> &mut ByRobot {
+        let k = match self.by_robot.iter().position(|b| b.robot == robot) {
+            Some(k) => k,
+            None => {
+                self.by_robot.push(ByRobot {
+                    robot: robot.to_owned(),
+                    info: Matrix2::zeros(),
+                    info_mean: Vector2::zeros(),
+                    measured_ns: None,
+                });
+                self.by_robot.len() - 1
+            }
+        };
+        &mut self.by_robot[k]
+    }
+
+    fn add_by_robot(&mut self, robot: &str, info: Matrix2<f64>, info_mean: Vector2<f64>) {
+        let b = self.by_robot_mut(robot);
+        b.info += info;
+        b.info_mean += info_mean;
+    }
+
+    /// Whether `robot`'s view at `stamp_ns` measures its drift (at most one per
+    /// `interval_ns`); if so, remembers it.
+    fn take_measurement(&mut self, robot: &str, stamp_ns: u64, interval_ns: u64) -> bool {
+        let b = self.by_robot_mut(robot);
+        if b.measured_ns
+            .is_some_and(|t| stamp_ns < t.saturating_add(interval_ns))
+        {
+            return false;
+        }
+        b.measured_ns = Some(stamp_ns);
+        true
     }
 
     /// The covariance and mean from the information form; kept as they were unless the
@@ -283,6 +368,7 @@ pub struct Tracker {
     tracks: FxHashMap<u64, Track>,
     grid: FxHashMap<(i32, i32), Vec<u64>>,
     robot_index: HashMap<String, HashMap<u32, u32>>,
+    drift: HashMap<String, Drift>,
     runs: u64,
     next_id: u64,
     merges: u64,
@@ -298,6 +384,7 @@ impl Tracker {
             tracks: FxHashMap::default(),
             grid: FxHashMap::default(),
             robot_index: HashMap::new(),
+            drift: HashMap::new(),
             runs: 0,
             next_id: 1,
             merges: 0,
@@ -339,6 +426,12 @@ impl Tracker {
         let mut ids: Vec<u64> = self.tracks.keys().copied().collect();
         ids.sort_unstable();
         ids
+    }
+
+    /// Each robot's drift estimate ([`crate::drift`]; empty unless `[association.drift]` is
+    /// enabled).
+    pub fn drifts(&self) -> &HashMap<String, Drift> {
+        &self.drift
     }
 
     /// The id the next new track will get.
@@ -456,9 +549,27 @@ impl Tracker {
     ) -> Option<Association> {
         let robot = self.robot(&obs.robot_id, obs.session);
         let frame = (robot, obs.frame_seq);
-        let r = self.effective_cov(obs);
+        let mut r = self.effective_cov(obs);
+        let r_raw_xy = r.fixed_view::<2, 2>(0, 0).into_owned();
+        let seen = Vector2::new(obs.position[0], obs.position[1]);
+        let origin = Vector2::new(obs.robot_pose.position[0], obs.robot_pose.position[1]);
+        let mut x = Vector3::from(obs.position);
+        let drift = self.cfg.drift.enabled && (seen - origin).norm() <= MAX_DRIFT_LEVER_M;
+        if drift {
+            let cfg = &self.cfg.drift;
+            let d = self
+                .drift
+                .entry(obs.robot_id.clone())
+                .or_insert_with(|| Drift::new(cfg, obs.stamp_ns));
+            d.predict(cfg, obs.stamp_ns);
+            let (corrected, extra) = d.correct(seen, origin);
+            x.x = corrected.x;
+            x.y = corrected.y;
+            let mut xy = r.fixed_view_mut::<2, 2>(0, 0);
+            xy += extra;
+        }
         let r_xy = r.fixed_view::<2, 2>(0, 0).into_owned();
-        let z = Vector2::new(obs.position[0], obs.position[1]);
+        let z = x.xy();
         let cell = self.cell_of(z.x, z.y);
         let mut best: Option<(f64, u64)> = None;
         for id in self.neighbours(cell) {
@@ -496,8 +607,25 @@ impl Tracker {
             None if may_create => (self.create(cell, obs_ll.len()), true),
             None => return None,
         };
+        let interval_ns = (self.cfg.drift.interval_s * 1e9) as u64;
+        if drift
+            && !created
+            && let Some(t) = self.tracks.get_mut(&id)
+            && let Some((reference, reference_cov)) = t.seen_by_others(&obs.robot_id)
+            && t.take_measurement(&obs.robot_id, obs.stamp_ns, interval_ns)
+            && let Some(d) = self.drift.get_mut(&obs.robot_id)
+        {
+            d.update(
+                &self.cfg.drift,
+                seen,
+                origin,
+                &r_raw_xy,
+                reference,
+                &reference_cov,
+            );
+        }
         let info_r = information(&r, self.cfg.min_sigma_m.powi(2));
-        let x = Vector3::from(obs.position);
+        let info_xy = information2(&r_xy, self.cfg.min_sigma_m.powi(2));
         let old_cell;
         {
             let Some(t) = self.tracks.get_mut(&id) else {
@@ -518,6 +646,7 @@ impl Tracker {
             for k in 0..3 {
                 t.size_sum[k] += obs.size[k];
             }
+            t.add_by_robot(&obs.robot_id, info_xy, info_xy * z);
             t.observations += 1;
             for (e, l) in t.evidence.iter_mut().zip(obs_ll.iter()) {
                 *e += l;
@@ -581,6 +710,7 @@ impl Tracker {
                 recent: VecDeque::new(),
                 class_override: None,
                 cell,
+                by_robot: Vec::new(),
             },
         );
         self.grid.entry(cell).or_default().push(id);
@@ -717,6 +847,9 @@ impl Tracker {
             }
             if t.class_override.is_none() {
                 t.class_override = g.class_override;
+            }
+            for b in g.by_robot {
+                t.add_by_robot(&b.robot, b.info, b.info_mean);
             }
         }
         self.move_in_grid(keep, old_cell);

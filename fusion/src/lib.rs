@@ -20,6 +20,7 @@ pub mod associate;
 pub mod classes;
 pub mod coverage;
 pub mod dedup;
+pub mod drift;
 pub mod floorplan;
 pub mod fusion;
 pub mod look;

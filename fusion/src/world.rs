@@ -760,6 +760,12 @@ impl World {
         !self.dirty.is_empty() || !self.removed.is_empty()
     }
 
+    /// A robot's drift as the association estimates it (`[association.drift]`; `None` when
+    /// off or before its first observation).
+    pub fn drift(&self, robot_id: &str) -> Option<&crate::drift::Drift> {
+        self.tracker.drifts().get(robot_id)
+    }
+
     /// Counters, without the tracks by status (which cost a posterior per track): the
     /// core thread adds those from the object list it builds anyway.
     pub fn counters(&self) -> WorldCounts {

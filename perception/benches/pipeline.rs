@@ -1,6 +1,7 @@
 //! The whole perception frame (floor removal, segmentation, features; loading excluded) on the
 //! real 640×480 Kinect scenes of `../shared/data/real/scenes`. Target: ≤ 2 ms median per frame on
-//! one core. The Open3D peer of the same work is `bench/compare.sh`.
+//! one core. The Open3D peer of the same work is `bench/compare.sh`. `centre`: the cost of
+//! placing the objects at their centre, against their features.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 use cartomatic_perception::io::read_cloud;
@@ -45,5 +46,41 @@ fn frame(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, frame);
+/// What placing objects at their centre costs: `placement::visible_centre` on every object of
+/// a frame, against `features::extract` on the same objects (the features every object gets).
+fn centre(c: &mut Criterion) {
+    let scenes = scenes();
+    let mut group = c.benchmark_group("centre");
+    group.sample_size(30);
+    let mut perception = Perception::new(PerceptionConfig::default());
+    let frames: Vec<_> = scenes
+        .iter()
+        .map(|(_, cloud)| (cloud, perception.process(cloud, &FloorMode::Auto).objects))
+        .collect();
+    group.bench_function("visible_centre", |b| {
+        b.iter(|| {
+            for (cloud, objects) in &frames {
+                for o in objects {
+                    std::hint::black_box(cartomatic_perception::placement::visible_centre(
+                        cloud, &o.indices, o.centroid,
+                    ));
+                }
+            }
+        })
+    });
+    group.bench_function("features", |b| {
+        b.iter(|| {
+            for (cloud, objects) in &frames {
+                for o in objects {
+                    std::hint::black_box(cartomatic_perception::features::extract(
+                        cloud, &o.indices,
+                    ));
+                }
+            }
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, frame, centre);
 criterion_main!(benches);

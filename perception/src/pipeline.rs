@@ -24,8 +24,13 @@ pub struct PerceptionConfig {
 pub struct DetectedObject {
     /// Points in the object.
     pub point_count: usize,
-    /// Centroid (m).
+    /// Centroid of the visible points (m).
     pub centroid: [f64; 3],
+    /// The object's centre as estimated from its visible side (m, camera frame): the centroid
+    /// pushed back along the line of sight ([`crate::placement::visible_centre`]). This is where
+    /// the object is placed in the map; defaults to the centroid when absent.
+    #[serde(default)]
+    pub centre: Option<[f64; 3]>,
     /// Principal axes, one `[x, y, z]` per axis, by decreasing spread.
     pub axes: [[f64; 3]; 3],
     /// The four feature sets.
@@ -131,9 +136,11 @@ impl Perception {
             .filter_map(|indices| {
                 let f = features::extract(cloud, &indices)?;
                 let a = f.axes;
+                let centroid = [f.centroid.x, f.centroid.y, f.centroid.z];
                 Some(DetectedObject {
                     point_count: f.point_count,
-                    centroid: [f.centroid.x, f.centroid.y, f.centroid.z],
+                    centre: Some(crate::placement::visible_centre(cloud, &indices, centroid)),
+                    centroid,
                     axes: [0, 1, 2].map(|k| [a[(0, k)], a[(1, k)], a[(2, k)]]),
                     features: f.features,
                     indices,

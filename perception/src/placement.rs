@@ -38,6 +38,68 @@ pub fn map_from_robot(x: f64, y: f64, yaw: f64) -> Isometry3<f64> {
     Isometry3::new(Vector3::new(x, y, 0.0), Vector3::new(0.0, 0.0, yaw))
 }
 
+/// The share of an object's points left out at each end of its extents by
+/// [`visible_centre`]: stray points (a mixed pixel on an edge, a speck of the floor) do not
+/// stretch them.
+const EXTENT_QUANTILE: f64 = 0.02;
+
+/// Most points [`visible_centre`] looks at: an evenly spaced sample of larger objects (the
+/// 2 % quantile of 2,048 points is within a few tenths of a percent of all points'), which
+/// keeps it at an eighth of the cost of the object's features (`perception` bench `centre`).
+const CENTRE_SAMPLE: usize = 2048;
+
+/// Where the centre of an object is, from its visible side: `centroid` (camera frame) pushed
+/// back along the line of sight.
+///
+/// A camera sees the front of an object, so the centroid of its points lies in front of the
+/// object's centre: by π/4 of the radius for a cylinder, by half the depth for a box seen face
+/// on. Placed there, two robots that see an object from opposite sides put it up to its depth
+/// apart, which the association takes for two objects (and the thesis's arena, seen from all
+/// around by seven robots, averages out; three robots do not). The thesis places objects at
+/// their centroid (§3.3); this is our choice, measured in the demo's position errors
+/// (`BENCHMARKS.md`).
+///
+/// In the camera's x–z plane (across and along the optical axis), with `u` the direction of
+/// the centroid: the object's front is its nearest point along `u`, its width `w` its extent
+/// across `u` (both between the 2 % and 98 % quantiles), and its centre is taken `w / 2`
+/// behind its front, as for an object as deep as it is wide: exact for a cylinder and a box
+/// seen on a corner. The shift is between 0 and `w / 2`, so the result never moves in front of
+/// the centroid nor further back than a footprint as deep as wide allows.
+pub fn visible_centre(cloud: &crate::PointCloud, indices: &[u32], centroid: [f64; 3]) -> [f64; 3] {
+    let (cx, cz) = (centroid[0], centroid[2]);
+    let norm = cx.hypot(cz);
+    if norm < 1e-6 || indices.len() < 3 {
+        return centroid;
+    }
+    let (ux, uz) = (cx / norm, cz / norm);
+    // Quantiles of a few thousand points are as good as of all: every `stride`-th point.
+    let stride = indices.len().div_ceil(CENTRE_SAMPLE).max(1);
+    let mut along = Vec::with_capacity(CENTRE_SAMPLE.min(indices.len()));
+    let mut across = Vec::with_capacity(CENTRE_SAMPLE.min(indices.len()));
+    for &i in indices.iter().step_by(stride) {
+        let Some(p) = cloud.xyz.get(i as usize) else {
+            continue;
+        };
+        if !crate::cloud::is_finite(p) {
+            continue;
+        }
+        let (x, z) = (f64::from(p[0]), f64::from(p[2]));
+        along.push(x * ux + z * uz);
+        across.push(x * uz - z * ux);
+    }
+    if along.len() < 3 {
+        return centroid;
+    }
+    let q = |v: &mut Vec<f64>, f: f64| {
+        let k = ((v.len() - 1) as f64 * f).round() as usize;
+        *v.select_nth_unstable_by(k, f64::total_cmp).1
+    };
+    let front = q(&mut along, EXTENT_QUANTILE);
+    let width = q(&mut across, 1.0 - EXTENT_QUANTILE) - q(&mut across, EXTENT_QUANTILE);
+    let shift = (front + width / 2.0 - norm).clamp(0.0, width / 2.0);
+    [cx + shift * ux, centroid[1], cz + shift * uz]
+}
+
 /// The placed object: `map` position, covariance (m²), size (m) and principal axes in `map`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Placed {
@@ -65,7 +127,7 @@ pub fn place(
     config: &PlacementConfig,
 ) -> Placed {
     let map_from_camera = map_from_robot * robot_from_camera;
-    let c = Point3::from(object.centroid);
+    let c = Point3::from(object.centre.unwrap_or(object.centroid));
     let p = map_from_camera * c;
     let z = object.centroid[2].abs();
     let sz = (config.depth_noise_coeff * z * z).max(config.min_sigma_m);
@@ -198,11 +260,83 @@ mod tests {
         let a = f.axes;
         DetectedObject {
             point_count: f.point_count,
+            centre: None,
             centroid: [f.centroid.x, f.centroid.y, f.centroid.z],
             axes: [0, 1, 2].map(|k| [a[(0, k)], a[(1, k)], a[(2, k)]]),
             features: f.features,
             indices,
         }
+    }
+
+    /// The visible half of an upright cylinder of radius `r` whose axis is at depth `depth`
+    /// (camera frame: x across, y down, z ahead), sampled evenly across the image.
+    fn cylinder_front(r: f64, depth: f64) -> crate::PointCloud {
+        let mut xyz = Vec::new();
+        for i in 0..=200 {
+            let u = r * (i as f64 / 100.0 - 1.0);
+            for j in 0..20 {
+                let z = depth - (r * r - u * u).max(0.0).sqrt();
+                xyz.push([u as f32, j as f32 * 0.02, z as f32]);
+            }
+        }
+        let n = xyz.len();
+        crate::PointCloud::unorganized(xyz, vec![[200, 30, 30]; n])
+    }
+
+    #[test]
+    fn the_centre_of_a_cylinder_is_behind_its_visible_centroid() {
+        let cloud = cylinder_front(0.2, 2.0);
+        let indices: Vec<u32> = (0..cloud.len() as u32).collect();
+        let f = crate::features::extract(&cloud, &indices).unwrap_or_else(|| panic!("features"));
+        let centroid = [f.centroid.x, f.centroid.y, f.centroid.z];
+        // The centroid of the visible half is π/4 · r in front of the axis (evenly sampled
+        // across, as a camera does).
+        assert!((2.0 - centroid[2] - 0.2 * std::f64::consts::FRAC_PI_4).abs() < 0.01);
+        let c = visible_centre(&cloud, &indices, centroid);
+        assert!((c[2] - 2.0).abs() < 0.015, "{c:?}");
+        assert!(
+            c[0].abs() < 1e-3 && (c[1] - centroid[1]).abs() < 1e-12,
+            "{c:?}"
+        );
+        // Seen off-axis, it moves back along the line of sight, not along z.
+        let shifted = crate::PointCloud::unorganized(
+            cloud.xyz.iter().map(|p| [p[0] + 1.0, p[1], p[2]]).collect(),
+            cloud.rgb.clone(),
+        );
+        let off = visible_centre(
+            &shifted,
+            &indices,
+            [centroid[0] + 1.0, centroid[1], centroid[2]],
+        );
+        let (dx, dz) = (off[0] - (centroid[0] + 1.0), off[2] - centroid[2]);
+        assert!(
+            dx > 0.0 && dz > 0.0 && (dx / dz - 1.0 / centroid[2]).abs() < 0.01,
+            "{off:?}"
+        );
+    }
+
+    #[test]
+    fn a_flat_face_moves_back_by_half_its_width_and_no_further() {
+        // A 0.4 m wide face at 2 m, square to the camera: as deep as wide, the centre is 0.2 m
+        // behind it. A single point or an empty list stays where it is.
+        let o = object_at(2.0);
+        let cloud = crate::PointCloud::unorganized(
+            (0..50)
+                .flat_map(|i| (0..50).map(move |j| [i as f32 * 0.008 - 0.2, j as f32 * 0.004, 2.0]))
+                .collect(),
+            vec![[200, 30, 30]; 2500],
+        );
+        let c = visible_centre(&cloud, &o.indices, [0.0, 0.1, 2.0]);
+        let w = 0.392 * (1.0 - 2.0 * EXTENT_QUANTILE);
+        assert!((c[2] - 2.0 - w / 2.0).abs() < 0.01, "{c:?}");
+        assert_eq!(
+            visible_centre(&cloud, &[3], [0.0, 0.0, 2.0]),
+            [0.0, 0.0, 2.0]
+        );
+        assert_eq!(
+            visible_centre(&cloud, &[], [0.1, 0.0, 2.0]),
+            [0.1, 0.0, 2.0]
+        );
     }
 
     #[test]
