@@ -83,7 +83,9 @@ pub struct Observation {
     pub stamp_ns: u64,
     /// The pose the robot's localisation reported for the frame (`map_from_robot`).
     pub robot_pose: Pose,
-    /// Object centroid in `map` (m).
+    /// The object's centre in `map` (m): where its visible side says it stands (the agent
+    /// pushes the centroid of its points back along the line of sight, half its visible width
+    /// behind its front).
     pub position: [f64; 3],
     /// Covariance of `position` (m², row-major 3×3).
     pub position_covariance: [[f64; 3]; 3],
