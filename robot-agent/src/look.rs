@@ -133,8 +133,8 @@ pub struct Follower {
     busy_until: f64,
     /// Goals taken.
     pub goals: u64,
-    /// Look-request messages that did not decode.
-    pub malformed: Arc<Mutex<u64>>,
+    // Look-request messages that did not decode (read with `Follower::malformed`).
+    malformed: Arc<Mutex<u64>>,
 }
 
 impl Follower {
