@@ -25,7 +25,7 @@
 use crate::drift::{Drift, DriftConfig};
 use crate::fusion::{ClassVector, posterior};
 use cartomatic_proto::Observation;
-use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
+use nalgebra::{Matrix2, Matrix3, SMatrix, Vector2, Vector3};
 use rustc_hash::FxHashMap;
 use serde::{Deserialize, Serialize};
 use std::collections::{HashMap, VecDeque};
@@ -162,27 +162,16 @@ impl AssociationConfig {
 /// replay or a direct caller may still bring one) contributes its diagonal only, each variance
 /// at least `floor`: it still places the object, but cannot tilt a well-seen track's
 /// information into an indefinite matrix and throw its position off the map.
-pub fn information(r: &Matrix3<f64>, floor: f64) -> Matrix3<f64> {
+pub fn information<const D: usize>(r: &SMatrix<f64, D, D>, floor: f64) -> SMatrix<f64, D, D> {
     match r.cholesky() {
         Some(ch) => ch.inverse(),
-        None => Matrix3::from_fn(|i, j| {
+        None => SMatrix::from_fn(|i, j| {
             if i == j {
                 1.0 / r[(i, i)].max(floor).max(f64::MIN_POSITIVE)
             } else {
                 0.0
             }
         }),
-    }
-}
-
-/// The floor-plane information matrix of a 2 × 2 covariance (as [`information`]).
-fn information2(r: &Matrix2<f64>, floor: f64) -> Matrix2<f64> {
-    match r.cholesky() {
-        Some(ch) => ch.inverse(),
-        None => Matrix2::from_diagonal(&Vector2::new(
-            1.0 / r[(0, 0)].max(floor).max(f64::MIN_POSITIVE),
-            1.0 / r[(1, 1)].max(floor).max(f64::MIN_POSITIVE),
-        )),
     }
 }
 
@@ -243,7 +232,8 @@ pub struct Track {
     pub class_override: Option<usize>,
     cell: (i32, i32),
     /// Per robot: the floor-plane information (`Σ R⁻¹`, `Σ R⁻¹ x`) of its observations, so
-    /// that the other robots' view of the track is at hand (the drift's reference).
+    /// that the other robots' view of the track is at hand (the drift's reference; kept only
+    /// with `[association.drift]` on).
     by_robot: Vec<ByRobot>,
 }
 
@@ -607,12 +597,15 @@ impl Tracker {
             None if may_create => (self.create(cell, obs_ll.len()), true),
             None => return None,
         };
-        let interval_ns = (self.cfg.drift.interval_s * 1e9) as u64;
         if drift
             && !created
             && let Some(t) = self.tracks.get_mut(&id)
             && let Some((reference, reference_cov)) = t.seen_by_others(&obs.robot_id)
-            && t.take_measurement(&obs.robot_id, obs.stamp_ns, interval_ns)
+            && t.take_measurement(
+                &obs.robot_id,
+                obs.stamp_ns,
+                (self.cfg.drift.interval_s * 1e9) as u64,
+            )
             && let Some(d) = self.drift.get_mut(&obs.robot_id)
         {
             d.update(
@@ -625,7 +618,6 @@ impl Tracker {
             );
         }
         let info_r = information(&r, self.cfg.min_sigma_m.powi(2));
-        let info_xy = information2(&r_xy, self.cfg.min_sigma_m.powi(2));
         let old_cell;
         {
             let Some(t) = self.tracks.get_mut(&id) else {
@@ -646,7 +638,11 @@ impl Tracker {
             for k in 0..3 {
                 t.size_sum[k] += obs.size[k];
             }
-            t.add_by_robot(&obs.robot_id, info_xy, info_xy * z);
+            if self.cfg.drift.enabled {
+                // Only the drift's reference needs each robot's part of the track.
+                let info_xy = information(&r_xy, self.cfg.min_sigma_m.powi(2));
+                t.add_by_robot(&obs.robot_id, info_xy, info_xy * z);
+            }
             t.observations += 1;
             for (e, l) in t.evidence.iter_mut().zip(obs_ll.iter()) {
                 *e += l;

@@ -78,11 +78,6 @@ impl Coverage {
         }
     }
 
-    /// The arena it covers.
-    pub fn arena(&self) -> &ArenaRect {
-        &self.arena
-    }
-
     fn centre(&self, i: usize) -> [f64; 2] {
         let c = self.cfg.cell_m;
         [
@@ -115,7 +110,8 @@ impl Coverage {
                 let (dx, dy) = (p[0] - xy[0], p[1] - xy[1]);
                 let d = dx.hypot(dy);
                 let in_view = d <= 0.5
-                    || ((near..=far).contains(&d) && wrap(dy.atan2(dx) - yaw).abs() <= half);
+                    || ((near..=far).contains(&d)
+                        && crate::look::wrap(dy.atan2(dx) - yaw).abs() <= half);
                 if in_view && !walls.iter().any(|w| crate::look::crosses(w, xy, p)) {
                     self.seen[i] = true;
                 }
@@ -180,11 +176,6 @@ impl Coverage {
             })
             .collect()
     }
-}
-
-fn wrap(a: f64) -> f64 {
-    use std::f64::consts::{PI, TAU};
-    (a + PI).rem_euclid(TAU) - PI
 }
 
 #[cfg(test)]

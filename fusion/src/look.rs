@@ -185,7 +185,8 @@ pub fn unseen_sides(bearings: &[f64]) -> Vec<(f64, f64)> {
     gaps
 }
 
-fn wrap(a: f64) -> f64 {
+/// An angle wrapped to [−π, π) (rad).
+pub(crate) fn wrap(a: f64) -> f64 {
     use std::f64::consts::{PI, TAU};
     (a + PI).rem_euclid(TAU) - PI
 }

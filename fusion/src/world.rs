@@ -269,9 +269,29 @@ impl World {
         self.coverage = Some(crate::coverage::Coverage::new(arena, cfg));
     }
 
-    /// The arena's coverage, when counted.
-    pub fn coverage(&self) -> Option<&crate::coverage::Coverage> {
-        self.coverage.as_ref()
+    /// The coverage's explore targets ([`crate::coverage::Coverage::targets`]; none when it is
+    /// not counted), each marked with the online robot nearest to it by its last pose (any
+    /// robot with a pose when none is online): the robots' shares of what is left to explore.
+    pub fn explore_targets(&self) -> Vec<cartomatic_proto::Viewpoint> {
+        let Some(coverage) = &self.coverage else {
+            return Vec::new();
+        };
+        let any_online = self.robots.values().any(|r| r.online && r.pose.is_some());
+        let at: Vec<(&str, [f64; 3])> = self
+            .robots
+            .values()
+            .filter(|r| r.online || !any_online)
+            .filter_map(|r| r.pose.as_ref().map(|p| (r.robot_id.as_str(), p.position)))
+            .collect();
+        let mut targets = coverage.targets();
+        for t in &mut targets {
+            let d = |p: &[f64; 3]| (p[0] - t.x).hypot(p[1] - t.y);
+            t.nearest_robot = at
+                .iter()
+                .min_by(|a, b| d(&a.1).total_cmp(&d(&b.1)))
+                .map(|r| r.0.to_owned());
+        }
+        targets
     }
 
     /// How an occupancy grid becomes a wall mask ([`World::set_occupancy`]). Set before

@@ -26,6 +26,7 @@
 
 use cartomatic_proto::{LookRequest, LookRequests, Viewpoint};
 use std::collections::HashMap;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 
 /// How an agent follows look requests (`[look]` in the agent's TOML file).
@@ -134,7 +135,7 @@ pub struct Follower {
     /// Goals taken.
     pub goals: u64,
     // Look-request messages that did not decode (read with `Follower::malformed`).
-    malformed: Arc<Mutex<u64>>,
+    malformed: Arc<AtomicU64>,
 }
 
 impl Follower {
@@ -160,7 +161,9 @@ impl Follower {
                 *latest.lock().unwrap_or_else(PoisonError::into_inner) =
                     Some((std::time::Instant::now(), body));
             }
-            Err(_) => *malformed.lock().unwrap_or_else(PoisonError::into_inner) += 1,
+            Err(_) => {
+                malformed.fetch_add(1, Ordering::Relaxed);
+            }
         }
     }
 
@@ -195,10 +198,7 @@ impl Follower {
 
     /// The messages that did not decode.
     pub fn malformed(&self) -> u64 {
-        *self
-            .malformed
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
+        self.malformed.load(Ordering::Relaxed)
     }
 }
 

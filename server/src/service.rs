@@ -327,10 +327,7 @@ impl Shared {
                 open.iter()
                     .map(|o| world.object_raw(&o.id).map(|(_, r)| r).unwrap_or_default())
                     .collect(),
-                nearest_robots(
-                    world.coverage().map(|c| c.targets()).unwrap_or_default(),
-                    &world.robots(),
-                ),
+                world.explore_targets(),
             )
         };
         let seen = recent.iter().map(|r| {
@@ -391,28 +388,3 @@ impl SentIds {
 pub const SNAPSHOT_MAX_AGE: std::time::Duration = std::time::Duration::from_secs(1);
 
 pub use cartomatic_zenoh::now_ns;
-
-/// Marks each explore target with the online robot nearest to it (by its last pose): the
-/// robots' shares of what is left to explore.
-fn nearest_robots(
-    mut targets: Vec<cartomatic_proto::Viewpoint>,
-    robots: &[cartomatic_fusion::world::RobotInfo],
-) -> Vec<cartomatic_proto::Viewpoint> {
-    // The online robots; all those with a pose when none is known online.
-    let any_online = robots.iter().any(|r| r.online && r.pose.is_some());
-    let at: Vec<(&str, [f64; 3])> = robots
-        .iter()
-        .filter(|r| r.online || !any_online)
-        .filter_map(|r| r.pose.as_ref().map(|p| (r.robot_id.as_str(), p.position)))
-        .collect();
-    for t in &mut targets {
-        t.nearest_robot = at
-            .iter()
-            .min_by(|a, b| {
-                let d = |p: &[f64; 3]| (p[0] - t.x).hypot(p[1] - t.y);
-                d(&a.1).total_cmp(&d(&b.1))
-            })
-            .map(|r| r.0.to_owned());
-    }
-    targets
-}
