@@ -1,5 +1,6 @@
 //! The fusion core per observation, one core: validation (JSON decode and checks) and
-//! `World::ingest` (dedup, likelihood, association, fusion) on a map of 1,000 objects.
+//! `World::ingest` (dedup, likelihood, association, fusion) on a map of 1,000 objects; and the
+//! look requests' explore targets, once a second.
 //!
 //!     cargo bench -p cartomatic-server --bench core
 
@@ -117,5 +118,48 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench);
+/// The explore targets (`Coverage::targets`, next-best views) of the demo's 12 × 8 m arena of
+/// five rooms: with nothing seen (the most candidates and cells: the worst case, the first
+/// second of a run) and with a robot's view of the first room seen.
+fn explore(c: &mut Criterion) {
+    use cartomatic_fusion::coverage::{Coverage, CoverageConfig};
+    use cartomatic_fusion::floorplan::{ArenaRect, Wall};
+    let wall = |from: [f64; 2], to: [f64; 2]| Wall {
+        from,
+        to,
+        thickness: 0.1,
+    };
+    let walls = vec![
+        wall([0.0, 0.0], [12.0, 0.0]),
+        wall([12.0, 0.0], [12.0, 8.0]),
+        wall([12.0, 8.0], [0.0, 8.0]),
+        wall([0.0, 8.0], [0.0, 0.0]),
+        wall([6.0, 0.0], [6.0, 1.6]),
+        wall([6.0, 2.6], [6.0, 5.4]),
+        wall([6.0, 6.4], [6.0, 8.0]),
+        wall([0.0, 4.0], [2.5, 4.0]),
+        wall([3.5, 4.0], [6.0, 4.0]),
+        wall([6.0, 3.5], [8.0, 3.5]),
+        wall([9.0, 3.5], [10.5, 3.5]),
+    ];
+    let arena = ArenaRect {
+        min: [0.0, 0.0, -0.5],
+        max: [12.0, 8.0, 3.0],
+    };
+    let empty = Coverage::new(arena, CoverageConfig::default());
+    let mut room = empty.clone();
+    for k in 0..12 {
+        room.look([2.0, 2.0], f64::from(k) * 0.5, &walls);
+    }
+    let mut g = c.benchmark_group("explore");
+    g.bench_function("targets_nothing_seen", |b| {
+        b.iter(|| empty.targets(&walls).len())
+    });
+    g.bench_function("targets_one_room_seen", |b| {
+        b.iter(|| room.targets(&walls).len())
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench, explore);
 criterion_main!(benches);

@@ -6,14 +6,27 @@
 //! server learns (its 1 Hz status) marks as seen the cells in its camera's view: within the
 //! horizontal field of view [`CoverageConfig::fov_deg`] (the Kinect's 57°) and the depth range
 //! [`CoverageConfig::range_m`] (0.6–3.5 m, where the thesis's segmentation works, §3.2), and
-//! not behind a wall of the floor plan. A robot also sees the cell it stands on and those
-//! around it (within 0.5 m): it drove there.
+//! not behind a wall of the floor plan. A robot's own footprint (within 0.25 m) counts as
+//! seen too: it drove there, so nothing stands there. Only that: an object it passes 0.5 m
+//! away without facing is not seen (counting the cells within 0.5 m as seen was measured on
+//! the exploration model's 20 arenas, `cartomatic_demo::explore`: 95 % of the objects found
+//! after 42 s, against 37 s).
 //!
-//! The targets are the unseen parts of the arena, as viewpoints: the arena is cut into blocks
-//! of [`CoverageConfig::block_m`]; each block with at least [`CoverageConfig::min_unseen`] of
-//! its cells unseen is a target, the most unseen first, at its centre, facing the centre of
-//! the unseen cells around it (within the camera's range). Those are the "explore" list of the
-//! look requests ([`cartomatic_proto::LookRequests::explore`]).
+//! The targets are the places to look from next: next-best views. Candidate viewpoints lie on
+//! a grid of [`CoverageConfig::spacing_m`] over the arena, at least
+//! [`CoverageConfig::clearance_m`] from its walls, each facing one of
+//! [`CoverageConfig::headings`] headings; a viewpoint's gain is the unseen floor its camera
+//! would bring into view (the cells in its cone and range, not behind a wall). The targets are
+//! chosen greedily, as for a set cover: the viewpoint of largest gain, then the one that adds
+//! the most cells the targets chosen so far do not already show, and so on, while a target adds
+//! at least [`CoverageConfig::min_gain_m2`], at most [`CoverageConfig::max_targets`]. Each
+//! carries its gain ([`Viewpoint::unseen_m2`]), so that a robot can weigh it against the way
+//! there. Those are the "explore" list of the look requests
+//! ([`cartomatic_proto::LookRequests::explore`]).
+//!
+//! Why views and not unseen regions: a camera sees 3.5 m ahead, so the place to look at an
+//! unseen corner from is outside it, and an unseen strip along a wall (the cells a robot drove
+//! past without facing) is worth a detour only as far as the view that shows it.
 
 use crate::floorplan::{ArenaRect, Wall};
 use cartomatic_proto::Viewpoint;
@@ -29,10 +42,15 @@ pub struct CoverageConfig {
     pub fov_deg: f64,
     /// The depth range in which a camera sees the floor's objects (m).
     pub range_m: [f64; 2],
-    /// Target block side (m).
-    pub block_m: f64,
-    /// Least share of a block's cells unseen for it to be a target.
-    pub min_unseen: f64,
+    /// Spacing of the candidate viewpoints (m).
+    pub spacing_m: f64,
+    /// Least distance of a candidate viewpoint from the arena's walls (m): where a robot can
+    /// stand.
+    pub clearance_m: f64,
+    /// Headings tried at each candidate viewpoint, evenly spread.
+    pub headings: usize,
+    /// Least unseen floor a target must add (m²).
+    pub min_gain_m2: f64,
     /// Most targets in a list.
     pub max_targets: usize,
 }
@@ -43,8 +61,10 @@ impl Default for CoverageConfig {
             cell_m: 0.25,
             fov_deg: 57.0,
             range_m: [0.6, 3.5],
-            block_m: 1.5,
-            min_unseen: 0.5,
+            spacing_m: 0.5,
+            clearance_m: 0.35,
+            headings: 16,
+            min_gain_m2: 0.5,
             max_targets: 16,
         }
     }
@@ -92,8 +112,7 @@ impl Coverage {
         if !(xy[0].is_finite() && xy[1].is_finite() && yaw.is_finite()) {
             return;
         }
-        let half = self.cfg.fov_deg.to_radians() / 2.0;
-        let [near, far] = self.cfg.range_m;
+        let far = self.cfg.range_m[1];
         let c = self.cfg.cell_m;
         // Only the cells of the view's bounding square.
         let lo = |k: usize| ((xy[k] - far - self.arena.min[k]) / c).floor().max(0.0) as usize;
@@ -103,16 +122,7 @@ impl Coverage {
         for v in lo(1)..hi(1, self.h) {
             for u in lo(0)..hi(0, self.w) {
                 let i = v * self.w + u;
-                if self.seen[i] {
-                    continue;
-                }
-                let p = self.centre(i);
-                let (dx, dy) = (p[0] - xy[0], p[1] - xy[1]);
-                let d = dx.hypot(dy);
-                let in_view = d <= 0.5
-                    || ((near..=far).contains(&d)
-                        && crate::look::wrap(dy.atan2(dx) - yaw).abs() <= half);
-                if in_view && !walls.iter().any(|w| crate::look::crosses(w, xy, p)) {
+                if !self.seen[i] && self.in_view(i, xy, yaw, walls) {
                     self.seen[i] = true;
                 }
             }
@@ -124,57 +134,127 @@ impl Coverage {
         self.seen.iter().filter(|&&s| s).count() as f64 / self.seen.len().max(1) as f64
     }
 
-    /// The unseen blocks as viewpoints, the most unseen first ("unexplored").
-    pub fn targets(&self) -> Vec<Viewpoint> {
-        let c = self.cfg.cell_m;
-        let b = ((self.cfg.block_m / c).round() as usize).max(1);
-        let mut blocks = Vec::new();
-        for bv in (0..self.h).step_by(b) {
-            for bu in (0..self.w).step_by(b) {
-                let cells: Vec<usize> = (bv..(bv + b).min(self.h))
-                    .flat_map(|v| (bu..(bu + b).min(self.w)).map(move |u| v * self.w + u))
+    /// The floor seen (m²).
+    pub fn seen_m2(&self) -> f64 {
+        self.seen.iter().filter(|&&s| s).count() as f64 * self.cfg.cell_m * self.cfg.cell_m
+    }
+
+    /// Whether cell `i` is in the view of a camera at `xy` facing `yaw` (`walls` hiding what
+    /// is behind them).
+    fn in_view(&self, i: usize, xy: [f64; 2], yaw: f64, walls: &[Wall]) -> bool {
+        let p = self.centre(i);
+        let (dx, dy) = (p[0] - xy[0], p[1] - xy[1]);
+        let d = dx.hypot(dy);
+        let half = self.cfg.fov_deg.to_radians() / 2.0;
+        let [near, far] = self.cfg.range_m;
+        (d <= 0.25
+            || ((near..=far).contains(&d) && crate::look::wrap(dy.atan2(dx) - yaw).abs() <= half))
+            && !walls.iter().any(|w| crate::look::crosses(w, xy, p))
+    }
+
+    /// The next-best views (see the module documentation): greedily, each target the one that
+    /// brings the most unseen floor into view beyond what the targets before it show. The
+    /// candidates stand at least `clearance_m` from `walls`.
+    pub fn targets(&self, walls: &[Wall]) -> Vec<Viewpoint> {
+        let unseen: Vec<usize> = (0..self.seen.len()).filter(|&i| !self.seen[i]).collect();
+        if unseen.is_empty() {
+            return Vec::new();
+        }
+        let cell_area = self.cfg.cell_m * self.cfg.cell_m;
+        let min_cells = (self.cfg.min_gain_m2 / cell_area).ceil().max(1.0) as usize;
+        let far = self.cfg.range_m[1];
+        let clear = self.cfg.clearance_m;
+        let spacing = self.cfg.spacing_m.max(self.cfg.cell_m);
+        let headings = self.cfg.headings.clamp(1, 64);
+        let (min, max) = (self.arena.min, self.arena.max);
+        let steps =
+            |k: usize| (((max[k] - min[k] - 2.0 * clear) / spacing).floor().max(0.0) as usize) + 1;
+        // Every candidate's unseen cells in view: (position, heading, cells).
+        let mut candidates: Vec<([f64; 2], f64, Vec<usize>)> = Vec::new();
+        for j in 0..steps(1).min(2000) {
+            for i in 0..steps(0).min(2000) {
+                let xy = [
+                    min[0] + clear + i as f64 * spacing,
+                    min[1] + clear + j as f64 * spacing,
+                ];
+                if walls
+                    .iter()
+                    .any(|w| crate::floorplan::distance_to_centreline(xy, w) < clear)
+                {
+                    continue;
+                }
+                // The unseen cells within range and in sight, with their bearings.
+                let near: Vec<(usize, f64, f64)> = unseen
+                    .iter()
+                    .filter_map(|&c| {
+                        let p = self.centre(c);
+                        let (dx, dy) = (p[0] - xy[0], p[1] - xy[1]);
+                        let d = dx.hypot(dy);
+                        (d <= far && !walls.iter().any(|w| crate::look::crosses(w, xy, p)))
+                            .then(|| (c, dy.atan2(dx), d))
+                    })
                     .collect();
-                let unseen = cells.iter().filter(|&&i| !self.seen[i]).count();
-                let share = unseen as f64 / cells.len().max(1) as f64;
-                if share >= self.cfg.min_unseen && unseen > 0 {
-                    blocks.push((share, cells));
+                if near.len() < min_cells {
+                    continue;
+                }
+                for h in 0..headings {
+                    let yaw = crate::look::wrap(h as f64 * std::f64::consts::TAU / headings as f64);
+                    let cells: Vec<usize> = near
+                        .iter()
+                        .filter(|&&(c, _, _)| self.in_view(c, xy, yaw, &[]))
+                        .map(|&(c, _, _)| c)
+                        .collect();
+                    if cells.len() >= min_cells {
+                        candidates.push((xy, yaw, cells));
+                    }
                 }
             }
         }
-        blocks.sort_by(|a, b| b.0.total_cmp(&a.0));
-        blocks
-            .into_iter()
-            .take(self.cfg.max_targets)
-            .map(|(_, cells)| {
-                let n = cells.len() as f64;
-                let at = cells.iter().fold([0.0, 0.0], |acc, &i| {
-                    let p = self.centre(i);
-                    [acc[0] + p[0] / n, acc[1] + p[1] / n]
-                });
-                // Face the unseen cells around (beyond the block, within the camera's range).
-                let (mut sx, mut sy) = (0.0, 0.0);
-                for (i, _) in self.seen.iter().enumerate().filter(|(_, s)| !**s) {
-                    let p = self.centre(i);
-                    let d = (p[0] - at[0]).hypot(p[1] - at[1]);
-                    if (self.cfg.block_m / 2.0..=self.cfg.range_m[1]).contains(&d) {
-                        sx += (p[0] - at[0]) / d;
-                        sy += (p[1] - at[1]) / d;
-                    }
-                }
-                Viewpoint {
-                    x: at[0],
-                    y: at[1],
-                    yaw: if sx == 0.0 && sy == 0.0 {
-                        0.0
-                    } else {
-                        sy.atan2(sx)
-                    },
-                    distance_m: 0.0,
-                    reason: "unexplored".into(),
-                    nearest_robot: None,
-                }
-            })
-            .collect()
+        // Lazy greedy set cover: a candidate's gain only falls as targets are chosen, so the
+        // best of the stale gains, once brought up to date, is the best if it stays on top.
+        let mut shown = vec![false; self.seen.len()];
+        let gain = |cells: &[usize], shown: &[bool]| cells.iter().filter(|&&c| !shown[c]).count();
+        let mut heap: std::collections::BinaryHeap<(usize, std::cmp::Reverse<usize>)> = candidates
+            .iter()
+            .enumerate()
+            .map(|(k, c)| (c.2.len(), std::cmp::Reverse(k)))
+            .collect();
+        let mut out = Vec::new();
+        while out.len() < self.cfg.max_targets {
+            let Some((stale, std::cmp::Reverse(k))) = heap.pop() else {
+                break;
+            };
+            let (xy, yaw, cells) = &candidates[k];
+            let g = gain(cells, &shown);
+            if g < min_cells {
+                continue;
+            }
+            if heap.peek().is_some_and(|&(next, _)| g < next) && g < stale {
+                heap.push((g, std::cmp::Reverse(k)));
+                continue;
+            }
+            for &c in cells {
+                shown[c] = true;
+            }
+            let mean_d = cells
+                .iter()
+                .map(|&c| {
+                    let p = self.centre(c);
+                    (p[0] - xy[0]).hypot(p[1] - xy[1])
+                })
+                .sum::<f64>()
+                / cells.len() as f64;
+            out.push(Viewpoint {
+                x: xy[0],
+                y: xy[1],
+                yaw: *yaw,
+                distance_m: mean_d,
+                reason: "unexplored".into(),
+                nearest_robot: None,
+                unseen_m2: Some(g as f64 * cell_area),
+            });
+        }
+        out
     }
 }
 
@@ -194,7 +274,7 @@ mod tests {
     fn a_camera_sees_its_cone_and_not_behind_a_wall() {
         let mut c = Coverage::new(arena(), CoverageConfig::default());
         assert_eq!(c.seen_share(), 0.0);
-        assert_eq!(c.targets().len(), 8, "4 × 2 blocks of 1.5 m, all unseen");
+        assert!(!c.targets(&[]).is_empty(), "all unseen");
         // At the left end facing +x: the cone up to 3.5 m.
         c.look([0.2, 1.5], 0.0, &[]);
         let seen = |c: &Coverage, p: [f64; 2]| {
@@ -206,9 +286,9 @@ mod tests {
         assert!(!seen(&c, [1.0, 0.1]), "outside the field of view");
         let share = c.seen_share();
         assert!(share > 0.1 && share < 0.4, "{share}");
-        // The unseen right end comes first among the targets; none is in the seen cone.
-        let t = c.targets();
-        assert!(t[0].x > 4.0, "{t:?}");
+        // The first target looks at the unseen right end, from outside it.
+        let t = c.targets(&[]);
+        assert!(t[0].x + 2.0 * t[0].yaw.cos() > 4.0, "{t:?}");
         assert!(t.iter().all(|v| v.reason == "unexplored"));
         // A wall across the arena at x = 2 hides what is behind it.
         let mut d = Coverage::new(arena(), CoverageConfig::default());
@@ -234,6 +314,73 @@ mod tests {
             }
         }
         assert_eq!(c.seen_share(), 1.0);
-        assert!(c.targets().is_empty());
+        assert!(c.targets(&[]).is_empty());
+    }
+
+    /// What a target's camera would see, by cell.
+    fn shown(c: &Coverage, v: &Viewpoint, walls: &[Wall]) -> Vec<usize> {
+        (0..c.seen.len())
+            .filter(|&i| !c.seen[i] && c.in_view(i, [v.x, v.y], v.yaw, walls))
+            .collect()
+    }
+
+    #[test]
+    fn targets_are_the_views_that_show_the_most_unseen_floor_each_adding_to_the_last() {
+        let cfg = CoverageConfig::default();
+        let mut c = Coverage::new(arena(), cfg.clone());
+        // The left half seen, from its middle, all around.
+        for yaw in 0..16 {
+            c.look([1.0, 1.5], f64::from(yaw) * 0.4, &[]);
+        }
+        let t = c.targets(&[]);
+        assert!(t.len() >= 2, "{t:?}");
+        let cell = cfg.cell_m * cfg.cell_m;
+        // The first is the best single view: none of the candidates shows more.
+        let first = shown(&c, &t[0], &[]);
+        assert!((t[0].unseen_m2.unwrap() - first.len() as f64 * cell).abs() < 1e-9);
+        // Each next one is counted for what it adds: the gains fall, and each adds at least
+        // the least gain.
+        let mut so_far: std::collections::HashSet<usize> = first.into_iter().collect();
+        for w in t.windows(2) {
+            assert!(w[0].unseen_m2 >= w[1].unseen_m2, "{t:?}");
+        }
+        for v in &t[1..] {
+            let cells = shown(&c, v, &[]);
+            let added = cells.iter().filter(|i| !so_far.contains(i)).count();
+            assert!((v.unseen_m2.unwrap() - added as f64 * cell).abs() < 1e-9);
+            assert!(added as f64 * cell >= cfg.min_gain_m2);
+            so_far.extend(cells);
+        }
+        // Every candidate stands clear of the arena's walls and the walls given, and none
+        // counts what a wall hides: a wall across the arena at x = 4.5.
+        let wall = Wall {
+            from: [4.5, -1.0],
+            to: [4.5, 4.0],
+            thickness: 0.1,
+        };
+        let walls = std::slice::from_ref(&wall);
+        let t = c.targets(walls);
+        for v in &t {
+            assert!(
+                v.x >= cfg.clearance_m && v.x <= 6.0 - cfg.clearance_m,
+                "{v:?}"
+            );
+            assert!(
+                v.y >= cfg.clearance_m && v.y <= 3.0 - cfg.clearance_m,
+                "{v:?}"
+            );
+            assert!(
+                crate::floorplan::distance_to_centreline([v.x, v.y], &wall) >= cfg.clearance_m,
+                "{v:?}"
+            );
+            let cells = shown(&c, v, walls);
+            assert!(v.unseen_m2.unwrap() <= cells.len() as f64 * cell + 1e-9);
+        }
+        // Both sides of the wall get a target.
+        assert!(
+            t.iter().any(|v| v.x < 4.5) && t.iter().any(|v| v.x > 4.5),
+            "{t:?}"
+        );
+        assert!(c.seen_m2() > 0.0 && c.seen_m2() < 18.0);
     }
 }

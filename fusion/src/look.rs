@@ -42,6 +42,14 @@ pub struct LookConfig {
     pub min_probability: f64,
     /// Most requests in a list (the highest priority first).
     pub max_requests: usize,
+    /// The priority of a `resolved` object seen by one robot from one side only (0: none
+    /// asked for): about the single-view error rate (7 % on the demo's arena), since views
+    /// from one side are not independent evidence, and above a resolved object's own doubt
+    /// (5 % at most).
+    pub confirm_priority: f64,
+    /// A resolved object counts as seen from one side when its widest unseen side is at least
+    /// this wide (degrees; 270: all its views within a quarter turn).
+    pub confirm_gap_deg: f64,
     /// How the arena's coverage is counted and its explore targets made (`[look.explore]`).
     pub explore: crate::coverage::CoverageConfig,
 }
@@ -55,13 +63,26 @@ impl Default for LookConfig {
             max_viewpoints: 2,
             min_probability: 0.05,
             max_requests: 100,
+            confirm_priority: 0.1,
+            confirm_gap_deg: 270.0,
             explore: crate::coverage::CoverageConfig::default(),
         }
     }
 }
 
+/// Whether `object` may get a look request: `tentative`, `ambiguous`, or `resolved` by one
+/// robot's views alone while [`LookConfig::confirm_priority`] is on (whether from one side
+/// only, its views tell: [`look_request`]).
+pub fn wants_look(object: &FusedObject, cfg: &LookConfig) -> bool {
+    match object.status {
+        ObjectStatus::Tentative | ObjectStatus::Ambiguous => true,
+        ObjectStatus::Resolved => cfg.confirm_priority > 0.0 && object.robots.len() <= 1,
+    }
+}
+
 /// The look request for `object`, seen from the robot positions `seen_from` (one per recent
-/// observation), if it is `tentative` or `ambiguous` and some viewpoint remains.
+/// observation), if it is `tentative` or `ambiguous`, or `resolved` by one robot from one side
+/// only ([`LookConfig::confirm_gap_deg`]), and some viewpoint remains.
 pub fn look_request(
     object: &FusedObject,
     seen_from: &[[f64; 2]],
@@ -69,12 +90,10 @@ pub fn look_request(
     walls: &[Wall],
     cfg: &LookConfig,
 ) -> Option<LookRequest> {
-    if !matches!(
-        object.status,
-        ObjectStatus::Tentative | ObjectStatus::Ambiguous
-    ) {
+    if !wants_look(object, cfg) {
         return None;
     }
+    let confirm = object.status == ObjectStatus::Resolved;
     let at = [object.position[0], object.position[1]];
     let views: Vec<(f64, f64)> = seen_from
         .iter()
@@ -91,9 +110,16 @@ pub fn look_request(
             .filter(|(_, width)| *width >= cfg.min_gap_deg.to_radians())
             .map(|(bearing, width)| (bearing, width, "unseen_side"))
             .collect();
+    if confirm {
+        // Resolved: only the other side, and only when it is all still unseen.
+        candidates.retain(|c| c.1 >= cfg.confirm_gap_deg.to_radians());
+        if candidates.is_empty() || views.is_empty() {
+            return None;
+        }
+    }
     // Seen only from outside the band: the best-seen side again, at the right distance.
     let in_band = |d: f64| (cfg.band_m[0]..=cfg.band_m[1]).contains(&d);
-    if !views.is_empty() && !views.iter().any(|v| in_band(v.1)) {
+    if !confirm && !views.is_empty() && !views.iter().any(|v| in_band(v.1)) {
         let nearest = views.iter().min_by(|a, b| {
             (a.1 - cfg.distance_m)
                 .abs()
@@ -131,6 +157,7 @@ pub fn look_request(
             distance_m: cfg.distance_m,
             reason: reason.to_owned(),
             nearest_robot: None,
+            unseen_m2: None,
         });
     }
     if viewpoints.is_empty() {
@@ -144,10 +171,10 @@ pub fn look_request(
         .collect();
     remaining.sort_by(|a, b| b.probability.total_cmp(&a.probability));
     let best = remaining.first().map_or(0.0, |c| c.probability);
-    let priority = if object.status == ObjectStatus::Tentative {
-        0.5f64.max(1.0 - best)
-    } else {
-        1.0 - best
+    let priority = match object.status {
+        ObjectStatus::Tentative => 0.5f64.max(1.0 - best),
+        ObjectStatus::Ambiguous => 1.0 - best,
+        ObjectStatus::Resolved => cfg.confirm_priority,
     };
     Some(LookRequest {
         object_id: object.id.clone(),
@@ -192,7 +219,7 @@ pub(crate) fn wrap(a: f64) -> f64 {
 }
 
 /// Whether the segment `a`–`b` crosses the wall's centre line (its thickness is ignored).
-pub(crate) fn crosses(w: &Wall, a: [f64; 2], b: [f64; 2]) -> bool {
+pub fn crosses(w: &Wall, a: [f64; 2], b: [f64; 2]) -> bool {
     let cross = |o: [f64; 2], p: [f64; 2], q: [f64; 2]| {
         (p[0] - o[0]) * (q[1] - o[1]) - (p[1] - o[1]) * (q[0] - o[0])
     };
@@ -288,9 +315,37 @@ mod tests {
     }
 
     #[test]
-    fn resolved_objects_and_objects_seen_all_round_get_none() {
+    fn a_resolved_object_is_asked_for_only_when_one_robot_saw_it_from_one_side() {
+        let cfg = LookConfig::default();
         let mut o = object(ObjectStatus::Resolved, [5.0, 5.0]);
-        assert!(look_request(&o, &[[3.0, 5.0]], &arena(), &[], &LookConfig::default()).is_none());
+        // One robot, from the west: the east side, at the confirmation's low priority.
+        let r = look_request(&o, &[[3.0, 5.0], [3.2, 5.3]], &arena(), &[], &cfg).unwrap();
+        assert_eq!(r.status, ObjectStatus::Resolved);
+        assert!((r.priority - cfg.confirm_priority).abs() < 1e-12);
+        assert!(
+            r.viewpoints
+                .iter()
+                .all(|v| v.reason == "unseen_side" && v.x > 6.0)
+        );
+        // Not with confirmation off, nor from no view at all.
+        let off = LookConfig {
+            confirm_priority: 0.0,
+            ..LookConfig::default()
+        };
+        assert!(!wants_look(&o, &off));
+        assert!(look_request(&o, &[[3.0, 5.0]], &arena(), &[], &off).is_none());
+        assert!(look_request(&o, &[], &arena(), &[], &cfg).is_none());
+        // Not once its views span more than a quarter turn (west and north-east).
+        assert!(look_request(&o, &[[3.0, 5.0], [6.4, 6.4]], &arena(), &[], &cfg).is_none());
+        // Not once two robots have seen it.
+        o.robots.push("r2".into());
+        assert!(!wants_look(&o, &cfg));
+        assert!(look_request(&o, &[[3.0, 5.0]], &arena(), &[], &cfg).is_none());
+    }
+
+    #[test]
+    fn objects_seen_all_round_get_none() {
+        let mut o = object(ObjectStatus::Resolved, [5.0, 5.0]);
         o.status = ObjectStatus::Ambiguous;
         // Eight bearings 45° apart, at the right distance: no gap of 60°.
         let all_round: Vec<[f64; 2]> = (0..8)

@@ -269,29 +269,27 @@ impl World {
         self.coverage = Some(crate::coverage::Coverage::new(arena, cfg));
     }
 
-    /// The coverage's explore targets ([`crate::coverage::Coverage::targets`]; none when it is
-    /// not counted), each marked with the online robot nearest to it by its last pose (any
-    /// robot with a pose when none is online): the robots' shares of what is left to explore.
-    pub fn explore_targets(&self) -> Vec<cartomatic_proto::Viewpoint> {
-        let Some(coverage) = &self.coverage else {
-            return Vec::new();
-        };
+    /// What the explore targets are made from, copied so that they are computed without the
+    /// world ([`Exploration::targets`]): the coverage, the walls and the robots' last
+    /// positions. `None` when coverage is not counted.
+    pub fn exploration(&self) -> Option<Exploration> {
+        let coverage = self.coverage.clone()?;
         let any_online = self.robots.values().any(|r| r.online && r.pose.is_some());
-        let at: Vec<(&str, [f64; 3])> = self
+        let robots = self
             .robots
             .values()
             .filter(|r| r.online || !any_online)
-            .filter_map(|r| r.pose.as_ref().map(|p| (r.robot_id.as_str(), p.position)))
+            .filter_map(|r| {
+                r.pose
+                    .as_ref()
+                    .map(|p| (r.robot_id.clone(), [p.position[0], p.position[1]]))
+            })
             .collect();
-        let mut targets = coverage.targets();
-        for t in &mut targets {
-            let d = |p: &[f64; 3]| (p[0] - t.x).hypot(p[1] - t.y);
-            t.nearest_robot = at
-                .iter()
-                .min_by(|a, b| d(&a.1).total_cmp(&d(&b.1)))
-                .map(|r| r.0.to_owned());
-        }
-        targets
+        Some(Exploration {
+            coverage,
+            walls: self.walls.clone(),
+            robots,
+        })
     }
 
     /// How an occupancy grid becomes a wall mask ([`World::set_occupancy`]). Set before
@@ -817,5 +815,44 @@ impl World {
     /// True with no object.
     pub fn is_empty(&self) -> bool {
         self.tracker.is_empty()
+    }
+}
+
+/// A copy of what the explore targets are made from ([`World::exploration`]).
+#[derive(Debug, Clone)]
+pub struct Exploration {
+    /// What the cameras have seen.
+    pub coverage: crate::coverage::Coverage,
+    /// The floor plan's walls.
+    pub walls: Vec<crate::floorplan::Wall>,
+    /// The online robots' last positions (every robot with a pose when none is online).
+    pub robots: Vec<(String, [f64; 2])>,
+}
+
+impl Exploration {
+    /// The coverage's explore targets ([`crate::coverage::Coverage::targets`]), each marked
+    /// with the robot nearest to it: the robots' shares of what is left to explore. (Giving
+    /// each robot a best target of its own first, distinct from the others', was tried: on
+    /// the exploration model's 20 arenas, `cartomatic_demo::explore`, the fleet took 43 s to
+    /// find 95 % of the objects against 37 s with the nearest robot's shares.)
+    pub fn targets(&self) -> Vec<cartomatic_proto::Viewpoint> {
+        let mut targets = self.coverage.targets(&self.walls);
+        for t in &mut targets {
+            let d = |p: &[f64; 2]| (p[0] - t.x).hypot(p[1] - t.y);
+            t.nearest_robot = self
+                .robots
+                .iter()
+                .min_by(|a, b| d(&a.1).total_cmp(&d(&b.1)))
+                .map(|r| r.0.clone());
+        }
+        targets
+    }
+
+    /// Objects per m² of the floor seen so far, for a map of `objects` objects: what an
+    /// explore target's unseen floor is worth in objects to find. `None` before anything is
+    /// seen.
+    pub fn objects_per_m2(&self, objects: usize) -> Option<f64> {
+        let seen = self.coverage.seen_m2();
+        (seen > 0.0).then(|| objects as f64 / seen)
     }
 }

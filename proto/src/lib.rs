@@ -217,13 +217,17 @@ pub struct Viewpoint {
     pub yaw: f64,
     /// Distance to the object (m).
     pub distance_m: f64,
-    /// Why: `unseen_side` (a side no robot has seen it from) or `distance` (seen only from
-    /// outside the reliable band).
+    /// Why: `unseen_side` (a side no robot has seen it from), `distance` (seen only from
+    /// outside the reliable band) or, for explore targets, `unexplored`.
     pub reason: String,
     /// Explore targets: the online robot nearest to it (its share of the arena: robots take
     /// their own targets first, so that they spread out).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub nearest_robot: Option<String>,
+    /// Explore targets: the unseen floor this view brings into the camera's view, beyond what
+    /// the targets listed before it show (m²); a robot weighs it against the way there.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unseen_m2: Option<f64>,
 }
 
 /// A request to look at one object again.
@@ -232,7 +236,8 @@ pub struct Viewpoint {
 pub struct LookRequest {
     /// The object's id.
     pub object_id: String,
-    /// `tentative` or `ambiguous`.
+    /// `tentative` or `ambiguous`; `resolved` when one robot alone has seen it, from one side
+    /// only (a request to confirm it from the other side, at a low priority).
     pub status: ObjectStatus,
     /// The object's position in `map` (m).
     pub position: [f64; 3],
@@ -254,11 +259,17 @@ pub struct LookRequests {
     /// The objects still tentative or ambiguous with somewhere left to look from, the most
     /// ambiguous first.
     pub requests: Vec<LookRequest>,
-    /// The parts of the arena no robot's camera has seen yet, the most unseen first: stand
-    /// there facing `yaw` (`reason` `unexplored`, `distance_m` 0). Empty from a server that
-    /// does not count coverage.
+    /// Where to look from to see the parts of the arena no robot's camera has seen yet, the
+    /// most unseen floor first: stand there facing `yaw` (`reason` `unexplored`, `distance_m`
+    /// the mean distance to that floor, `unseen_m2` how much of it there is). Empty from a
+    /// server that does not count coverage.
     #[serde(default)]
     pub explore: Vec<Viewpoint>,
+    /// The map's objects per m² of floor seen so far: what an explore target's `unseen_m2` is
+    /// worth in objects to find, against a request's priority (the chance its object's class
+    /// is wrong). Absent from a server that does not count coverage.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub objects_per_m2: Option<f64>,
 }
 
 /// The JSON Schema of each wire type, by file name (`proto/schemas/<name>.json`).

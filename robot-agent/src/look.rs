@@ -13,16 +13,34 @@
 //!   `map`, and waits [`LookFollow::goal_timeout_s`] before it sends another;
 //! - recorded sources (PCD folders, recordings, bags) cannot move and ignore the requests.
 //!
-//! Which request: first the objects. Among the viewpoints within [`LookFollow::max_distance_m`] of the robot, the
-//! one with the highest priority per metre of travel, `priority / (1 + distance / 2 m)`
-//! (a nearby doubtful object beats a distant slightly more doubtful one); an object this robot
-//! went to look at less than [`LookFollow::revisit_s`] ago is skipped, so that a viewpoint that
-//! did not settle it does not hold the robot. With no object to look at within reach, the
-//! nearest of the server's explore targets (the parts of the arena no camera has seen yet,
-//! [`LookRequests::explore`]) not taken in the last `revisit_s`: the fleet covers the arena
-//! instead of wandering over what it has seen. Robots choose independently: spread over the
-//! arena, each takes the requests nearest to it, and two robots sent to the same object see it
-//! from the two sides the server asked for.
+//! Which request: the most worth per metre of travel, an object's and a place's worth both
+//! counted in objects.
+//!
+//! - Objects: among the viewpoints within [`LookFollow::max_distance_m`] of the robot, the
+//!   one with the highest priority per metre of travel, `priority / (1 + distance / 2 m)`
+//!   (a nearby doubtful object beats a distant slightly more doubtful one). The priority is
+//!   the chance the object's class is wrong. An object this robot went to look at less than
+//!   [`LookFollow::revisit_s`] ago is skipped, so that a viewpoint that did not settle it does
+//!   not hold the robot.
+//! - Places: the server's explore targets ([`LookRequests::explore`], the views that show the
+//!   most floor no camera has seen yet), the one with the most unseen floor per metre,
+//!   `unseen_m2 / (1 + distance / 2 m)`, among the targets the server found this robot the
+//!   nearest to ([`choose_explore`]), not taken in the last `revisit_s`. Its worth is the
+//!   objects it would find: the unseen floor times the map's objects per m² of floor seen
+//!   ([`LookRequests::objects_per_m2`]). A server that does not send the density gets its
+//!   objects looked at first.
+//!
+//! Distances are straight lines. Weighing the goals by the simulated robots' free paths
+//! instead (a goal behind a wall as far as the way through the door) was measured on the
+//! exploration model's 20 arenas (`cartomatic_demo::explore`): 95 % of the objects found
+//! after 41.7 s, against 37.0 s with straight lines.
+//!
+//! Early in a run, an unseen room holds more objects than any doubt about one is worth, and
+//! the fleet covers the arena first; once it is covered, the doubtful objects. A robot on its
+//! way to a place that the fleet has seen meanwhile (its target has dropped out of the list)
+//! is free again. Robots choose independently: spread over the arena, each takes the requests
+//! nearest to it, and two robots sent to the same object see it from the two sides the server
+//! asked for.
 
 use cartomatic_proto::{LookRequest, LookRequests, Viewpoint};
 use std::collections::HashMap;
@@ -50,7 +68,7 @@ pub struct LookFollow {
 impl Default for LookFollow {
     fn default() -> Self {
         Self {
-            max_distance_m: 3.0,
+            max_distance_m: 6.0,
             dwell_s: 1.0,
             revisit_s: 30.0,
             stale_s: 5.0,
@@ -93,9 +111,11 @@ fn explore_key(v: &Viewpoint) -> String {
     format!("explore:{:.0},{:.0}", v.x * 2.0, v.y * 2.0)
 }
 
-/// The nearest of the explore targets `explore` for robot `me` at `at`, skipping those visited
-/// less than `revisit_s` ago: among those the server found `me` the nearest robot to, if any
-/// (each robot covers its own share of the arena), else among all.
+/// The explore target of `explore` that robot `me` at `at` takes next, skipping those visited
+/// less than `revisit_s` ago: the most unseen floor per metre of the way there,
+/// `unseen_m2 / (1 + distance / 2 m)` (as for objects; a target without its area counts as
+/// 1 m²), among those the server found `me` the nearest robot to, if any (each robot covers
+/// its own share of the arena), else among all.
 pub fn choose_explore<'a>(
     explore: &'a [Viewpoint],
     me: &str,
@@ -114,12 +134,28 @@ pub fn choose_explore<'a>(
             })
             .filter(|v| v.x.is_finite() && v.y.is_finite())
     };
-    let d = |v: &&Viewpoint| (v.x - at[0]).hypot(v.y - at[1]);
+    let score = |v: &&Viewpoint| {
+        let gain = v.unseen_m2.filter(|g| g.is_finite()).unwrap_or(1.0);
+        gain / (1.0 + (v.x - at[0]).hypot(v.y - at[1]) / 2.0)
+    };
     open()
         .filter(|v| v.nearest_robot.as_deref() == Some(me))
-        .min_by(|a, b| d(a).total_cmp(&d(b)))
-        .or_else(|| open().min_by(|a, b| d(a).total_cmp(&d(b))))
+        .max_by(|a, b| score(a).total_cmp(&score(b)))
+        .or_else(|| open().max_by(|a, b| score(a).total_cmp(&score(b))))
 }
+
+/// Whether explore target `goal` is still wanted by `explore`, the latest targets: one of
+/// them is within [`REPLAN_M`] of it. Targets that the fleet's cameras have since seen drop
+/// out of the list, and a robot on its way there is free again.
+fn still_wanted(goal: &Viewpoint, explore: &[Viewpoint]) -> bool {
+    explore
+        .iter()
+        .any(|v| (v.x - goal.x).hypot(v.y - goal.y) <= REPLAN_M)
+}
+
+/// How far a target may move between two lists and still be the same (m): twice the
+/// candidates' spacing (the server's `[look.explore] spacing_m`, 0.5 m).
+pub const REPLAN_M: f64 = 1.0;
 
 /// An agent's following state: the latest requests (kept by the subscriber's callback), what
 /// it has taken and until when it is busy.
@@ -132,6 +168,8 @@ pub struct Follower {
     latest: Arc<Mutex<Option<(std::time::Instant, LookRequests)>>>,
     visited: HashMap<String, f64>,
     busy_until: f64,
+    /// The explore target the robot is on its way to, if that is what it is busy with.
+    exploring: Option<Viewpoint>,
     /// Goals taken.
     pub goals: u64,
     // Look-request messages that did not decode (read with `Follower::malformed`).
@@ -147,6 +185,7 @@ impl Follower {
             latest: Arc::default(),
             visited: HashMap::new(),
             busy_until: f64::NEG_INFINITY,
+            exploring: None,
             goals: 0,
             malformed: Arc::default(),
         }
@@ -168,26 +207,43 @@ impl Follower {
     }
 
     /// The goal to take now, at source time `now` for a robot at `at`, if it is free and a
-    /// fresh request is within reach; marks its object visited.
+    /// fresh request is within reach; marks its object visited. A robot on its way to an
+    /// explore target is free again once the target has dropped out of the latest list (the
+    /// fleet has seen that part of the arena meanwhile).
     pub fn next_goal(&mut self, now: f64, at: [f64; 2]) -> Option<(String, Viewpoint)> {
-        if now < self.busy_until {
-            return None;
-        }
         let latest = self.latest.lock().unwrap_or_else(PoisonError::into_inner);
         let (received, body) = latest.as_ref()?;
         if received.elapsed().as_secs_f64() > self.cfg.stale_s {
             return None;
         }
-        let out = match choose(&body.requests, at, &self.visited, now, &self.cfg) {
-            Some((r, v)) => (r.object_id.clone(), v.clone()),
-            None => {
-                let v = choose_explore(&body.explore, &self.me, at, &self.visited, now, &self.cfg)?;
-                (explore_key(v), v.clone())
+        if now < self.busy_until {
+            match &self.exploring {
+                Some(goal) if !still_wanted(goal, &body.explore) => {}
+                _ => return None,
             }
+        }
+        let object = choose(&body.requests, at, &self.visited, now, &self.cfg);
+        let explore = choose_explore(&body.explore, &self.me, at, &self.visited, now, &self.cfg);
+        let per_metre = |v: &Viewpoint| 1.0 / (1.0 + (v.x - at[0]).hypot(v.y - at[1]) / 2.0);
+        // Both in objects: a request's priority is the chance its object is wrong; a target's
+        // unseen floor times the map's density, the objects it would find.
+        let explore_first = match (object, explore, body.objects_per_m2) {
+            (None, Some(_), _) => true,
+            (Some((r, v)), Some(e), Some(density)) if density.is_finite() => {
+                let found = density * e.unseen_m2.filter(|g| g.is_finite()).unwrap_or(0.0);
+                found * per_metre(e) > r.priority * per_metre(v)
+            }
+            _ => false,
+        };
+        let out = match (object, explore) {
+            (Some((r, v)), _) if !explore_first => (r.object_id.clone(), v.clone(), false),
+            (_, Some(v)) => (explore_key(v), v.clone(), true),
+            _ => return None,
         };
         drop(latest);
         self.visited.insert(out.0.clone(), now);
-        Some(out)
+        self.exploring = out.2.then(|| out.1.clone());
+        Some((out.0, out.1))
     }
 
     /// The robot is busy with a goal until source time `until`.
@@ -223,6 +279,7 @@ mod tests {
                 distance_m: 1.96,
                 reason: "unseen_side".into(),
                 nearest_robot: None,
+                unseen_m2: None,
             }],
         }
     }
@@ -259,10 +316,12 @@ mod tests {
             distance_m: 0.0,
             reason: "unexplored".into(),
             nearest_robot: None,
+            unseen_m2: None,
         };
         let body = LookRequests {
             requests: vec![request("far", 1.0, [10.0, 0.0])],
             explore: vec![target(8.0), target(5.0)],
+            objects_per_m2: None,
         };
         receive(&serde_json::to_vec(&body).expect("json"));
         let (id, v) = f.next_goal(0.0, [0.0, 0.0]).expect("a goal");
@@ -306,5 +365,78 @@ mod tests {
         let (id, _) = f.next_goal(5.0, [0.0, 0.0]).expect("free again");
         assert_eq!(id, "b", "a was just visited");
         assert_eq!(f.goals, 1);
+    }
+
+    fn place(x: f64, unseen_m2: f64) -> Viewpoint {
+        Viewpoint {
+            x,
+            y: 0.0,
+            yaw: 0.0,
+            distance_m: 2.0,
+            reason: "unexplored".into(),
+            nearest_robot: Some("r1".into()),
+            unseen_m2: Some(unseen_m2),
+        }
+    }
+
+    #[test]
+    fn objects_and_places_are_weighed_in_objects_per_metre() {
+        let cfg = LookFollow::default();
+        // The most unseen floor per metre: 6 m² at 4 m (2 per metre-unit) beats 3 m² at 2 m
+        // (1.5) and 1 m² at 0 m (1).
+        let places = [place(2.0, 3.0), place(4.0, 6.0), place(0.0, 1.0)];
+        let v = choose_explore(&places, "r1", [0.0, 0.0], &HashMap::new(), 0.0, &cfg);
+        assert_eq!(v.map(|v| v.x), Some(4.0));
+        let goal = |density: Option<f64>| {
+            let mut f = Follower::new("r1", cfg.clone());
+            let body = LookRequests {
+                requests: vec![request("doubtful", 0.5, [2.0, 0.0])],
+                explore: vec![place(2.0, 4.0)],
+                objects_per_m2: density,
+            };
+            f.receiver()(&serde_json::to_vec(&body).expect("json"));
+            f.next_goal(0.0, [0.0, 0.0]).map(|(id, _)| id)
+        };
+        // 4 m² of unseen floor at 0.3 objects per m² (1.2 objects) beat a 50 % doubt; at 0.1
+        // per m² (0.4) they do not; a server without the density: the object first.
+        assert_eq!(goal(Some(0.3)).as_deref(), Some("explore:4,0"));
+        assert_eq!(goal(Some(0.1)).as_deref(), Some("doubtful"));
+        assert_eq!(goal(None).as_deref(), Some("doubtful"));
+    }
+
+    #[test]
+    fn a_robot_on_its_way_to_a_place_seen_meanwhile_is_free_again() {
+        let mut f = Follower::new("r1", LookFollow::default());
+        let receive = f.receiver();
+        let send = |explore: Vec<Viewpoint>| {
+            let body = LookRequests {
+                requests: Vec::new(),
+                explore,
+                objects_per_m2: Some(0.3),
+            };
+            receive(&serde_json::to_vec(&body).expect("json"));
+        };
+        send(vec![place(3.0, 4.0), place(-3.0, 2.0)]);
+        let (id, _) = f.next_goal(0.0, [0.0, 0.0]).expect("a place");
+        assert_eq!(id, "explore:6,0");
+        f.busy_until(10.0);
+        // Still wanted (the target moved by less than REPLAN_M as it was partly seen): busy.
+        send(vec![place(3.5, 2.0), place(-3.0, 2.0)]);
+        assert_eq!(f.next_goal(1.0, [0.5, 0.0]), None);
+        // Seen: free for the next.
+        send(vec![place(-3.0, 2.0)]);
+        let (id, _) = f.next_goal(2.0, [1.0, 0.0]).expect("the next");
+        assert_eq!(id, "explore:-6,0");
+        // A robot busy with an object is not freed by the places' list.
+        let mut g = Follower::new("r1", LookFollow::default());
+        let body = LookRequests {
+            requests: vec![request("a", 0.5, [1.0, 0.0])],
+            ..Default::default()
+        };
+        g.receiver()(&serde_json::to_vec(&body).expect("json"));
+        assert!(g.next_goal(0.0, [0.0, 0.0]).is_some());
+        g.busy_until(10.0);
+        g.receiver()(&serde_json::to_vec(&LookRequests::default()).expect("json"));
+        assert_eq!(g.next_goal(1.0, [0.0, 0.0]), None);
     }
 }

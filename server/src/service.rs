@@ -315,21 +315,26 @@ impl Shared {
         &self,
         cfg: &cartomatic_fusion::look::LookConfig,
     ) -> cartomatic_proto::LookRequests {
-        use cartomatic_proto::ObjectStatus;
         let objects = self.current_objects();
         let open: Vec<&FusedObject> = objects
             .iter()
-            .filter(|o| matches!(o.status, ObjectStatus::Tentative | ObjectStatus::Ambiguous))
+            .filter(|o| cartomatic_fusion::look::wants_look(o, cfg))
             .collect();
-        let (recent, explore): (Vec<Vec<cartomatic_fusion::associate::Recent>>, _) = {
+        let (recent, exploration): (Vec<Vec<cartomatic_fusion::associate::Recent>>, _) = {
             let world = self.world();
             (
                 open.iter()
                     .map(|o| world.object_raw(&o.id).map(|(_, r)| r).unwrap_or_default())
                     .collect(),
-                world.explore_targets(),
+                world.exploration(),
             )
         };
+        // Outside the world's lock: the next-best views take milliseconds.
+        let explore = exploration
+            .as_ref()
+            .map(|e| e.targets())
+            .unwrap_or_default();
+        let objects_per_m2 = exploration.and_then(|e| e.objects_per_m2(objects.len()));
         let seen = recent.iter().map(|r| {
             r.iter()
                 .filter_map(|r| r.decode())
@@ -347,7 +352,11 @@ impl Shared {
             &plan.walls,
             cfg,
         );
-        cartomatic_proto::LookRequests { requests, explore }
+        cartomatic_proto::LookRequests {
+            requests,
+            explore,
+            objects_per_m2,
+        }
     }
 
     /// Marks the server ready.

@@ -4,4 +4,5 @@
 
 mod covariance;
 mod drift;
+mod explore;
 mod validate;

@@ -68,6 +68,7 @@ fn live(images: bool) {
                     distance_m: 1.96,
                     reason: "unseen_side".into(),
                     nearest_robot: None,
+                    unseen_m2: None,
                 }],
             }],
             ..Default::default()

@@ -1,8 +1,8 @@
 //! Issue #19, item 3 (the server's side): look requests. An object seen only from its west,
 //! with two candidates left, is asked for from its east, over HTTP and on
 //! `cartomatic/v1/server/look_requests`; once seen from every side and resolved, it is not.
-//! The arena's unseen parts are the explore targets, each naming its nearest robot; a robot's
-//! status pose removes those its camera sees.
+//! The views of the arena's unseen floor are the explore targets, each naming its nearest
+//! robot; a robot's status pose shrinks what they show by what its camera sees.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use crate::common;
@@ -154,8 +154,8 @@ async fn an_ambiguous_object_seen_from_one_side_is_asked_for_from_the_other() {
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
 
-    // Explore targets: no robot has reported a pose yet, so the whole 10 × 6 m arena, in
-    // blocks of 1.5 m (7 × 4).
+    // Explore targets: no robot has reported a pose yet, so the whole 10 × 6 m arena is
+    // unseen; its best views, at most 16.
     let all = requests(base.clone()).await;
     assert_eq!(
         all["explore"].as_array().unwrap().len(),
@@ -169,8 +169,8 @@ async fn an_ambiguous_object_seen_from_one_side_is_asked_for_from_the_other() {
             .iter()
             .all(|v| v["reason"] == "unexplored")
     );
-    // A robot at the west end facing east, at y 2.25 then 3.75, sees up to 3.5 m: the two
-    // targets 1.75 m ahead of it go.
+    // A robot at the west end facing east, at y 2.25 then 3.75, sees up to 3.5 m: what the
+    // views would show shrinks by about what it saw (two cones of 5.9 m²).
     for (k, y) in [2.25, 3.75].into_iter().enumerate() {
         let status = serde_json::json!({
             "robot_id": "r1", "stamp_ns": 1_765_560_010_000_000_000u64 + k as u64,
@@ -187,16 +187,20 @@ async fn an_ambiguous_object_seen_from_one_side_is_asked_for_from_the_other() {
             .await
             .unwrap();
     }
-    let in_view = |v: &serde_json::Value| {
-        let (x, y) = (v["x"].as_f64().unwrap(), v["y"].as_f64().unwrap());
-        (x - 2.25).abs() < 0.1 && ((y - 2.25).abs() < 0.1 || (y - 3.75).abs() < 0.1)
+    let shown = |v: &serde_json::Value| -> f64 {
+        v["explore"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|t| t["unseen_m2"].as_f64().unwrap())
+            .sum()
     };
-    let before = all["explore"].as_array().unwrap();
-    assert_eq!(before.iter().filter(|v| in_view(v)).count(), 2, "{all}");
+    let before = shown(&all);
+    assert!(before > 40.0 && before <= 60.0, "{all}");
     let start = Instant::now();
     loop {
         let v = requests(base.clone()).await;
-        if !v["explore"].as_array().unwrap().iter().any(in_view) {
+        if shown(&v) < before - 5.0 {
             // Each target names its nearest robot: the only one with a pose.
             assert!(
                 v["explore"]
@@ -206,6 +210,16 @@ async fn an_ambiguous_object_seen_from_one_side_is_asked_for_from_the_other() {
                     .all(|t| t["nearest_robot"] == "r1"),
                 "{v}"
             );
+            // And none is in what the robot saw: standing west of x 2 facing east.
+            assert!(
+                v["explore"].as_array().unwrap().iter().all(|t| {
+                    let (x, yaw) = (t["x"].as_f64().unwrap(), t["yaw"].as_f64().unwrap());
+                    !(x < 2.0 && yaw.abs() < 0.3)
+                }),
+                "{v}"
+            );
+            // The density: the map's one object over the floor seen.
+            assert!(v["objects_per_m2"].as_f64().unwrap() > 0.0, "{v}");
             break;
         }
         assert!(

@@ -1,0 +1,44 @@
+//! The exploration model (`cartomatic_demo::explore`): robots that follow the server's explore
+//! targets find the arena's objects sooner than robots on their planned paths, on the seeds and
+//! arena of `cartomatic-active` (3 robots, 30 objects).
+
+use cartomatic_demo::demo::simulation;
+use cartomatic_demo::explore::run;
+
+#[test]
+fn robots_that_follow_the_explore_targets_find_the_objects_sooner() {
+    let duration = 90.0;
+    let (mut passive, mut active) = (Vec::new(), Vec::new());
+    for seed in [23, 24, 25, 26, 27] {
+        let p = run(simulation(seed, 3, 30), duration, false);
+        let a = run(simulation(seed, 3, 30), duration, true);
+        let time = |r: &cartomatic_demo::explore::ModelRun| r.time_to(0.95).unwrap_or(duration);
+        eprintln!(
+            "seed {seed}: passive {:.1} s ({} found, {:.0} % seen), active {:.1} s ({} found, \
+             {:.0} % seen, {} goals)",
+            time(&p),
+            p.found_at.iter().flatten().count(),
+            100.0 * p.seen_share,
+            time(&a),
+            a.found_at.iter().flatten().count(),
+            100.0 * a.seen_share,
+            a.goals
+        );
+        assert_eq!(p.goals, 0);
+        assert!(a.goals > 0);
+        // The active fleet sees the whole arena.
+        assert!(a.seen_share > 0.95, "seed {seed}: {:.2} seen", a.seen_share);
+        assert!(a.found_at.iter().flatten().count() >= 29, "seed {seed}");
+        passive.push(time(&p));
+        active.push(time(&a));
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let (p, a) = (mean(&passive), mean(&active));
+    eprintln!("time to 95 % found: passive {p:.1} s, active {a:.1} s");
+    assert!(a < 0.6 * p, "active {a:.1} s against passive {p:.1} s");
+    // Deterministic: the same seed runs the same.
+    assert_eq!(
+        run(simulation(24, 3, 30), 30.0, true),
+        run(simulation(24, 3, 30), 30.0, true)
+    );
+}
