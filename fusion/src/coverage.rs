@@ -32,6 +32,9 @@ use crate::floorplan::{ArenaRect, Wall};
 use cartomatic_proto::Viewpoint;
 use serde::{Deserialize, Serialize};
 
+/// The floor a robot stands on (m from its centre): seen, since it drove there.
+const FOOTPRINT_M: f64 = 0.25;
+
 /// How coverage is counted and explore targets made.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -147,7 +150,7 @@ impl Coverage {
         let d = dx.hypot(dy);
         let half = self.cfg.fov_deg.to_radians() / 2.0;
         let [near, far] = self.cfg.range_m;
-        (d <= 0.25
+        (d <= FOOTPRINT_M
             || ((near..=far).contains(&d) && crate::look::wrap(dy.atan2(dx) - yaw).abs() <= half))
             && !walls.iter().any(|w| crate::look::crosses(w, xy, p))
     }
@@ -162,7 +165,8 @@ impl Coverage {
         }
         let cell_area = self.cfg.cell_m * self.cfg.cell_m;
         let min_cells = (self.cfg.min_gain_m2 / cell_area).ceil().max(1.0) as usize;
-        let far = self.cfg.range_m[1];
+        let [near_m, far] = self.cfg.range_m;
+        let half = self.cfg.fov_deg.to_radians() / 2.0;
         let clear = self.cfg.clearance_m;
         let spacing = self.cfg.spacing_m.max(self.cfg.cell_m);
         let headings = self.cfg.headings.clamp(1, 64);
@@ -199,9 +203,13 @@ impl Coverage {
                 }
                 for h in 0..headings {
                     let yaw = crate::look::wrap(h as f64 * std::f64::consts::TAU / headings as f64);
+                    // As `in_view`, from the bearings and distances worked out once.
                     let cells: Vec<usize> = near
                         .iter()
-                        .filter(|&&(c, _, _)| self.in_view(c, xy, yaw, &[]))
+                        .filter(|&&(_, bearing, d)| {
+                            d <= FOOTPRINT_M
+                                || (d >= near_m && crate::look::wrap(bearing - yaw).abs() <= half)
+                        })
                         .map(|&(c, _, _)| c)
                         .collect();
                     if cells.len() >= min_cells {
