@@ -120,7 +120,8 @@ fn bench(c: &mut Criterion) {
 
 /// The explore targets (`Coverage::targets`, next-best views) of the demo's 12 × 8 m arena of
 /// five rooms: with nothing seen (the most candidates and cells: the worst case, the first
-/// second of a run) and with a robot's view of the first room seen.
+/// second of a run) and with a robot's view of the first room seen; and of the server's
+/// default 40 × 40 m arena with nothing seen.
 fn explore(c: &mut Criterion) {
     use cartomatic_fusion::coverage::{Coverage, CoverageConfig};
     use cartomatic_fusion::floorplan::{ArenaRect, Wall};
@@ -157,6 +158,18 @@ fn explore(c: &mut Criterion) {
     });
     g.bench_function("targets_one_room_seen", |b| {
         b.iter(|| room.targets(&walls).len())
+    });
+    // The server's default arena (`[arena]`, 40 × 40 m, no floor plan), nothing seen: the
+    // candidate places are capped (512), so the cost stays bounded on a large arena.
+    let default = Coverage::new(
+        ArenaRect {
+            min: [-20.0, -20.0, -0.5],
+            max: [20.0, 20.0, 3.0],
+        },
+        CoverageConfig::default(),
+    );
+    g.bench_function("targets_default_arena_nothing_seen", |b| {
+        b.iter(|| default.targets(&[]).len())
     });
     g.finish();
 }

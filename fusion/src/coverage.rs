@@ -13,7 +13,8 @@
 //! after 42 s, against 37 s).
 //!
 //! The targets are the places to look from next: next-best views. Candidate viewpoints lie on
-//! a grid of [`CoverageConfig::spacing_m`] over the arena, at least
+//! a grid of [`CoverageConfig::spacing_m`] over the arena (at most 512 places: wider apart on
+//! an arena larger than about 11 × 11 m at 0.5 m), at least
 //! [`CoverageConfig::clearance_m`] from its walls, each facing one of
 //! [`CoverageConfig::headings`] headings; a viewpoint's gain is the unseen floor its camera
 //! would bring into view (the cells in its cone and range, not behind a wall). The targets are
@@ -35,6 +36,9 @@ use serde::{Deserialize, Serialize};
 /// The floor a robot stands on (m from its centre): seen, since it drove there.
 const FOOTPRINT_M: f64 = 0.25;
 
+/// Most candidate places for the next-best views ([`Coverage::targets`]).
+const MAX_PLACES: usize = 512;
+
 /// How coverage is counted and explore targets made.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -45,7 +49,8 @@ pub struct CoverageConfig {
     pub fov_deg: f64,
     /// The depth range in which a camera sees the floor's objects (m).
     pub range_m: [f64; 2],
-    /// Spacing of the candidate viewpoints (m).
+    /// Spacing of the candidate viewpoints (m); wider on an arena that would need more than
+    /// 512 places at this spacing (the cost stays bounded).
     pub spacing_m: f64,
     /// Least distance of a candidate viewpoint from the arena's walls (m): where a robot can
     /// stand.
@@ -115,21 +120,22 @@ impl Coverage {
         if !(xy[0].is_finite() && xy[1].is_finite() && yaw.is_finite()) {
             return;
         }
-        let far = self.cfg.range_m[1];
-        let c = self.cfg.cell_m;
-        // Only the cells of the view's bounding square.
-        let lo = |k: usize| ((xy[k] - far - self.arena.min[k]) / c).floor().max(0.0) as usize;
-        let hi = |k: usize, n: usize| {
-            (((xy[k] + far - self.arena.min[k]) / c).ceil().max(0.0) as usize).min(n)
-        };
-        for v in lo(1)..hi(1, self.h) {
-            for u in lo(0)..hi(0, self.w) {
-                let i = v * self.w + u;
-                if !self.seen[i] && self.in_view(i, xy, yaw, walls) {
-                    self.seen[i] = true;
-                }
+        for i in self.within_range(xy) {
+            if !self.seen[i] && self.in_view(i, xy, yaw, walls) {
+                self.seen[i] = true;
             }
         }
+    }
+
+    /// The cells of the square around `xy` that holds the camera's range (the only ones a
+    /// camera there can see).
+    fn within_range(&self, xy: [f64; 2]) -> impl Iterator<Item = usize> + use<> {
+        let (far, c, min, w) = (self.cfg.range_m[1], self.cfg.cell_m, self.arena.min, self.w);
+        let lo = |k: usize| ((xy[k] - far - min[k]) / c).floor().max(0.0) as usize;
+        let hi =
+            |k: usize, n: usize| (((xy[k] + far - min[k]) / c).ceil().max(0.0) as usize).min(n);
+        let (us, vs) = (lo(0)..hi(0, self.w), lo(1)..hi(1, self.h));
+        vs.flat_map(move |v| us.clone().map(move |u| v * w + u))
     }
 
     /// The share of the arena's cells seen.
@@ -147,36 +153,48 @@ impl Coverage {
     fn in_view(&self, i: usize, xy: [f64; 2], yaw: f64, walls: &[Wall]) -> bool {
         let p = self.centre(i);
         let (dx, dy) = (p[0] - xy[0], p[1] - xy[1]);
-        let d = dx.hypot(dy);
-        let half = self.cfg.fov_deg.to_radians() / 2.0;
-        let [near, far] = self.cfg.range_m;
-        (d <= FOOTPRINT_M
-            || ((near..=far).contains(&d) && crate::look::wrap(dy.atan2(dx) - yaw).abs() <= half))
+        self.in_cone(dx.hypot(dy), dy.atan2(dx) - yaw)
             && !walls.iter().any(|w| crate::look::crosses(w, xy, p))
+    }
+
+    /// Whether a point `d` m away, `off` rad off the camera's axis, is in its view (walls
+    /// aside): under the robot, or within the depth range and the field of view.
+    fn in_cone(&self, d: f64, off: f64) -> bool {
+        let [near, far] = self.cfg.range_m;
+        d <= FOOTPRINT_M
+            || ((near..=far).contains(&d)
+                && crate::look::wrap(off).abs() <= self.cfg.fov_deg.to_radians() / 2.0)
     }
 
     /// The next-best views (see the module documentation): greedily, each target the one that
     /// brings the most unseen floor into view beyond what the targets before it show. The
     /// candidates stand at least `clearance_m` from `walls`.
     pub fn targets(&self, walls: &[Wall]) -> Vec<Viewpoint> {
-        let unseen: Vec<usize> = (0..self.seen.len()).filter(|&i| !self.seen[i]).collect();
-        if unseen.is_empty() {
+        if self.seen.iter().all(|&s| s) {
             return Vec::new();
         }
         let cell_area = self.cfg.cell_m * self.cfg.cell_m;
         let min_cells = (self.cfg.min_gain_m2 / cell_area).ceil().max(1.0) as usize;
-        let [near_m, far] = self.cfg.range_m;
-        let half = self.cfg.fov_deg.to_radians() / 2.0;
+        let far = self.cfg.range_m[1];
         let clear = self.cfg.clearance_m;
-        let spacing = self.cfg.spacing_m.max(self.cfg.cell_m);
         let headings = self.cfg.headings.clamp(1, 64);
         let (min, max) = (self.arena.min, self.arena.max);
+        // At most MAX_PLACES candidate places: a larger arena gets them further apart, so that
+        // the cost stays bounded (the server's default 40 × 40 m arena: 1.8 m apart).
+        let area = (0..2)
+            .map(|k| (max[k] - min[k] - 2.0 * clear).max(0.0))
+            .product::<f64>();
+        let spacing = self
+            .cfg
+            .spacing_m
+            .max(self.cfg.cell_m)
+            .max((area / MAX_PLACES as f64).sqrt());
         let steps =
             |k: usize| (((max[k] - min[k] - 2.0 * clear) / spacing).floor().max(0.0) as usize) + 1;
         // Every candidate's unseen cells in view: (position, heading, cells).
         let mut candidates: Vec<([f64; 2], f64, Vec<usize>)> = Vec::new();
-        for j in 0..steps(1).min(2000) {
-            for i in 0..steps(0).min(2000) {
+        for j in 0..steps(1) {
+            for i in 0..steps(0) {
                 let xy = [
                     min[0] + clear + i as f64 * spacing,
                     min[1] + clear + j as f64 * spacing,
@@ -188,9 +206,10 @@ impl Coverage {
                     continue;
                 }
                 // The unseen cells within range and in sight, with their bearings.
-                let near: Vec<(usize, f64, f64)> = unseen
-                    .iter()
-                    .filter_map(|&c| {
+                let near: Vec<(usize, f64, f64)> = self
+                    .within_range(xy)
+                    .filter(|&c| !self.seen[c])
+                    .filter_map(|c| {
                         let p = self.centre(c);
                         let (dx, dy) = (p[0] - xy[0], p[1] - xy[1]);
                         let d = dx.hypot(dy);
@@ -206,10 +225,7 @@ impl Coverage {
                     // As `in_view`, from the bearings and distances worked out once.
                     let cells: Vec<usize> = near
                         .iter()
-                        .filter(|&&(_, bearing, d)| {
-                            d <= FOOTPRINT_M
-                                || (d >= near_m && crate::look::wrap(bearing - yaw).abs() <= half)
-                        })
+                        .filter(|&&(_, bearing, d)| self.in_cone(d, bearing - yaw))
                         .map(|&(c, _, _)| c)
                         .collect();
                     if cells.len() >= min_cells {

@@ -99,14 +99,20 @@ pub fn choose<'a>(
         .filter_map(|(r, v)| {
             let d = (v.x - at[0]).hypot(v.y - at[1]);
             (d.is_finite() && d <= cfg.max_distance_m && r.priority.is_finite())
-                .then(|| (r, v, r.priority / (1.0 + d / 2.0)))
+                .then(|| (r, v, r.priority * per_metre(v, at)))
         })
         .max_by(|a, b| a.2.total_cmp(&b.2))
         .map(|(r, v, _)| (r, v))
 }
 
+/// What a goal's worth is divided by for the way to it from `at`: `1 / (1 + distance / 2 m)`
+/// (objects and explore targets alike).
+fn per_metre(v: &Viewpoint, at: [f64; 2]) -> f64 {
+    1.0 / (1.0 + (v.x - at[0]).hypot(v.y - at[1]) / 2.0)
+}
+
 /// The key under which an explore target is remembered as visited: its place to half a metre
-/// (targets are blocks of the coverage grid; a block's target moves little as it is seen).
+/// (targets are views from the server's candidate places, 0.5 m apart).
 fn explore_key(v: &Viewpoint) -> String {
     format!("explore:{:.0},{:.0}", v.x * 2.0, v.y * 2.0)
 }
@@ -136,7 +142,7 @@ pub fn choose_explore<'a>(
     };
     let score = |v: &&Viewpoint| {
         let gain = v.unseen_m2.filter(|g| g.is_finite()).unwrap_or(1.0);
-        gain / (1.0 + (v.x - at[0]).hypot(v.y - at[1]) / 2.0)
+        gain * per_metre(v, at)
     };
     open()
         .filter(|v| v.nearest_robot.as_deref() == Some(me))
@@ -224,14 +230,13 @@ impl Follower {
         }
         let object = choose(&body.requests, at, &self.visited, now, &self.cfg);
         let explore = choose_explore(&body.explore, &self.me, at, &self.visited, now, &self.cfg);
-        let per_metre = |v: &Viewpoint| 1.0 / (1.0 + (v.x - at[0]).hypot(v.y - at[1]) / 2.0);
         // Both in objects: a request's priority is the chance its object is wrong; a target's
         // unseen floor times the map's density, the objects it would find.
         let explore_first = match (object, explore, body.objects_per_m2) {
             (None, Some(_), _) => true,
             (Some((r, v)), Some(e), Some(density)) if density.is_finite() => {
                 let found = density * e.unseen_m2.filter(|g| g.is_finite()).unwrap_or(0.0);
-                found * per_metre(e) > r.priority * per_metre(v)
+                found * per_metre(e, at) > r.priority * per_metre(v, at)
             }
             _ => false,
         };
