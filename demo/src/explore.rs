@@ -9,7 +9,7 @@
 //! with the robots' reported poses once a second (their status period), its explore targets
 //! marked with the nearest robot, and the agents' followers. What it leaves out is what a
 //! robot makes of what it sees: an object counts as seen by a camera when its footprint
-//! centre lies 0.6–3.5 m away (the coverage's range), within the 57° field of view widened
+//! centre lies 0.6–4.5 m away ([`SIGHT_M`]), within the 57° field of view widened
 //! by half the object's angular radius (a part of it in view is enough to segment), and no
 //! wall is in between; it is found once seen in [`FOUND_AFTER`] frames at 5 Hz. Objects do
 //! not hide each other, and there are no object look requests, so the model measures the
@@ -26,6 +26,14 @@ use robot_agent::look::{Follower, LookFollow};
 /// Frames in view before an object counts as found (the server confirms an object from its
 /// observations; one glimpse is not a map entry).
 pub const FOUND_AFTER: u32 = 3;
+
+/// How far a camera sees an object (m, to its centre): the simulated camera's and the
+/// agent's depth limit, 4.5 m. The demo's observations reach that far: on an active run of
+/// seed 27, 26 % of them were of objects more than 3.5 m away (the coverage counts only
+/// 3.5 m as seen, where views are reliable). With 3.5 m here the model's passive fleet took
+/// 82 s on 60 arenas to find 95 % of the objects, against 65 s for the demo's real runs on
+/// five; with 4.5 m, 68 s.
+pub const SIGHT_M: f64 = 4.5;
 
 /// The frame rate of the model's robots (Hz), as the demo's.
 pub const RATE_HZ: f64 = 5.0;
@@ -56,7 +64,7 @@ fn sees(p: Pose2, o: [f64; 2], radius: f64, walls: &[Wall]) -> bool {
     let (dx, dy) = (o[0] - x, o[1] - y);
     let d = dx.hypot(dy);
     let off = cartomatic_sim::robots::wrap((dy.atan2(dx) - f64::from(p.yaw)) as f32).abs();
-    (0.6..=3.5).contains(&d)
+    (0.6..=SIGHT_M).contains(&d)
         && f64::from(off) <= 28.5f64.to_radians() + 0.5 * (radius / d).atan()
         && !walls
             .iter()

@@ -118,6 +118,10 @@ pub fn look_request(
         }
     }
     // Seen only from outside the band: the best-seen side again, at the right distance.
+    //
+    // (A tentative object's seen side again too, as a nearer way to the view it lacks, was
+    // tried: `cartomatic-active`'s five arenas took 39.4 s to 95 % right, against 35.8 s
+    // without, in the same session.)
     let in_band = |d: f64| (cfg.band_m[0]..=cfg.band_m[1]).contains(&d);
     if !confirm && !views.is_empty() && !views.iter().any(|v| in_band(v.1)) {
         let nearest = views.iter().min_by(|a, b| {

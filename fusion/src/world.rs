@@ -837,15 +837,24 @@ impl Exploration {
     /// find 95 % of the objects against 37 s with the nearest robot's shares.)
     pub fn targets(&self) -> Vec<cartomatic_proto::Viewpoint> {
         let mut targets = self.coverage.targets(&self.walls);
-        for t in &mut targets {
-            let d = |p: &[f64; 2]| (p[0] - t.x).hypot(p[1] - t.y);
-            t.nearest_robot = self
+        self.mark_nearest(&mut targets);
+        targets
+    }
+
+    /// Marks each of `viewpoints` with the robot nearest to it (straight line), or none when
+    /// no robot has a position.
+    pub fn mark_nearest<'a>(
+        &self,
+        viewpoints: impl IntoIterator<Item = &'a mut cartomatic_proto::Viewpoint>,
+    ) {
+        for v in viewpoints {
+            let d = |p: &[f64; 2]| (p[0] - v.x).hypot(p[1] - v.y);
+            v.nearest_robot = self
                 .robots
                 .iter()
                 .min_by(|a, b| d(&a.1).total_cmp(&d(&b.1)))
                 .map(|r| r.0.clone());
         }
-        targets
     }
 
     /// Objects per m² of the floor seen so far, for a map of `objects` objects: what an

@@ -220,8 +220,9 @@ pub struct Viewpoint {
     /// Why: `unseen_side` (a side no robot has seen it from), `distance` (seen only from
     /// outside the reliable band) or, for explore targets, `unexplored`.
     pub reason: String,
-    /// Explore targets: the online robot nearest to it (its share of the arena: robots take
-    /// their own targets first, so that they spread out).
+    /// The online robot nearest to it: for an explore target, its share of the arena (robots
+    /// take their own targets first, so that they spread out); for an object's viewpoint, the
+    /// robot that looks first (the others wait `[look] handoff_s` before they take it).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub nearest_robot: Option<String>,
     /// Explore targets: the unseen floor this view brings into the camera's view, beyond what

@@ -17,11 +17,14 @@
 //! counted in objects.
 //!
 //! - Objects: among the viewpoints within [`LookFollow::max_distance_m`] of the robot, the
-//!   one with the highest priority per metre of travel, `priority / (1 + distance / 2 m)`
-//!   (a nearby doubtful object beats a distant slightly more doubtful one). The priority is
-//!   the chance the object's class is wrong. An object this robot went to look at less than
-//!   [`LookFollow::revisit_s`] ago is skipped, so that a viewpoint that did not settle it does
-//!   not hold the robot.
+//!   one worth the most per metre of travel, `worth / (1 + distance / 2 m)` ([`worth`]: one
+//!   object for an object not yet resolved, which the map does not count right until it is;
+//!   the chance its class is wrong, the request's priority, for a resolved object to
+//!   confirm). Among unresolved objects, the nearest first. An object this robot went to
+//!   look at less than [`LookFollow::revisit_s`] ago is skipped, so that a viewpoint that did
+//!   not settle it does not hold the robot. A viewpoint the server found another robot
+//!   nearest to is that robot's for [`LookFollow::handoff_s`] after its object was first
+//!   listed, then anyone's.
 //! - Places: the server's explore targets ([`LookRequests::explore`], the views that show the
 //!   most floor no camera has seen yet), the one with the most unseen floor per metre,
 //!   `unseen_m2 / (1 + distance / 2 m)`, among the targets the server found this robot the
@@ -37,10 +40,10 @@
 //!
 //! Early in a run, an unseen room holds more objects than any doubt about one is worth, and
 //! the fleet covers the arena first; once it is covered, the doubtful objects. A robot on its
-//! way to a place that the fleet has seen meanwhile (its target has dropped out of the list)
-//! is free again. Robots choose independently: spread over the arena, each takes the requests
-//! nearest to it, and two robots sent to the same object see it from the two sides the server
-//! asked for.
+//! way to a goal that has dropped out of the list meanwhile (a place the fleet has seen, an
+//! object settled by others' views) is free again. Robots choose independently: spread over
+//! the arena, each takes the requests nearest to it, and two robots sent to the same object
+//! see it from the two sides the server asked for.
 
 use cartomatic_proto::{LookRequest, LookRequests, Viewpoint};
 use std::collections::HashMap;
@@ -59,6 +62,9 @@ pub struct LookFollow {
     pub revisit_s: f64,
     /// Requests older than this are stale and not followed (s of wall time).
     pub stale_s: f64,
+    /// An object's viewpoint that the server found another robot nearest to is left to that
+    /// robot for this long after the object was first listed (s); then anyone may take it.
+    pub handoff_s: f64,
     /// ROS 2 sources: the topic the goals go out on (relative to the node's namespace).
     pub goal_topic: String,
     /// ROS 2 sources: time given to the navigation to reach a goal before the next (s).
@@ -72,37 +78,81 @@ impl Default for LookFollow {
             dwell_s: 1.0,
             revisit_s: 30.0,
             stale_s: 5.0,
+            handoff_s: 10.0,
             goal_topic: "goal_pose".into(),
             goal_timeout_s: 30.0,
         }
     }
 }
 
-/// The request and viewpoint to take next from `requests`, for a robot at `at` (m, `map`) at
-/// source time `now` (s), skipping the objects of `visited` (object id → when it was taken)
-/// taken less than `revisit_s` ago.
+/// Where a robot stands when it chooses an object to look at ([`choose`]).
+#[derive(Debug, Clone, Copy)]
+pub struct Chooser<'a> {
+    /// This robot's id.
+    pub me: &'a str,
+    /// Its position (m, `map`).
+    pub at: [f64; 2],
+    /// Source time (s).
+    pub now: f64,
+    /// Objects taken (object id → when): those taken less than `revisit_s` ago are skipped.
+    pub visited: &'a HashMap<String, f64>,
+    /// When each listed object was first listed (object id → source time): another robot's
+    /// viewpoints wait [`LookFollow::handoff_s`] from then.
+    pub listed: &'a HashMap<String, f64>,
+}
+
+/// The request and viewpoint to take next from `requests` for the robot of `c`: the highest
+/// priority per metre within `max_distance_m`, among the objects not visited in the last
+/// `revisit_s` and the viewpoints that are this robot's (the server found it the nearest, or
+/// named none), or have waited `handoff_s` for their robot.
+///
+/// The hand-off: a robot across the arena that took a doubtful object seen by another robot
+/// nearby spent half a minute going there (seed 24 of `cartomatic-active`), while the nearby
+/// robot would have looked in seconds. Leaving the object to the nearest robot alone was
+/// tried too: an object whose nearest robot stayed busy was then never looked at again.
 pub fn choose<'a>(
     requests: &'a [LookRequest],
-    at: [f64; 2],
-    visited: &HashMap<String, f64>,
-    now: f64,
+    c: &Chooser<'_>,
     cfg: &LookFollow,
 ) -> Option<(&'a LookRequest, &'a Viewpoint)> {
+    let (at, now) = (c.at, c.now);
     requests
         .iter()
         .filter(|r| {
-            visited
+            c.visited
                 .get(&r.object_id)
                 .is_none_or(|&t| now - t >= cfg.revisit_s)
         })
         .flat_map(|r| r.viewpoints.iter().map(move |v| (r, v)))
+        .filter(|(r, v)| {
+            v.nearest_robot.as_deref().is_none_or(|n| n == c.me)
+                || c.listed
+                    .get(&r.object_id)
+                    .is_none_or(|&t| now - t >= cfg.handoff_s)
+        })
         .filter_map(|(r, v)| {
             let d = (v.x - at[0]).hypot(v.y - at[1]);
             (d.is_finite() && d <= cfg.max_distance_m && r.priority.is_finite())
-                .then(|| (r, v, r.priority * per_metre(v, at)))
+                .then(|| (r, v, worth(r) * per_metre(v, at)))
         })
         .max_by(|a, b| a.2.total_cmp(&b.2))
         .map(|(r, v, _)| (r, v))
+}
+
+/// What looking at `r`'s object is worth, in objects the map gets right: one for an object
+/// not yet resolved (`tentative` or `ambiguous`: the map counts it right only once it is
+/// resolved, and one look from where the server asks usually settles it), the request's
+/// priority for a `resolved` one (a confirmation: the chance its class is wrong).
+///
+/// The priority alone (0.5 for a tentative object) was what a request was worth before. A
+/// plant seen in one frame at the start of a run then stayed tentative for 42 s of 90, two
+/// metres from robots that took explore views worth a little more (seed 27 of
+/// `cartomatic-active`).
+pub fn worth(r: &LookRequest) -> f64 {
+    match r.status {
+        cartomatic_proto::ObjectStatus::Resolved => r.priority,
+        _ => 1.0,
+    }
 }
 
 /// What a goal's worth is divided by for the way to it from `at`: `1 / (1 + distance / 2 m)`
@@ -121,7 +171,10 @@ fn explore_key(v: &Viewpoint) -> String {
 /// less than `revisit_s` ago: the most unseen floor per metre of the way there,
 /// `unseen_m2 / (1 + distance / 2 m)` (as for objects; a target without its area counts as
 /// 1 m²), among those the server found `me` the nearest robot to, if any (each robot covers
-/// its own share of the arena), else among all.
+/// its own share of the arena), else among all. (A robot without a share of its own leaving
+/// to the others the targets they would take, instead of taking the best of all, was tried:
+/// on the exploration model's 20 arenas the fleet took 40.4 s to find 95 % of the objects,
+/// against 37.0 s.)
 pub fn choose_explore<'a>(
     explore: &'a [Viewpoint],
     me: &str,
@@ -176,6 +229,10 @@ pub struct Follower {
     busy_until: f64,
     /// The explore target the robot is on its way to, if that is what it is busy with.
     exploring: Option<Viewpoint>,
+    /// The object the robot is on its way to look at, if that is what it is busy with.
+    looking: Option<String>,
+    /// When each object of the latest list was first listed (source time).
+    listed: HashMap<String, f64>,
     /// Goals taken.
     pub goals: u64,
     // Look-request messages that did not decode (read with `Follower::malformed`).
@@ -192,6 +249,8 @@ impl Follower {
             visited: HashMap::new(),
             busy_until: f64::NEG_INFINITY,
             exploring: None,
+            looking: None,
+            listed: HashMap::new(),
             goals: 0,
             malformed: Arc::default(),
         }
@@ -213,22 +272,39 @@ impl Follower {
     }
 
     /// The goal to take now, at source time `now` for a robot at `at`, if it is free and a
-    /// fresh request is within reach; marks its object visited. A robot on its way to an
-    /// explore target is free again once the target has dropped out of the latest list (the
-    /// fleet has seen that part of the arena meanwhile).
+    /// fresh request is within reach; marks its object visited. A robot on its way is free
+    /// again once its goal has dropped out of the latest list: an explore target the fleet
+    /// has seen meanwhile, or an object that no longer needs a look (resolved by the views of
+    /// others, or seen from the sides it lacked).
     pub fn next_goal(&mut self, now: f64, at: [f64; 2]) -> Option<(String, Viewpoint)> {
         let latest = self.latest.lock().unwrap_or_else(PoisonError::into_inner);
         let (received, body) = latest.as_ref()?;
         if received.elapsed().as_secs_f64() > self.cfg.stale_s {
             return None;
         }
+        self.listed
+            .retain(|id, _| body.requests.iter().any(|r| &r.object_id == id));
+        for r in &body.requests {
+            self.listed.entry(r.object_id.clone()).or_insert(now);
+        }
         if now < self.busy_until {
-            match &self.exploring {
-                Some(goal) if !still_wanted(goal, &body.explore) => {}
-                _ => return None,
+            let wanted = match (&self.exploring, &self.looking) {
+                (Some(goal), _) => still_wanted(goal, &body.explore),
+                (None, Some(id)) => body.requests.iter().any(|r| &r.object_id == id),
+                (None, None) => true,
+            };
+            if wanted {
+                return None;
             }
         }
-        let object = choose(&body.requests, at, &self.visited, now, &self.cfg);
+        let chooser = Chooser {
+            me: &self.me,
+            at,
+            now,
+            visited: &self.visited,
+            listed: &self.listed,
+        };
+        let object = choose(&body.requests, &chooser, &self.cfg);
         let explore = choose_explore(&body.explore, &self.me, at, &self.visited, now, &self.cfg);
         // Both in objects: a request's priority is the chance its object is wrong; a target's
         // unseen floor times the map's density, the objects it would find.
@@ -236,7 +312,7 @@ impl Follower {
             (None, Some(_), _) => true,
             (Some((r, v)), Some(e), Some(density)) if density.is_finite() => {
                 let found = density * e.unseen_m2.filter(|g| g.is_finite()).unwrap_or(0.0);
-                found * per_metre(e, at) > r.priority * per_metre(v, at)
+                found * per_metre(e, at) > worth(r) * per_metre(v, at)
             }
             _ => false,
         };
@@ -248,6 +324,7 @@ impl Follower {
         drop(latest);
         self.visited.insert(out.0.clone(), now);
         self.exploring = out.2.then(|| out.1.clone());
+        self.looking = (!out.2).then(|| out.0.clone());
         Some((out.0, out.1))
     }
 
@@ -289,25 +366,76 @@ mod tests {
         }
     }
 
+    fn at<'a>(
+        now: f64,
+        visited: &'a HashMap<String, f64>,
+        listed: &'a HashMap<String, f64>,
+    ) -> Chooser<'a> {
+        Chooser {
+            me: "r1",
+            at: [0.0, 0.0],
+            now,
+            visited,
+            listed,
+        }
+    }
+
     #[test]
-    fn the_nearest_doubtful_object_within_reach_is_taken_once() {
+    fn the_nearest_unresolved_object_within_reach_is_taken_once() {
         let cfg = LookFollow::default();
+        // A resolved object's confirmation is worth its priority; an unresolved object one
+        // object: 1 / (1 + 2 / 2) = 0.5 at 2 m beats 0.1 / (1 + 1 / 2) at 1 m.
+        let near_sure = LookRequest {
+            status: ObjectStatus::Resolved,
+            ..request("near_sure", 0.1, [1.0, 0.0])
+        };
+        assert_eq!(worth(&near_sure), 0.1);
         let requests = vec![
             request("far", 1.0, [10.0, 0.0]),
-            request("near_sure", 0.1, [1.0, 0.0]),
+            near_sure,
             request("near_doubtful", 0.5, [2.0, 0.0]),
         ];
+        assert_eq!(worth(&requests[2]), 1.0);
         let none = HashMap::new();
-        let (r, _) = choose(&requests, [0.0, 0.0], &none, 0.0, &cfg).expect("one in reach");
+        let (r, _) = choose(&requests, &at(0.0, &none, &none), &cfg).expect("one in reach");
         assert_eq!(r.object_id, "near_doubtful");
         // Out of reach: nothing.
-        assert!(choose(&requests[..1], [0.0, 0.0], &none, 0.0, &cfg).is_none());
+        assert!(choose(&requests[..1], &at(0.0, &none, &none), &cfg).is_none());
         // Visited recently: the next best; long ago: again.
         let visited = HashMap::from([("near_doubtful".to_string(), 0.0)]);
-        let (r, _) = choose(&requests, [0.0, 0.0], &visited, 10.0, &cfg).expect("the next");
+        let (r, _) = choose(&requests, &at(10.0, &visited, &none), &cfg).expect("the next");
         assert_eq!(r.object_id, "near_sure");
-        let (r, _) = choose(&requests, [0.0, 0.0], &visited, 31.0, &cfg).expect("again");
+        let (r, _) = choose(&requests, &at(31.0, &visited, &none), &cfg).expect("again");
         assert_eq!(r.object_id, "near_doubtful");
+    }
+
+    #[test]
+    fn another_robots_nearer_object_waits_for_it_then_is_anyones() {
+        let cfg = LookFollow::default();
+        let mut theirs = request("theirs", 0.9, [1.0, 0.0]);
+        theirs.viewpoints[0].nearest_robot = Some("r2".into());
+        let mut mine = request("mine", 0.3, [3.0, 0.0]);
+        mine.viewpoints[0].nearest_robot = Some("r1".into());
+        let requests = vec![theirs, mine];
+        let none = HashMap::new();
+        let listed = HashMap::from([("theirs".to_string(), 5.0), ("mine".to_string(), 5.0)]);
+        // Listed 4 s ago: r2's to take; r1 takes its own, though less doubtful.
+        let (r, _) = choose(&requests, &at(9.0, &none, &listed), &cfg).expect("its own");
+        assert_eq!(r.object_id, "mine");
+        // After handoff_s, anyone's: the nearer first (both unresolved, worth one each).
+        let (r, _) = choose(&requests, &at(15.0, &none, &listed), &cfg).expect("handed off");
+        assert_eq!(r.object_id, "theirs");
+        // Through a follower: it counts the wait from the first list it received.
+        let mut f = Follower::new("r1", cfg.clone());
+        let body = LookRequests {
+            requests: requests[..1].to_vec(),
+            ..Default::default()
+        };
+        f.receiver()(&serde_json::to_vec(&body).expect("json"));
+        assert_eq!(f.next_goal(100.0, [0.0, 0.0]), None, "r2's for now");
+        assert_eq!(f.next_goal(109.0, [0.0, 0.0]), None, "still r2's");
+        let (id, _) = f.next_goal(110.0, [0.0, 0.0]).expect("handed off");
+        assert_eq!(id, "theirs");
     }
 
     #[test]
@@ -402,8 +530,9 @@ mod tests {
             f.receiver()(&serde_json::to_vec(&body).expect("json"));
             f.next_goal(0.0, [0.0, 0.0]).map(|(id, _)| id)
         };
-        // 4 m² of unseen floor at 0.3 objects per m² (1.2 objects) beat a 50 % doubt; at 0.1
-        // per m² (0.4) they do not; a server without the density: the object first.
+        // 4 m² of unseen floor at 0.3 objects per m² (1.2 objects) beat an unresolved object
+        // (one); at 0.1 per m² (0.4) they do not; a server without the density: the object
+        // first.
         assert_eq!(goal(Some(0.3)).as_deref(), Some("explore:4,0"));
         assert_eq!(goal(Some(0.1)).as_deref(), Some("doubtful"));
         assert_eq!(goal(None).as_deref(), Some("doubtful"));
@@ -432,16 +561,32 @@ mod tests {
         send(vec![place(-3.0, 2.0)]);
         let (id, _) = f.next_goal(2.0, [1.0, 0.0]).expect("the next");
         assert_eq!(id, "explore:-6,0");
-        // A robot busy with an object is not freed by the places' list.
+    }
+
+    #[test]
+    fn a_robot_on_its_way_to_an_object_settled_meanwhile_is_free_again() {
         let mut g = Follower::new("r1", LookFollow::default());
-        let body = LookRequests {
-            requests: vec![request("a", 0.5, [1.0, 0.0])],
-            ..Default::default()
+        let receive = g.receiver();
+        let send = |requests: Vec<LookRequest>| {
+            let body = LookRequests {
+                requests,
+                explore: vec![place(3.0, 4.0)],
+                objects_per_m2: Some(0.01),
+            };
+            receive(&serde_json::to_vec(&body).expect("json"));
         };
-        g.receiver()(&serde_json::to_vec(&body).expect("json"));
-        assert!(g.next_goal(0.0, [0.0, 0.0]).is_some());
+        send(vec![request("a", 0.5, [1.0, 0.0])]);
+        assert_eq!(
+            g.next_goal(0.0, [0.0, 0.0]).map(|(id, _)| id).as_deref(),
+            Some("a")
+        );
         g.busy_until(10.0);
-        g.receiver()(&serde_json::to_vec(&LookRequests::default()).expect("json"));
+        // Still listed: busy, whatever the places.
+        send(vec![request("a", 0.4, [1.0, 0.0])]);
         assert_eq!(g.next_goal(1.0, [0.0, 0.0]), None);
+        // Settled (no longer listed): free for the next goal.
+        send(Vec::new());
+        let (id, _) = g.next_goal(2.0, [0.5, 0.0]).expect("the next");
+        assert_eq!(id, "explore:6,0");
     }
 }

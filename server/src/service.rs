@@ -334,7 +334,9 @@ impl Shared {
             .as_ref()
             .map(|e| e.targets())
             .unwrap_or_default();
-        let objects_per_m2 = exploration.and_then(|e| e.objects_per_m2(objects.len()));
+        let objects_per_m2 = exploration
+            .as_ref()
+            .and_then(|e| e.objects_per_m2(objects.len()));
         let seen = recent.iter().map(|r| {
             r.iter()
                 .filter_map(|r| r.decode())
@@ -346,12 +348,15 @@ impl Shared {
             .read()
             .unwrap_or_else(std::sync::PoisonError::into_inner)
             .clone();
-        let requests = cartomatic_fusion::look::look_requests(
+        let mut requests = cartomatic_fusion::look::look_requests(
             open.into_iter().zip(seen),
             &plan.arena,
             &plan.walls,
             cfg,
         );
+        if let Some(e) = &exploration {
+            e.mark_nearest(requests.iter_mut().flat_map(|r| r.viewpoints.iter_mut()));
+        }
         cartomatic_proto::LookRequests {
             requests,
             explore,

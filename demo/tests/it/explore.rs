@@ -42,3 +42,28 @@ fn robots_that_follow_the_explore_targets_find_the_objects_sooner() {
         run(simulation(24, 3, 30), 30.0, true)
     );
 }
+
+/// The same on 60 arenas (seeds 23-82), to tell designs apart: one seed's time moves by
+/// ±15 s with a small change, so five seeds cannot. About a minute; run with
+/// `cargo nextest run -p cartomatic-demo explore --run-ignored only --no-capture`.
+#[test]
+#[ignore = "a minute of runs, for comparing designs"]
+fn on_sixty_arenas_the_active_fleet_finds_the_objects_sooner() {
+    let duration = 90.0;
+    let mean = |active: bool| {
+        let t: Vec<f64> = (23..83)
+            .map(|seed| {
+                run(simulation(seed, 3, 30), duration, active)
+                    .time_to(0.95)
+                    .unwrap_or(duration)
+            })
+            .collect();
+        t.iter().sum::<f64>() / t.len() as f64
+    };
+    let (p, a) = (mean(false), mean(true));
+    eprintln!(
+        "60 arenas, time to 95 % found: passive {p:.1} s, active {a:.1} s (×{:.2})",
+        a / p
+    );
+    assert!(a < 0.6 * p, "active {a:.1} s against passive {p:.1} s");
+}

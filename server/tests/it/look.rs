@@ -2,7 +2,8 @@
 //! with two candidates left, is asked for from its east, over HTTP and on
 //! `cartomatic/v1/server/look_requests`; once seen from every side and resolved, it is not.
 //! The views of the arena's unseen floor are the explore targets, each naming its nearest
-//! robot; a robot's status pose shrinks what they show by what its camera sees.
+//! robot (as an object's viewpoints do); a robot's status pose shrinks what they show by what
+//! its camera sees.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use crate::common;
@@ -27,6 +28,29 @@ fn observation(frame: u64, robot_at: [f64; 2], classes: &[&str]) -> Observation 
         })
         .collect();
     o
+}
+
+/// The server's look requests over HTTP, polled until `done` holds (at most 10 s).
+async fn requests_until(
+    base: &str,
+    what: &str,
+    done: impl Fn(&serde_json::Value) -> bool,
+) -> serde_json::Value {
+    let start = Instant::now();
+    loop {
+        let url = format!("{base}/api/v1/look-requests");
+        let v = tokio::task::spawn_blocking(move || {
+            let (_, body) = common::http_get(&url);
+            serde_json::from_str::<serde_json::Value>(&body).unwrap()
+        })
+        .await
+        .unwrap();
+        if done(&v) {
+            return v;
+        }
+        assert!(start.elapsed() < Duration::from_secs(10), "{what}: {v}");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -141,18 +165,10 @@ async fn an_ambiguous_object_seen_from_one_side_is_asked_for_from_the_other() {
             .await
             .unwrap();
     }
-    let start = Instant::now();
-    loop {
-        let v = requests(base.clone()).await;
-        if v["requests"].as_array().is_some_and(|r| r.is_empty()) {
-            break;
-        }
-        assert!(
-            start.elapsed() < Duration::from_secs(10),
-            "still asked: {v}"
-        );
-        tokio::time::sleep(Duration::from_millis(100)).await;
-    }
+    requests_until(&base, "still asked", |v| {
+        v["requests"].as_array().is_some_and(|r| r.is_empty())
+    })
+    .await;
 
     // Explore targets: no robot has reported a pose yet, so the whole 10 × 6 m arena is
     // unseen; its best views, at most 16.
@@ -228,6 +244,25 @@ async fn an_ambiguous_object_seen_from_one_side_is_asked_for_from_the_other() {
         );
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
+    // A new ambiguous object at (8, 3), seen from its west: its viewpoints name their nearest
+    // robot too (the others leave it to that robot for `handoff_s`).
+    let mut o = observation(30, [6.0, 3.0], &["white_box", "blue_box"]);
+    o.position = [8.0, 3.0, 0.2];
+    publisher
+        .put(serde_json::to_vec(&o).unwrap())
+        .await
+        .unwrap();
+    let new_one = |v: &serde_json::Value| {
+        v["requests"]
+            .as_array()
+            .and_then(|r| r.iter().find(|r| r["position"][0].as_f64() > Some(7.0)))
+            .cloned()
+    };
+    let v = requests_until(&base, "not asked", |v| new_one(v).is_some()).await;
+    let r = new_one(&v).unwrap();
+    let points = r["viewpoints"].as_array().unwrap();
+    assert!(!points.is_empty(), "{r}");
+    assert!(points.iter().all(|p| p["nearest_robot"] == "r1"), "{r}");
     drop(publisher);
     let _ = client.close().await;
     server.shutdown().await;
