@@ -9,7 +9,7 @@
 //! share of objects resolved right over time, the mean of each mode.
 //!
 //!     cargo run --release -p cartomatic-demo --bin cartomatic-active -- \
-//!         --results docs/results.md --plot docs/active-vs-passive.svg
+//!         --repeats 2 --results docs/results.md --plot docs/active-vs-passive.svg
 
 use anyhow::{Context, Result};
 use cartomatic_demo::demo::{self, DemoOptions, DemoReport, Progress};
@@ -39,6 +39,12 @@ struct Args {
     /// Write the SVG plot here.
     #[arg(long, value_name = "FILE")]
     plot: Option<PathBuf>,
+    /// Active runs per seed. A passive run repeats to the second and runs once; an active
+    /// run does not (the robots choose from the server's once-a-second requests in real
+    /// time, and one different choice changes the rest of the run), and the mean over
+    /// repeats is what tells two builds apart.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    repeats: u32,
     /// Folder of the runs' logs (a temporary one by default).
     #[arg(long, value_name = "DIR")]
     log_dir: Option<PathBuf>,
@@ -47,6 +53,7 @@ struct Args {
 struct Run {
     seed: u64,
     active: bool,
+    repeat: u32,
     report: DemoReport,
 }
 
@@ -65,18 +72,22 @@ fn fmt_time(t: Option<f64>) -> String {
 
 fn table(runs: &[Run], a: &Args) -> String {
     let mut t = format!(
-        "{} robots, {} objects, {} s per run, real time (`cartomatic-active`). Time: until 95 % \
-         of the true objects are resolved with their right class.\n\n\
+        "{} robots, {} objects, {} s per run, real time (`cartomatic-active`), {} active run(s) \
+         per seed. Time: until 95 % of the true objects are resolved with their right class.\n\n\
          | seed | mode | time to 95 % right | fused accuracy at 30 s | at the end | right at the end | look goals |\n\
          |---|---|---|---|---|---|---|\n",
-        a.robots, a.objects, a.duration
+        a.robots, a.objects, a.duration, a.repeats
     );
     for r in runs {
         let p = &r.report;
         t.push_str(&format!(
             "| {} | {} | {} | {:.1} % | {:.1} % | {} / {} | {} |\n",
             r.seed,
-            if r.active { "active" } else { "passive" },
+            match (r.active, a.repeats) {
+                (false, _) => "passive".to_string(),
+                (true, 1) => "active".to_string(),
+                (true, _) => format!("active, run {}", r.repeat + 1),
+            },
             fmt_time(p.time_to_95_right_s),
             100.0 * accuracy_at(&p.series, 30.0),
             100.0 * p.score.accuracy(),
@@ -107,6 +118,22 @@ fn table(runs: &[Run], a: &Args) -> String {
                     .sum::<f64>()
                 / n,
             100.0 * of.iter().map(|r| r.report.score.accuracy()).sum::<f64>() / n,
+        ));
+    }
+    if a.repeats > 1 {
+        let means: Vec<String> = (0..a.repeats)
+            .map(|k| {
+                let of: Vec<f64> = runs
+                    .iter()
+                    .filter(|r| r.active && r.repeat == k)
+                    .map(|r| r.report.time_to_95_right_s.unwrap_or(a.duration))
+                    .collect();
+                format!("{:.0} s", of.iter().sum::<f64>() / of.len().max(1) as f64)
+            })
+            .collect();
+        t.push_str(&format!(
+            "\nThe active mean of each run over the seeds: {}.\n",
+            means.join(" / ")
         ));
     }
     t
@@ -141,7 +168,8 @@ fn main() -> Result<()> {
         .context("tokio runtime")?;
     let mut runs = Vec::new();
     for &seed in &a.seeds {
-        for active in [false, true] {
+        let modes = std::iter::once((false, 0)).chain((0..a.repeats).map(|k| (true, k)));
+        for (active, repeat) in modes {
             eprintln!(
                 "cartomatic-active: seed {seed}, {}, {} s…",
                 if active { "active" } else { "passive" },
@@ -153,7 +181,7 @@ fn main() -> Result<()> {
                 seed,
                 duration_s: a.duration,
                 http: "127.0.0.1:0".into(),
-                log_dir: logs.join(format!("{seed}-{active}")),
+                log_dir: logs.join(format!("{seed}-{active}-{repeat}")),
                 active,
                 progress_every: None,
                 ..DemoOptions::default()
@@ -171,6 +199,7 @@ fn main() -> Result<()> {
             runs.push(Run {
                 seed,
                 active,
+                repeat,
                 report,
             });
         }
@@ -191,10 +220,11 @@ fn main() -> Result<()> {
         let passive: Vec<&Run> = runs.iter().filter(|r| !r.active).collect();
         let active: Vec<&Run> = runs.iter().filter(|r| r.active).collect();
         let title = format!(
-            "{} robots, {} objects, mean of {} seeds",
+            "{} robots, {} objects, mean of {} seeds ({} active run(s) each)",
             a.robots,
             a.objects,
-            a.seeds.len()
+            a.seeds.len(),
+            a.repeats
         );
         let svg = demo::plot_curves_svg(
             &[
