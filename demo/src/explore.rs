@@ -65,7 +65,8 @@ fn sees(p: Pose2, o: [f64; 2], radius: f64, walls: &[Wall]) -> bool {
     let d = dx.hypot(dy);
     let off = cartomatic_sim::robots::wrap((dy.atan2(dx) - f64::from(p.yaw)) as f32).abs();
     (0.6..=SIGHT_M).contains(&d)
-        && f64::from(off) <= 28.5f64.to_radians() + 0.5 * (radius / d).atan()
+        && f64::from(off)
+            <= (CoverageConfig::default().fov_deg / 2.0).to_radians() + 0.5 * (radius / d).atan()
         && !walls
             .iter()
             .any(|w| cartomatic_fusion::look::crosses(w, [x, y], o))

@@ -246,7 +246,8 @@ pub struct LookRequest {
     pub candidates: Vec<ClassProbability>,
     /// Views it has had (its recent observations).
     pub views: usize,
-    /// 1 − the best class's probability: higher first.
+    /// How doubtful the object is, higher first: 1 − the best class's probability (at least
+    /// 0.5 for a tentative object; the server's `[look] confirm_priority` for a resolved one).
     pub priority: f64,
     /// Where to look from, best first.
     pub viewpoints: Vec<Viewpoint>,
@@ -257,8 +258,8 @@ pub struct LookRequest {
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct LookRequests {
-    /// The objects still tentative or ambiguous with somewhere left to look from, the most
-    /// ambiguous first.
+    /// The objects still tentative or ambiguous, and those one robot alone resolved from one
+    /// side, with somewhere left to look from; the highest priority first.
     pub requests: Vec<LookRequest>,
     /// Where to look from to see the parts of the arena no robot's camera has seen yet, the
     /// most unseen floor first: stand there facing `yaw` (`reason` `unexplored`, `distance_m`
@@ -267,8 +268,9 @@ pub struct LookRequests {
     #[serde(default)]
     pub explore: Vec<Viewpoint>,
     /// The map's objects per m² of floor seen so far: what an explore target's `unseen_m2` is
-    /// worth in objects to find, against a request's priority (the chance its object's class
-    /// is wrong). Absent from a server that does not count coverage.
+    /// worth in objects to find, against what looking at an object is worth (one object for
+    /// one not yet resolved, a confirmation's priority). Absent from a server that does not
+    /// count coverage.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub objects_per_m2: Option<f64>,
 }

@@ -35,8 +35,8 @@
 //!
 //! Distances are straight lines. Weighing the goals by the simulated robots' free paths
 //! instead (a goal behind a wall as far as the way through the door) was measured on the
-//! exploration model's 20 arenas (`cartomatic_demo::explore`): 95 % of the objects found
-//! after 41.7 s, against 37.0 s with straight lines.
+//! exploration model's 20 arenas (`cartomatic_demo::explore`, when its cameras saw 3.5 m):
+//! 95 % of the objects found after 41.7 s, against 37.0 s with straight lines.
 //!
 //! Early in a run, an unseen room holds more objects than any doubt about one is worth, and
 //! the fleet covers the arena first; once it is covered, the doubtful objects. A robot on its
@@ -101,8 +101,8 @@ pub struct Chooser<'a> {
     pub listed: &'a HashMap<String, f64>,
 }
 
-/// The request and viewpoint to take next from `requests` for the robot of `c`: the highest
-/// priority per metre within `max_distance_m`, among the objects not visited in the last
+/// The request and viewpoint to take next from `requests` for the robot of `c`: the most
+/// [`worth`] per metre within `max_distance_m`, among the objects not visited in the last
 /// `revisit_s` and the viewpoints that are this robot's (the server found it the nearest, or
 /// named none), or have waited `handoff_s` for their robot.
 ///
@@ -173,8 +173,8 @@ fn explore_key(v: &Viewpoint) -> String {
 /// 1 m²), among those the server found `me` the nearest robot to, if any (each robot covers
 /// its own share of the arena), else among all. (A robot without a share of its own leaving
 /// to the others the targets they would take, instead of taking the best of all, was tried:
-/// on the exploration model's 20 arenas the fleet took 40.4 s to find 95 % of the objects,
-/// against 37.0 s.)
+/// on the exploration model's 20 arenas, when its cameras saw 3.5 m, the fleet took 40.4 s
+/// to find 95 % of the objects, against 37.0 s.)
 pub fn choose_explore<'a>(
     explore: &'a [Viewpoint],
     me: &str,
@@ -216,6 +216,15 @@ fn still_wanted(goal: &Viewpoint, explore: &[Viewpoint]) -> bool {
 /// candidates' spacing (the server's `[look.explore] spacing_m`, 0.5 m).
 pub const REPLAN_M: f64 = 1.0;
 
+/// What a robot is on its way to.
+#[derive(Debug, Clone)]
+enum Goal {
+    /// An explore target (still wanted while one of the latest targets is near it).
+    Place(Viewpoint),
+    /// An object's viewpoint (still wanted while the object is listed).
+    Object(String),
+}
+
 /// An agent's following state: the latest requests (kept by the subscriber's callback), what
 /// it has taken and until when it is busy.
 #[derive(Debug)]
@@ -227,12 +236,12 @@ pub struct Follower {
     latest: Arc<Mutex<Option<(std::time::Instant, LookRequests)>>>,
     visited: HashMap<String, f64>,
     busy_until: f64,
-    /// The explore target the robot is on its way to, if that is what it is busy with.
-    exploring: Option<Viewpoint>,
-    /// The object the robot is on its way to look at, if that is what it is busy with.
-    looking: Option<String>,
+    /// The goal the robot is on its way to, if any.
+    heading_for: Option<Goal>,
     /// When each object of the latest list was first listed (source time).
     listed: HashMap<String, f64>,
+    /// The message `listed` was last brought up to date from (when it was received).
+    listed_from: Option<std::time::Instant>,
     /// Goals taken.
     pub goals: u64,
     // Look-request messages that did not decode (read with `Follower::malformed`).
@@ -248,9 +257,9 @@ impl Follower {
             latest: Arc::default(),
             visited: HashMap::new(),
             busy_until: f64::NEG_INFINITY,
-            exploring: None,
-            looking: None,
+            heading_for: None,
             listed: HashMap::new(),
+            listed_from: None,
             goals: 0,
             malformed: Arc::default(),
         }
@@ -282,16 +291,21 @@ impl Follower {
         if received.elapsed().as_secs_f64() > self.cfg.stale_s {
             return None;
         }
-        self.listed
-            .retain(|id, _| body.requests.iter().any(|r| &r.object_id == id));
-        for r in &body.requests {
-            self.listed.entry(r.object_id.clone()).or_insert(now);
+        if self.listed_from != Some(*received) {
+            // Once per message, not per frame.
+            self.listed_from = Some(*received);
+            let ids: std::collections::HashSet<&str> =
+                body.requests.iter().map(|r| r.object_id.as_str()).collect();
+            self.listed.retain(|id, _| ids.contains(id.as_str()));
+            for id in ids {
+                self.listed.entry(id.to_owned()).or_insert(now);
+            }
         }
         if now < self.busy_until {
-            let wanted = match (&self.exploring, &self.looking) {
-                (Some(goal), _) => still_wanted(goal, &body.explore),
-                (None, Some(id)) => body.requests.iter().any(|r| &r.object_id == id),
-                (None, None) => true,
+            let wanted = match &self.heading_for {
+                Some(Goal::Place(goal)) => still_wanted(goal, &body.explore),
+                Some(Goal::Object(id)) => body.requests.iter().any(|r| &r.object_id == id),
+                None => true,
             };
             if wanted {
                 return None;
@@ -306,8 +320,8 @@ impl Follower {
         };
         let object = choose(&body.requests, &chooser, &self.cfg);
         let explore = choose_explore(&body.explore, &self.me, at, &self.visited, now, &self.cfg);
-        // Both in objects: a request's priority is the chance its object is wrong; a target's
-        // unseen floor times the map's density, the objects it would find.
+        // Both in objects: a request's worth (`worth`); a target's unseen floor times the
+        // map's density, the objects it would find.
         let explore_first = match (object, explore, body.objects_per_m2) {
             (None, Some(_), _) => true,
             (Some((r, v)), Some(e), Some(density)) if density.is_finite() => {
@@ -316,16 +330,19 @@ impl Follower {
             }
             _ => false,
         };
-        let out = match (object, explore) {
-            (Some((r, v)), _) if !explore_first => (r.object_id.clone(), v.clone(), false),
-            (_, Some(v)) => (explore_key(v), v.clone(), true),
+        let (key, v, goal) = match (object, explore) {
+            (Some((r, v)), _) if !explore_first => (
+                r.object_id.clone(),
+                v.clone(),
+                Goal::Object(r.object_id.clone()),
+            ),
+            (_, Some(v)) => (explore_key(v), v.clone(), Goal::Place(v.clone())),
             _ => return None,
         };
         drop(latest);
-        self.visited.insert(out.0.clone(), now);
-        self.exploring = out.2.then(|| out.1.clone());
-        self.looking = (!out.2).then(|| out.0.clone());
-        Some((out.0, out.1))
+        self.visited.insert(key.clone(), now);
+        self.heading_for = Some(goal);
+        Some((key, v))
     }
 
     /// The robot is busy with a goal until source time `until`.
