@@ -28,6 +28,7 @@ use cartomatic_server::config::ServerConfig;
 use cartomatic_sim::robots::RobotConfig;
 use cartomatic_sim::{DRIFT_SIGMA_PER_AMPLITUDE, SimConfig, Simulation};
 use cartomatic_zenoh::ZenohArgs;
+use robot_agent::lockstep::Lockstep;
 use robot_agent::node::{AgentConfig, AgentStats, Source, run_agent};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -95,6 +96,11 @@ pub struct DemoOptions {
     pub zenoh_port: u16,
     /// Agents process frames as fast as they can (tests): the run is not real time.
     pub unpaced: bool,
+    /// Run on a simulated clock ([`robot_agent::lockstep`]): the agents, the server's look
+    /// requests and the score sampled each simulated second, as fast as the machine goes, in
+    /// the same order in every run. An active run then repeats exactly, as a passive one does
+    /// in real time. Implies `unpaced`.
+    pub lockstep: bool,
     /// The harder arena ([`SimConfig::hard`]: objects in touching clusters, SLAM-like drift).
     pub hard: bool,
     /// Give the server the arena's floor plan, whose walls it masks (the default); without
@@ -125,6 +131,7 @@ impl Default for DemoOptions {
             cache_dir: default_cache_dir(),
             zenoh_port: 0,
             unpaced: false,
+            lockstep: false,
             hard: false,
             floorplan: true,
             active: false,
@@ -774,6 +781,9 @@ pub struct DemoReport {
     /// Seconds until 95 % of the true objects were resolved with their right class (none:
     /// never in the run).
     pub time_to_95_right_s: Option<f64>,
+    /// A lockstep run's waits that ran out (none: not a lockstep run). With none, the run
+    /// repeats exactly.
+    pub lockstep_timeouts: Option<u64>,
     /// Process CPU time over wall time (1.0 = one core busy), when known.
     pub cpu_cores_used: Option<f64>,
     /// Per robot: id, frames processed, frames dropped, observations published.
@@ -814,6 +824,8 @@ pub struct Demo {
     started: Instant,
     cpu_at_start: Option<f64>,
     opts: DemoOptions,
+    /// The simulated clock of a lockstep run.
+    clock: Option<Arc<Lockstep>>,
 }
 
 /// Starts the server and the agents of `opts`.
@@ -863,8 +875,13 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
         opts.zenoh_port
     };
     let endpoint = format!("tcp/127.0.0.1:{port}");
+    let mut config = server_config(&sim, &opts.http, &opts.log_dir, &model_file);
+    if opts.lockstep {
+        // The look requests go out when the conductor says, once a simulated second.
+        config.look.period_s = 0.0;
+    }
     let server = app::start(ServeOptions {
-        config: server_config(&sim, &opts.http, &opts.log_dir, &model_file),
+        config,
         zenoh: zenoh_config(std::slice::from_ref(&endpoint), &[], None)?,
         replay: true,
         log: true,
@@ -891,21 +908,34 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
     let frames = (opts.duration_s * opts.rate_hz).ceil() as u64;
     let cpu_at_start = process_cpu_s();
     let started = Instant::now();
+    let clock = opts.lockstep.then(|| {
+        Arc::new(Lockstep::new(
+            opts.robots,
+            cartomatic_zenoh::now_ns(),
+            LOCKSTEP_TIMEOUT,
+        ))
+    });
     let mut agents = Vec::with_capacity(opts.robots);
     for r in 0..opts.robots {
         let z = zenoh_config(&[], std::slice::from_ref(&endpoint), None)?;
         let mut cfg = AgentConfig::new(&Simulation::robot_id(r));
         cfg.rate_hz = opts.rate_hz;
         cfg.max_frames = Some(frames);
-        cfg.unpaced = opts.unpaced;
+        cfg.unpaced = opts.unpaced || opts.lockstep;
         cfg.look = opts.active.then(robot_agent::look::LookFollow::default);
+        cfg.lockstep = clock.as_ref().map(|c| (Arc::clone(c), r));
+        let phase = if opts.lockstep {
+            Duration::ZERO
+        } else {
+            Duration::from_secs_f64(r as f64 / (opts.robots as f64 * opts.rate_hz))
+        };
         agents.push(spawn_agent_with(
             &sim,
             r,
             &model,
             z,
             cfg,
-            Duration::from_secs_f64(r as f64 / (opts.robots as f64 * opts.rate_hz)),
+            phase,
             Duration::ZERO,
         )?);
     }
@@ -920,24 +950,25 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
         started,
         cpu_at_start,
         opts,
+        clock,
     })
 }
 
 impl Demo {
     /// The run's state now.
     pub fn sample(&self) -> Progress {
+        self.sample_at(self.started.elapsed().as_secs_f64())
+    }
+
+    /// The run's state now, stamped `t_s`.
+    fn sample_at(&self, t_s: f64) -> Progress {
         let objects = self.server.shared.world().objects(&ObjectFilter::default());
         let sv = self
             .single_view
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner)
             .clone();
-        Progress::of(
-            self.started.elapsed().as_secs_f64(),
-            &objects,
-            &self.truth,
-            &sv,
-        )
+        Progress::of(t_s, &objects, &self.truth, &sv)
     }
 }
 
@@ -992,11 +1023,17 @@ impl Demo {
     ) -> Result<(DemoReport, Running), DemoError> {
         let agents = std::mem::take(&mut self.agents);
         let mut last_print = Instant::now();
-        let mut series = vec![self.sample()];
+        let mut series = vec![self.sample_at(0.0)];
         let mut next_sample = Duration::from_secs(1);
+        if let Some(clock) = self.clock.clone() {
+            let conducted = self.conduct(&clock, &mut series).await;
+            // Whatever happened, nobody waits on the clock any more.
+            clock.stop();
+            conducted?;
+        }
         while agents.iter().any(|a| !a.is_finished()) {
             tokio::time::sleep(Duration::from_millis(100)).await;
-            if self.started.elapsed() >= next_sample {
+            if self.clock.is_none() && self.started.elapsed() >= next_sample {
                 series.push(self.sample());
                 next_sample += Duration::from_secs(1);
             }
@@ -1027,6 +1064,7 @@ impl Demo {
             ));
         }
         let wall_s = self.started.elapsed().as_secs_f64();
+        let lockstep_timeouts = self.clock.as_ref().map(|c| c.timeouts());
         let cpu = match (self.cpu_at_start, process_cpu_s()) {
             (Some(a), Some(b)) => Some((b - a) / wall_s.max(1e-9)),
             _ => None,
@@ -1040,7 +1078,9 @@ impl Demo {
             }
             tokio::time::sleep(Duration::from_millis(50)).await;
         }
-        series.push(self.sample());
+        if self.clock.is_none() {
+            series.push(self.sample());
+        }
         let (objects, counts) = {
             let w = self.server.shared.world();
             (w.objects(&ObjectFilter::default()), w.counts())
@@ -1073,6 +1113,7 @@ impl Demo {
             look_goals: goals,
             background_rejected: background,
             time_to_95_right_s: time_to_right(&series, truth.len(), 0.95),
+            lockstep_timeouts,
             series,
             cpu_cores_used: cpu,
             per_robot,
@@ -1080,6 +1121,144 @@ impl Demo {
             model_id: model.model_id,
         };
         Ok((report, server))
+    }
+}
+
+/// The longest a lockstep run waits for anything (an agent's frame, a message, the server).
+const LOCKSTEP_TIMEOUT: Duration = Duration::from_secs(30);
+
+impl Demo {
+    /// Drives a lockstep run ([`robot_agent::lockstep`]): each simulated second, the score is
+    /// sampled and (active runs) the server's look requests go out and reach every agent;
+    /// then the second's frames, each applied by the server before the next.
+    async fn conduct(
+        &self,
+        clock: &Arc<Lockstep>,
+        series: &mut Vec<Progress>,
+    ) -> Result<(), DemoError> {
+        let (rate, robots) = (self.opts.rate_hz, self.opts.robots);
+        let frames = (self.opts.duration_s * rate).ceil() as u64;
+        let shared = &self.server.shared;
+        // What is published before a session is connected is lost: first, the server sees
+        // every robot, and every following agent receives look requests.
+        let online = || shared.world().robots().iter().filter(|r| r.online).count() >= robots;
+        if !until(clock, &online).await {
+            return Err(DemoError::Invalid(
+                "lockstep: the robots did not come online".into(),
+            ));
+        }
+        let mut base = clock.received();
+        if self.opts.active {
+            let deadline = Instant::now() + clock.timeout();
+            while clock.received().iter().flatten().any(|&n| n == 0) {
+                if Instant::now() >= deadline {
+                    return Err(DemoError::Invalid(
+                        "lockstep: the agents do not receive the look requests".into(),
+                    ));
+                }
+                self.publish_looks().await?;
+                tokio::time::sleep(Duration::from_millis(200)).await;
+            }
+            // Any message of the warm-up still on its way lands before the counts are taken.
+            tokio::time::sleep(Duration::from_millis(200)).await;
+            base = clock.received();
+        }
+        // Everything published so far is applied: each robot's observations (reached the
+        // world, whatever became of them) and its latest status.
+        let applied = || {
+            let w = shared.world();
+            let robots = w.robots();
+            let statuses = clock.status_stamps();
+            clock.published().iter().enumerate().all(|(r, &published)| {
+                let id = Simulation::robot_id(r);
+                w.unique_observations(&id) >= published
+                    && statuses.get(r).copied().flatten().is_none_or(|st| {
+                        robots.iter().any(|i| {
+                            i.robot_id == id && i.status.as_ref().is_some_and(|s| s.stamp_ns >= st)
+                        })
+                    })
+            })
+        };
+        let mut looks = 0;
+        let mut last_print = Instant::now();
+        for k in 0..frames {
+            let second = |k: u64| (k as f64 / rate).floor();
+            if k == 0 || second(k) > second(k - 1) {
+                let t = k as f64 / rate;
+                if k > 0 {
+                    series.push(self.sample_at(t));
+                }
+                if self.opts.active {
+                    self.publish_looks().await?;
+                    looks += 1;
+                    let arrived =
+                        || {
+                            clock.received().iter().zip(&base).all(|(n, b)| {
+                                n.unwrap_or(0) >= b.unwrap_or(0) + looks || n.is_none()
+                            })
+                        };
+                    if !until(clock, &arrived).await {
+                        clock.count_timeout();
+                        tracing::warn!(
+                            frame = k,
+                            "lockstep: look requests did not reach every agent in time"
+                        );
+                    }
+                }
+                if let Some(every) = self.opts.progress_every
+                    && last_print.elapsed() >= every
+                {
+                    last_print = Instant::now();
+                    println!("{:>5.1} s simulated  {}", t, progress_line(self));
+                }
+            }
+            clock.grant(k);
+            for r in 0..robots {
+                clock.give_turn(r);
+                let c = Arc::clone(clock);
+                // A wait that ran out is counted by the clock.
+                let _ = tokio::task::spawn_blocking(move || c.wait_done(r))
+                    .await
+                    .map_err(|e| DemoError::Invalid(format!("lockstep: {e}")))?;
+                // Applied before the next robot publishes: the server sees one order.
+                if !until(clock, &applied).await {
+                    clock.count_timeout();
+                    let w = shared.world();
+                    tracing::warn!(
+                        frame = k,
+                        robot = r,
+                        published = ?clock.published(),
+                        reached = ?(0..robots).map(|r| w.unique_observations(&Simulation::robot_id(r))).collect::<Vec<_>>(),
+                        statuses = ?clock.status_stamps(),
+                        "lockstep: the server did not apply a robot's turn in time"
+                    );
+                }
+            }
+        }
+        series.push(self.sample_at(frames as f64 / rate));
+        Ok(())
+    }
+
+    async fn publish_looks(&self) -> Result<(), DemoError> {
+        self.server
+            .publish_look_requests()
+            .await
+            .map(|_| ())
+            .map_err(|e| DemoError::Zenoh(e.to_string()))
+    }
+}
+
+/// Polls `ready` until it holds (true) or the clock's timeout passes (false).
+async fn until(clock: &Lockstep, ready: &impl Fn() -> bool) -> bool {
+    let deadline = Instant::now() + clock.timeout();
+    loop {
+        if ready() {
+            return true;
+        }
+        if Instant::now() >= deadline {
+            return false;
+        }
+        tokio::time::sleep(Duration::from_micros(250)).await;
     }
 }
 

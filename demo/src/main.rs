@@ -62,6 +62,11 @@ struct DemoArgs {
     /// quick look at the outcome, as the end-to-end tests run it).
     #[arg(long)]
     unpaced: bool,
+    /// Run on a simulated clock: the agents, the server's look requests (once a simulated
+    /// second) and the progress samples in one order, as fast as the machine goes. A run then
+    /// repeats exactly, --active ones too; times in the report are simulated seconds.
+    #[arg(long)]
+    lockstep: bool,
     /// After the run, keep the server (and the map page) up until Ctrl-C.
     #[arg(long)]
     stay: bool,
@@ -113,6 +118,7 @@ async fn demo(a: DemoArgs) -> Result<()> {
         cache_dir: a.cache_dir.unwrap_or_else(demo::default_cache_dir),
         zenoh_port: a.zenoh_port.unwrap_or(0),
         unpaced: a.unpaced,
+        lockstep: a.lockstep,
         hard: a.hard,
         floorplan: !a.no_floorplan,
         active: a.active,

@@ -52,6 +52,9 @@ pub struct LookConfig {
     pub confirm_gap_deg: f64,
     /// How the arena's coverage is counted and its explore targets made (`[look.explore]`).
     pub explore: crate::coverage::CoverageConfig,
+    /// Time between the server's look-request messages (s); 0: only when its owner asks
+    /// (the demo's lockstep runs, on a simulated clock).
+    pub period_s: f64,
 }
 
 impl Default for LookConfig {
@@ -66,6 +69,7 @@ impl Default for LookConfig {
             confirm_priority: 0.1,
             confirm_gap_deg: 270.0,
             explore: crate::coverage::CoverageConfig::default(),
+            period_s: 1.0,
         }
     }
 }

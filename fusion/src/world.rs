@@ -667,6 +667,12 @@ impl World {
         }
     }
 
+    /// The distinct observations of `robot`'s current run that reached the world (whatever
+    /// became of them after de-duplication: fused, on a wall, past a cap).
+    pub fn unique_observations(&self, robot: &str) -> u64 {
+        self.dedup.unique(robot)
+    }
+
     /// Records a robot's liveliness token appearing or going.
     pub fn robot_alive(&mut self, robot_id: &str, alive: bool) {
         self.robot_entry(robot_id).online = alive;

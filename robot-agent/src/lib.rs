@@ -5,6 +5,7 @@
 //! recordings of a run; [`ros2`] makes the agent a node of the robot's ROS 2 graph over
 //! rmw_zenoh; [`look`] follows the server's look requests.
 
+pub mod lockstep;
 pub mod look;
 pub mod node;
 pub mod record;

@@ -60,7 +60,8 @@ pub struct LookFollow {
     pub dwell_s: f64,
     /// An object looked at is not taken again for this long (s).
     pub revisit_s: f64,
-    /// Requests older than this are stale and not followed (s of wall time).
+    /// Requests older than this are stale and not followed (s of source time, from the first
+    /// frame that saw them: a silent server's last requests are not followed for ever).
     pub stale_s: f64,
     /// An object's viewpoint that the server found another robot nearest to is left to that
     /// robot for this long after the object was first listed (s); then anyone may take it.
@@ -233,15 +234,19 @@ pub struct Follower {
     pub cfg: LookFollow,
     /// This robot's id.
     me: String,
-    latest: Arc<Mutex<Option<(std::time::Instant, LookRequests)>>>,
+    /// The latest message and its number (1 for the first received).
+    latest: Arc<Mutex<Option<(u64, LookRequests)>>>,
+    /// Messages received and decoded.
+    received: Arc<AtomicU64>,
     visited: HashMap<String, f64>,
     busy_until: f64,
     /// The goal the robot is on its way to, if any.
     heading_for: Option<Goal>,
     /// When each object of the latest list was first listed (source time).
     listed: HashMap<String, f64>,
-    /// The message `listed` was last brought up to date from (when it was received).
-    listed_from: Option<std::time::Instant>,
+    /// The message `listed` was last brought up to date from (its number), and the source
+    /// time of the first frame that saw it: its age counts from then.
+    listed_from: Option<(u64, f64)>,
     /// Goals taken.
     pub goals: u64,
     // Look-request messages that did not decode (read with `Follower::malformed`).
@@ -255,6 +260,7 @@ impl Follower {
             cfg,
             me: me.to_owned(),
             latest: Arc::default(),
+            received: Arc::default(),
             visited: HashMap::new(),
             busy_until: f64::NEG_INFINITY,
             heading_for: None,
@@ -269,10 +275,12 @@ impl Follower {
     /// latest (a message that does not decode is counted and changes nothing).
     pub fn receiver(&self) -> impl Fn(&[u8]) + Send + Sync + 'static {
         let (latest, malformed) = (Arc::clone(&self.latest), Arc::clone(&self.malformed));
+        let received = Arc::clone(&self.received);
         move |bytes: &[u8]| match serde_json::from_slice::<LookRequests>(bytes) {
             Ok(body) => {
-                *latest.lock().unwrap_or_else(PoisonError::into_inner) =
-                    Some((std::time::Instant::now(), body));
+                let mut latest = latest.lock().unwrap_or_else(PoisonError::into_inner);
+                let n = received.fetch_add(1, Ordering::AcqRel) + 1;
+                *latest = Some((n, body));
             }
             Err(_) => {
                 malformed.fetch_add(1, Ordering::Relaxed);
@@ -287,13 +295,20 @@ impl Follower {
     /// others, or seen from the sides it lacked).
     pub fn next_goal(&mut self, now: f64, at: [f64; 2]) -> Option<(String, Viewpoint)> {
         let latest = self.latest.lock().unwrap_or_else(PoisonError::into_inner);
-        let (received, body) = latest.as_ref()?;
-        if received.elapsed().as_secs_f64() > self.cfg.stale_s {
+        let (n, body) = latest.as_ref()?;
+        // A message's age is in source time, from the first frame that saw it (within a
+        // frame of its arrival): the same as wall time on a live robot, and the same from
+        // run to run on a simulated clock (`crate::lockstep`).
+        let since = match self.listed_from {
+            Some((m, since)) if m == *n => since,
+            _ => now,
+        };
+        if now - since > self.cfg.stale_s {
             return None;
         }
-        if self.listed_from != Some(*received) {
+        if self.listed_from.is_none_or(|(m, _)| m != *n) {
             // Once per message, not per frame.
-            self.listed_from = Some(*received);
+            self.listed_from = Some((*n, now));
             let ids: std::collections::HashSet<&str> =
                 body.requests.iter().map(|r| r.object_id.as_str()).collect();
             self.listed.retain(|id, _| ids.contains(id.as_str()));
@@ -349,6 +364,17 @@ impl Follower {
     pub fn busy_until(&mut self, until: f64) {
         self.busy_until = until;
         self.goals += 1;
+    }
+
+    /// The messages received and decoded so far.
+    pub fn received(&self) -> u64 {
+        self.received.load(Ordering::Acquire)
+    }
+
+    /// The counter behind [`Follower::received`], for whoever must know what reached this
+    /// follower ([`crate::lockstep::Lockstep::watch`]).
+    pub fn received_counter(&self) -> Arc<AtomicU64> {
+        Arc::clone(&self.received)
     }
 
     /// The messages that did not decode.
@@ -515,6 +541,36 @@ mod tests {
         let (id, _) = f.next_goal(5.0, [0.0, 0.0]).expect("free again");
         assert_eq!(id, "b", "a was just visited");
         assert_eq!(f.goals, 1);
+    }
+
+    /// A message's age counts in source time from the first frame that saw it: a silent
+    /// server's last requests go stale after `stale_s`, whatever the wall clock did, and the
+    /// next message is fresh.
+    #[test]
+    fn requests_go_stale_in_source_time() {
+        let mut f = Follower::new("r1", LookFollow::default());
+        let receive = f.receiver();
+        let body = |id: &str| LookRequests {
+            requests: vec![request(id, 0.5, [1.0, 0.0])],
+            ..Default::default()
+        };
+        receive(&serde_json::to_vec(&body("a")).expect("json"));
+        assert_eq!(f.received(), 1);
+        assert!(f.next_goal(100.0, [0.0, 0.0]).is_some(), "fresh at 100 s");
+        let stale = f.cfg.stale_s;
+        f.visited.clear();
+        assert!(
+            f.next_goal(100.0 + stale, [0.0, 0.0]).is_some(),
+            "not yet stale"
+        );
+        f.visited.clear();
+        assert_eq!(f.next_goal(100.1 + stale, [0.0, 0.0]), None, "stale");
+        receive(&serde_json::to_vec(&body("b")).expect("json"));
+        assert_eq!(f.received_counter().load(Ordering::Acquire), 2);
+        let (id, _) = f
+            .next_goal(200.0, [0.0, 0.0])
+            .expect("the new message is fresh");
+        assert_eq!(id, "b");
     }
 
     fn place(x: f64, unseen_m2: f64) -> Viewpoint {

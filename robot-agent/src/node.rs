@@ -396,6 +396,10 @@ pub struct AgentConfig {
     pub publish_unrecognised: bool,
     /// Follow the server's look requests ([`crate::look`]); `None`: explore only.
     pub look: Option<crate::look::LookFollow>,
+    /// Run on a shared simulated clock as this robot (its index): frames when granted, its
+    /// observations and status in turn, stamps from the clock's epoch ([`crate::lockstep`]).
+    /// Implies `unpaced`.
+    pub lockstep: Option<(std::sync::Arc<crate::lockstep::Lockstep>, usize)>,
 }
 
 impl AgentConfig {
@@ -416,6 +420,7 @@ impl AgentConfig {
             record: None,
             publish_unrecognised: false,
             look: None,
+            lockstep: None,
         }
     }
 }
@@ -790,17 +795,34 @@ pub fn run_agent(
     let mut last_pose: Option<Pose> = None;
     let mut k = 0u64;
     let period = Duration::from_secs_f64(1.0 / config.rate_hz.max(1e-3));
-    let base_ns = now_ns();
-    let paced = !config.unpaced && !source.self_paced();
+    let lockstep = config.lockstep.as_ref();
+    if let (Some((clock, r)), Some(f)) = (lockstep, follower.as_ref()) {
+        clock.watch(*r, f.received_counter());
+    }
+    let _leave = lockstep.map(|(clock, r)| Leave(clock, *r));
+    let base_ns = lockstep.map_or_else(now_ns, |(clock, _)| clock.epoch_ns());
+    let paced = !config.unpaced && !source.self_paced() && lockstep.is_none();
+    // In lockstep, a status report every this many frames (the status period in source time).
+    let status_every = (config.status_period.as_secs_f64() * config.rate_hz)
+        .round()
+        .max(1.0) as u64;
     while !stop.load(Ordering::Relaxed) && config.max_frames.is_none_or(|m| k < m) {
-        maybe_status(
-            config,
-            &mut stats,
-            &processor,
-            &status_pub,
-            (&mut last_status, &mut frames_at_status),
-            &last_pose,
-        );
+        if let Some((clock, _)) = lockstep {
+            // Frame k when granted (the conductor sees to it that the look requests sent
+            // before it have reached this robot).
+            if !clock.begin(k) {
+                break;
+            }
+        } else {
+            maybe_status(
+                config,
+                &mut stats,
+                &processor,
+                &status_pub,
+                (&mut last_status, &mut frames_at_status),
+                &last_pose,
+            );
+        }
         if paced {
             // Frame k is due at k periods after the start; sleep until then.
             let due = period.mul_f64(k as f64);
@@ -817,6 +839,11 @@ pub fn run_agent(
             Next::Frame(f) => f,
             Next::Bad(kind) => {
                 stats.error(kind);
+                if let Some((clock, r)) = lockstep
+                    && clock.publish_turn(*r, k)
+                {
+                    clock.done(*r, k, stats.observations_published, None);
+                }
                 k += 1;
                 continue;
             }
@@ -828,6 +855,7 @@ pub fn run_agent(
             processor.set_robot_from_camera(rc);
         }
         let t0 = Instant::now();
+        let mut in_turn = false;
         if frame.pose.iter().any(|v| !v.is_finite()) {
             stats.error("bad_pose");
         } else if frame.cloud.is_empty() {
@@ -853,6 +881,11 @@ pub fn run_agent(
             }
             let objects =
                 processor.process_placed(&frame.cloud, &config.robot_id, k, stamp, frame.pose);
+            if let Some((clock, r)) = lockstep {
+                // The frames were processed in parallel; they go out in the robots' order.
+                clock.publish_turn(*r, k);
+                in_turn = true;
+            }
             if let Source::Ros2 { node } = &mut source {
                 let msg = cartomatic_ros::detections::detection_array(
                     stamp,
@@ -917,6 +950,29 @@ pub fn run_agent(
         }
         stats.frames_processed += 1;
         stats.record(t0.elapsed().as_secs_f64() * 1e3);
+        if let Some((clock, r)) = lockstep {
+            if !in_turn {
+                // A frame not processed still takes its turn.
+                clock.publish_turn(*r, k);
+            }
+            let status = k.is_multiple_of(status_every).then(|| {
+                let mut st = status_of(
+                    config,
+                    &stats,
+                    &processor,
+                    last_pose.clone(),
+                    config.rate_hz,
+                );
+                st.stamp_ns = base_ns + (frame.time_s * 1e9) as u64;
+                if let Ok(bytes) = serde_json::to_vec(&st)
+                    && status_pub.put(bytes).wait().is_err()
+                {
+                    stats.error("publish");
+                }
+                st.stamp_ns
+            });
+            clock.done(*r, k, stats.observations_published, status);
+        }
         k += 1;
         if paced {
             // Frames that came due while this one was processed are dropped, not queued.
@@ -931,7 +987,12 @@ pub fn run_agent(
     }
     // A last status, then the token goes: subscribers see the robot leave.
     let rate = stats.frames_processed as f64 / started.elapsed().as_secs_f64().max(1e-9);
-    if let Ok(bytes) = serde_json::to_vec(&status_of(config, &stats, &processor, last_pose, rate)) {
+    let mut last = status_of(config, &stats, &processor, last_pose, rate);
+    if lockstep.is_some() {
+        // On the simulated clock, as the others (the wall clock may be behind it).
+        last.stamp_ns = base_ns + (k as f64 / config.rate_hz * 1e9) as u64;
+    }
+    if let Ok(bytes) = serde_json::to_vec(&last) {
         let _ = status_pub.put(bytes).wait();
     }
     let _ = token.undeclare().wait();
@@ -950,6 +1011,15 @@ fn matching(publisher: &zenoh_ext::AdvancedPublisher<'_>) -> bool {
         .matching_status()
         .wait()
         .map_or(true, |m| m.matching())
+}
+
+/// Tells the lockstep clock, however the loop ends, that this robot publishes no more.
+struct Leave<'a>(&'a std::sync::Arc<crate::lockstep::Lockstep>, usize);
+
+impl Drop for Leave<'_> {
+    fn drop(&mut self) {
+        self.0.leave(self.1);
+    }
 }
 
 fn maybe_status(

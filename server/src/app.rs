@@ -79,6 +79,30 @@ impl Running {
         &self.zenoh.session
     }
 
+    /// Puts the look requests of the world as it is now (not of its latest snapshot) on
+    /// `cartomatic/v1/server/look_requests`, as the periodic output does (`[look] period_s`),
+    /// if this server is the active one; what it put. For a caller that drives time itself:
+    /// the demo's lockstep runs.
+    pub async fn publish_look_requests(
+        &self,
+    ) -> Result<Option<cartomatic_proto::LookRequests>, crate::ingest::IngestError> {
+        if !self.shared.is_active() {
+            return Ok(None);
+        }
+        let s = Arc::clone(&self.shared);
+        let body = tokio::task::spawn_blocking(move || s.look_requests_now(&s.look_config()))
+            .await
+            .map_err(|e| crate::ingest::IngestError::Zenoh(format!("look requests: {e}")))?;
+        let json = serde_json::to_vec(&body)
+            .map_err(|e| crate::ingest::IngestError::Zenoh(e.to_string()))?;
+        self.session()
+            .put(cartomatic_proto::keys::SERVER_LOOK_REQUESTS, json)
+            .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
+            .await
+            .map_err(|e| crate::ingest::IngestError::Zenoh(format!("look requests: {e}")))?;
+        Ok(Some(body))
+    }
+
     /// Fetches a publication cache again (what the server does by itself when Zenoh reports
     /// a miss or the loss audit finds a shortfall); returns how many observations it fed.
     pub async fn refetch_cache(

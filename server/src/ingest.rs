@@ -564,9 +564,6 @@ impl Drop for Outputs {
     }
 }
 
-/// How often the look requests are put.
-const LOOK_PERIOD: std::time::Duration = std::time::Duration::from_secs(1);
-
 impl ZenohIngest {
     /// Declares the outputs on the session. First, the updates that bring the clients of
     /// `cartomatic/v1/server/updates` from what the previous active server published (as this
@@ -663,8 +660,13 @@ impl ZenohIngest {
             .await
             .map_err(z)?;
         let s = Arc::clone(shared);
+        let period = s.look_config().period_s;
         let look = tokio::spawn(async move {
-            let mut tick = tokio::time::interval(LOOK_PERIOD);
+            if !(period > 0.0 && period.is_finite()) {
+                // Only when asked (`Running::publish_look_requests`).
+                return;
+            }
+            let mut tick = tokio::time::interval(std::time::Duration::from_secs_f64(period));
             loop {
                 tick.tick().await;
                 let s = Arc::clone(&s);

@@ -315,7 +315,26 @@ impl Shared {
         &self,
         cfg: &cartomatic_fusion::look::LookConfig,
     ) -> cartomatic_proto::LookRequests {
-        let objects = self.current_objects();
+        self.look_requests_of(&self.current_objects(), cfg)
+    }
+
+    /// [`Shared::look_requests`] of the world as it is now, not of the latest snapshot (up
+    /// to [`SNAPSHOT_MAX_AGE`] old): for a caller that knows what the world has applied.
+    pub fn look_requests_now(
+        &self,
+        cfg: &cartomatic_fusion::look::LookConfig,
+    ) -> cartomatic_proto::LookRequests {
+        let objects = self
+            .world()
+            .objects(&cartomatic_fusion::world::ObjectFilter::default());
+        self.look_requests_of(&objects, cfg)
+    }
+
+    fn look_requests_of(
+        &self,
+        objects: &[FusedObject],
+        cfg: &cartomatic_fusion::look::LookConfig,
+    ) -> cartomatic_proto::LookRequests {
         let open: Vec<&FusedObject> = objects
             .iter()
             .filter(|o| cartomatic_fusion::look::wants_look(o, cfg))

@@ -45,6 +45,11 @@ struct Args {
     /// repeats is what tells two builds apart.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
     repeats: u32,
+    /// Run on a simulated clock (`cartomatic-demo --lockstep`): every run repeats exactly,
+    /// active ones too, so one run per seed and mode tells two builds apart; times are
+    /// simulated seconds.
+    #[arg(long)]
+    lockstep: bool,
     /// Folder of the runs' logs (a temporary one by default).
     #[arg(long, value_name = "DIR")]
     log_dir: Option<PathBuf>,
@@ -72,11 +77,19 @@ fn fmt_time(t: Option<f64>) -> String {
 
 fn table(runs: &[Run], a: &Args) -> String {
     let mut t = format!(
-        "{} robots, {} objects, {} s per run, real time (`cartomatic-active`), {} active run(s) \
+        "{} robots, {} objects, {} s per run, {} (`cartomatic-active`), {} active run(s) \
          per seed. Time: until 95 % of the true objects are resolved with their right class.\n\n\
          | seed | mode | time to 95 % right | fused accuracy at 30 s | at the end | right at the end | look goals |\n\
          |---|---|---|---|---|---|---|\n",
-        a.robots, a.objects, a.duration, a.repeats
+        a.robots,
+        a.objects,
+        a.duration,
+        if a.lockstep {
+            "simulated time (`--lockstep`)"
+        } else {
+            "real time"
+        },
+        a.repeats
     );
     for r in runs {
         let p = &r.report;
@@ -183,6 +196,7 @@ fn main() -> Result<()> {
                 http: "127.0.0.1:0".into(),
                 log_dir: logs.join(format!("{seed}-{active}-{repeat}")),
                 active,
+                lockstep: a.lockstep,
                 progress_every: None,
                 ..DemoOptions::default()
             };
@@ -191,10 +205,14 @@ fn main() -> Result<()> {
                 d.finish(Duration::from_secs(10)).await
             })?;
             eprintln!(
-                "  time to 95 % right {}, fused accuracy {:.1} %, {} look goals",
+                "  time to 95 % right {}, fused accuracy {:.1} %, {} look goals{}",
                 fmt_time(report.time_to_95_right_s),
                 100.0 * report.score.accuracy(),
-                report.look_goals
+                report.look_goals,
+                match report.lockstep_timeouts {
+                    Some(n) if n > 0 => format!(", {n} lockstep waits ran out (may not repeat)"),
+                    _ => String::new(),
+                }
             );
             runs.push(Run {
                 seed,

@@ -69,3 +69,51 @@ async fn active_robots_take_the_servers_look_requests_as_goals() {
     assert!(report.observations_fused > 0);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Issue #19, item 3: on the simulated clock (`lockstep`), an active run (robots choosing
+/// from the server's look requests, over real Zenoh sessions) repeats exactly: the same
+/// samples, goals and observations, second by second on simulated time.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_lockstep_active_run_repeats_exactly() {
+    let dir = std::env::temp_dir().join(format!("cartomatic-lockstep-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let run = |n: usize| {
+        let opts = DemoOptions {
+            robots: 2,
+            objects: 8,
+            seed: 11,
+            duration_s: 15.0,
+            http: "127.0.0.1:0".into(),
+            log_dir: dir.join(format!("logs-{n}")),
+            cache_dir: dir.join("cache"),
+            active: true,
+            lockstep: true,
+            progress_every: None,
+            ..DemoOptions::default()
+        };
+        async move {
+            let d = demo::start(opts).await.unwrap();
+            d.finish(Duration::from_secs(10)).await.unwrap()
+        }
+    };
+    let (a, b) = (run(1).await, run(2).await);
+    for r in [&a, &b] {
+        assert_eq!(r.lockstep_timeouts, Some(0));
+        assert_eq!(r.frames_dropped, 0);
+        assert_eq!(r.frames_processed, 2 * 75);
+        // A sample each simulated second, 0 to 15.
+        let t: Vec<f64> = r.series.iter().map(|p| p.t_s).collect();
+        assert_eq!(t, (0..=15).map(f64::from).collect::<Vec<_>>());
+        assert!(r.look_goals >= 2, "{} goals", r.look_goals);
+    }
+    let trace = |r: &demo::DemoReport| {
+        let s: Vec<_> = r
+            .series
+            .iter()
+            .map(|p| (p.found, p.resolved, p.right))
+            .collect();
+        (s, r.look_goals, r.observations_published, r.score.clone())
+    };
+    assert_eq!(trace(&a), trace(&b));
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -53,15 +53,23 @@ async fn requests_until(
     }
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn an_ambiguous_object_seen_from_one_side_is_asked_for_from_the_other() {
+/// A server on a 10 × 6 m arena, its config changed by `set`; a client session connected to
+/// it, the look-request messages it receives, and its publisher of robot r1's observations.
+async fn start(
+    set: impl FnOnce(&mut cartomatic_server::config::ServerConfig),
+) -> (
+    cartomatic_server::app::Running,
+    zenoh::Session,
+    flume::Receiver<Vec<u8>>,
+    zenoh::pubsub::Publisher<'static>,
+) {
     use cartomatic_server::app::{self, ServeOptions};
-    use cartomatic_server::config::ServerConfig;
     let port = common::free_port();
-    let mut config = ServerConfig::default();
+    let mut config = cartomatic_server::config::ServerConfig::default();
     config.http.bind = "127.0.0.1:0".into();
     config.arena.min = [0.0, 0.0, -0.5];
     config.arena.max = [10.0, 6.0, 2.0];
+    set(&mut config);
     let mut zenoh = zenoh::Config::default();
     zenoh
         .insert_json5("scouting/multicast/enabled", "false")
@@ -78,22 +86,30 @@ async fn an_ambiguous_object_seen_from_one_side_is_asked_for_from_the_other() {
     })
     .await
     .unwrap();
-    let base = format!("http://{}", server.http_addr);
     let client = tokio::task::spawn_blocking(move || common::session_connected_to(port))
         .await
         .unwrap();
     let (tx, rx) = flume::unbounded();
-    let _sub = client
+    // For as long as the session lives.
+    client
         .declare_subscriber(keys::SERVER_LOOK_REQUESTS)
         .callback(move |s| {
             let _ = tx.send(s.payload().to_bytes().into_owned());
         })
+        .background()
         .await
         .unwrap();
     let publisher = client
         .declare_publisher(keys::observations("r1").unwrap())
         .await
         .unwrap();
+    (server, client, rx, publisher)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_ambiguous_object_seen_from_one_side_is_asked_for_from_the_other() {
+    let (server, client, rx, publisher) = start(|_| ()).await;
+    let base = format!("http://{}", server.http_addr);
     // Three views from 2 m west, each with both boxes in the set: ambiguous.
     for frame in 0..3 {
         let o = observation(
@@ -265,5 +281,40 @@ async fn an_ambiguous_object_seen_from_one_side_is_asked_for_from_the_other() {
     assert!(points.iter().all(|p| p["nearest_robot"] == "r1"), "{r}");
     drop(publisher);
     let _ = client.close().await;
+    server.shutdown().await;
+}
+
+/// With `[look] period_s = 0` the server puts no look requests by itself; its owner has it
+/// put them (`Running::publish_look_requests`, the demo's lockstep runs), of the world as it
+/// is at that moment, not of a snapshot up to a second old.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn look_requests_go_out_when_asked_with_no_period() {
+    let (server, _client, rx, publisher) = start(|c| c.look.period_s = 0.0).await;
+    let o = observation(0, [3.0, 3.0], &["white_box", "blue_box"]);
+    publisher
+        .put(serde_json::to_vec(&o).unwrap())
+        .await
+        .unwrap();
+    let start = Instant::now();
+    while server.shared.world().counters().fused < 1 {
+        assert!(start.elapsed() < Duration::from_secs(10), "not fused");
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    // Nothing by itself, for three of the default periods.
+    assert!(rx.recv_timeout(Duration::from_secs(3)).is_err());
+    // Asked at once after the fusion: the object is in the list (a snapshot could miss it).
+    let put = server.publish_look_requests().await.unwrap().unwrap();
+    assert_eq!(put.requests.len(), 1, "{put:?}");
+    let body = rx.recv_timeout(Duration::from_secs(5)).unwrap();
+    let got: cartomatic_proto::LookRequests = serde_json::from_slice(&body).unwrap();
+    assert_eq!(got, put);
+    assert_eq!(
+        got.requests[0].status,
+        cartomatic_proto::ObjectStatus::Tentative
+    );
+    assert!(
+        rx.recv_timeout(Duration::from_millis(1500)).is_err(),
+        "once"
+    );
     server.shutdown().await;
 }
