@@ -77,17 +77,16 @@ fn fmt_time(t: Option<f64>) -> String {
 
 fn table(runs: &[Run], a: &Args) -> String {
     let mut t = format!(
-        "{} robots, {} objects, {} s per run, {} (`cartomatic-active`), {} active run(s) \
-         per seed. Time: until 95 % of the true objects are resolved with their right class.\n\n\
+        "{} robots, {} objects, {} s per run, {}, {} active run(s) per seed. Time: until 95 % of the true objects are resolved with their right class.\n\n\
          | seed | mode | time to 95 % right | fused accuracy at 30 s | at the end | right at the end | look goals |\n\
          |---|---|---|---|---|---|---|\n",
         a.robots,
         a.objects,
         a.duration,
         if a.lockstep {
-            "simulated time (`--lockstep`)"
+            "simulated time (`cartomatic-active --lockstep`: every run repeats exactly)"
         } else {
-            "real time"
+            "real time (`cartomatic-active`)"
         },
         a.repeats
     );
