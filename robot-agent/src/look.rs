@@ -468,15 +468,20 @@ mod tests {
         // After handoff_s, anyone's: the nearer first (both unresolved, worth one each).
         let (r, _) = choose(&requests, &at(15.0, &none, &listed), &cfg).expect("handed off");
         assert_eq!(r.object_id, "theirs");
-        // Through a follower: it counts the wait from the first list it received.
+        // Through a follower: it counts the wait from the first list it received (the server
+        // sends the list again every second; each message is fresh).
         let mut f = Follower::new("r1", cfg.clone());
         let body = LookRequests {
             requests: requests[..1].to_vec(),
             ..Default::default()
         };
-        f.receiver()(&serde_json::to_vec(&body).expect("json"));
+        let send = f.receiver();
+        let send = || send(&serde_json::to_vec(&body).expect("json"));
+        send();
         assert_eq!(f.next_goal(100.0, [0.0, 0.0]), None, "r2's for now");
+        send();
         assert_eq!(f.next_goal(109.0, [0.0, 0.0]), None, "still r2's");
+        send();
         let (id, _) = f.next_goal(110.0, [0.0, 0.0]).expect("handed off");
         assert_eq!(id, "theirs");
     }
