@@ -1147,10 +1147,12 @@ impl Demo {
                 "lockstep: the robots did not come online".into(),
             ));
         }
-        let mut base = clock.received();
+        // Every agent follows in an active run: each must have watched its follower and
+        // received a first message before the counts are taken.
+        let mut base = Vec::new();
         if self.opts.active {
             let deadline = Instant::now() + clock.timeout();
-            while clock.received().iter().flatten().any(|&n| n == 0) {
+            while clock.received().iter().any(|n| n.is_none_or(|n| n == 0)) {
                 if Instant::now() >= deadline {
                     return Err(DemoError::Invalid(
                         "lockstep: the agents do not receive the look requests".into(),
@@ -1161,7 +1163,7 @@ impl Demo {
             }
             // Any message of the warm-up still on its way lands before the counts are taken.
             tokio::time::sleep(Duration::from_millis(200)).await;
-            base = clock.received();
+            base = clock.received().into_iter().flatten().collect();
         }
         // Everything published so far is applied: each robot's observations (reached the
         // world, whatever became of them) and its latest status.
@@ -1191,12 +1193,13 @@ impl Demo {
                 if self.opts.active {
                     self.publish_looks().await?;
                     looks += 1;
-                    let arrived =
-                        || {
-                            clock.received().iter().zip(&base).all(|(n, b)| {
-                                n.unwrap_or(0) >= b.unwrap_or(0) + looks || n.is_none()
-                            })
-                        };
+                    let arrived = || {
+                        clock
+                            .received()
+                            .iter()
+                            .zip(&base)
+                            .all(|(n, b)| n.is_some_and(|n| n >= b + looks))
+                    };
                     if !until(clock, &arrived).await {
                         clock.count_timeout();
                         tracing::warn!(

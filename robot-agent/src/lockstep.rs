@@ -32,7 +32,6 @@ use std::time::{Duration, Instant};
 /// The shared clock of a lockstep run (see the module's documentation).
 #[derive(Debug)]
 pub struct Lockstep {
-    robots: usize,
     epoch_ns: u64,
     timeout: Duration,
     state: Mutex<State>,
@@ -65,7 +64,6 @@ impl Lockstep {
     /// than `timeout`.
     pub fn new(robots: usize, epoch_ns: u64, timeout: Duration) -> Self {
         Self {
-            robots,
             epoch_ns,
             timeout,
             state: Mutex::new(State {
@@ -91,11 +89,6 @@ impl Lockstep {
     /// How long a wait may last.
     pub fn timeout(&self) -> Duration {
         self.timeout
-    }
-
-    /// Agents in the run.
-    pub fn robots(&self) -> usize {
-        self.robots
     }
 
     /// Waits, at most the timeout, until `ready` holds of the state; whether it did.

@@ -366,12 +366,7 @@ impl Follower {
         self.goals += 1;
     }
 
-    /// The messages received and decoded so far.
-    pub fn received(&self) -> u64 {
-        self.received.load(Ordering::Acquire)
-    }
-
-    /// The counter behind [`Follower::received`], for whoever must know what reached this
+    /// The count of messages received and decoded, for whoever must know what reached this
     /// follower ([`crate::lockstep::Lockstep::watch`]).
     pub fn received_counter(&self) -> Arc<AtomicU64> {
         Arc::clone(&self.received)
@@ -560,7 +555,7 @@ mod tests {
             ..Default::default()
         };
         receive(&serde_json::to_vec(&body("a")).expect("json"));
-        assert_eq!(f.received(), 1);
+        assert_eq!(f.received_counter().load(Ordering::Acquire), 1);
         assert!(f.next_goal(100.0, [0.0, 0.0]).is_some(), "fresh at 100 s");
         let stale = f.cfg.stale_s;
         f.visited.clear();

@@ -964,11 +964,7 @@ pub fn run_agent(
                     config.rate_hz,
                 );
                 st.stamp_ns = base_ns + (frame.time_s * 1e9) as u64;
-                if let Ok(bytes) = serde_json::to_vec(&st)
-                    && status_pub.put(bytes).wait().is_err()
-                {
-                    stats.error("publish");
-                }
+                put_status(&status_pub, &st, &mut stats);
                 st.stamp_ns
             });
             clock.done(*r, k, stats.observations_published, status);
@@ -992,9 +988,7 @@ pub fn run_agent(
         // On the simulated clock, as the others (the wall clock may be behind it).
         last.stamp_ns = base_ns + (k as f64 / config.rate_hz * 1e9) as u64;
     }
-    if let Ok(bytes) = serde_json::to_vec(&last) {
-        let _ = status_pub.put(bytes).wait();
-    }
+    put_status(&status_pub, &last, &mut stats);
     let _ = token.undeclare().wait();
     if let Some(r) = recorder {
         r.finish().map_err(|e| NodeError::Record(e.to_string()))?;
@@ -1022,6 +1016,19 @@ impl Drop for Leave<'_> {
     }
 }
 
+/// Puts a status report; a failed put is counted (`publish`).
+fn put_status(
+    status_pub: &zenoh::pubsub::Publisher<'_>,
+    status: &RobotStatus,
+    stats: &mut AgentStats,
+) {
+    if let Ok(bytes) = serde_json::to_vec(status)
+        && status_pub.put(bytes).wait().is_err()
+    {
+        stats.error("publish");
+    }
+}
+
 fn maybe_status(
     config: &AgentConfig,
     stats: &mut AgentStats,
@@ -1037,11 +1044,7 @@ fn maybe_status(
     let dt = last_status.elapsed().as_secs_f64();
     let n = stats.frames_processed - *frames_at_status;
     let status = status_of(config, stats, processor, last_pose.clone(), n as f64 / dt);
-    if let Ok(bytes) = serde_json::to_vec(&status)
-        && status_pub.put(bytes).wait().is_err()
-    {
-        stats.error("publish");
-    }
+    put_status(status_pub, &status, stats);
     *frames_at_status = stats.frames_processed;
     *last_status = Instant::now();
 }
