@@ -171,6 +171,61 @@ fn explore(c: &mut Criterion) {
     g.bench_function("targets_default_arena_nothing_seen", |b| {
         b.iter(|| default.targets(&[]).len())
     });
+    // The targets' shares (`Exploration::mark_nearest`: the walls' blocked steps, then one
+    // way-length field per robot): the demo's arena with 3 robots, and a 40 × 40 m floor plan
+    // of four rooms with 7 robots (the grid's size is what costs).
+    use cartomatic_fusion::world::Exploration;
+    let robots = |at: &[[f64; 2]]| {
+        at.iter()
+            .enumerate()
+            .map(|(k, p)| (format!("r{}", k + 1), *p))
+            .collect::<Vec<_>>()
+    };
+    let demo = Exploration {
+        coverage: room.clone(),
+        walls: walls.clone(),
+        robots: robots(&[[2.0, 2.0], [9.0, 6.0], [4.0, 6.0]]),
+    };
+    let targets = room.targets(&walls);
+    g.bench_function("shares_demo_arena_3_robots", |b| {
+        b.iter(|| {
+            let mut t = targets.clone();
+            demo.mark_nearest(t.iter_mut());
+            t.len()
+        })
+    });
+    let big_walls = vec![
+        wall([-20.0, -20.0], [20.0, -20.0]),
+        wall([20.0, -20.0], [20.0, 20.0]),
+        wall([20.0, 20.0], [-20.0, 20.0]),
+        wall([-20.0, 20.0], [-20.0, -20.0]),
+        wall([0.0, -20.0], [0.0, -1.0]),
+        wall([0.0, 1.0], [0.0, 20.0]),
+        wall([-20.0, 0.0], [-10.0, 0.0]),
+        wall([-8.0, 0.0], [10.0, 0.0]),
+        wall([12.0, 0.0], [20.0, 0.0]),
+    ];
+    let big = Exploration {
+        coverage: default.clone(),
+        walls: big_walls.clone(),
+        robots: robots(&[
+            [-15.0, -15.0],
+            [-5.0, -5.0],
+            [5.0, -15.0],
+            [15.0, -5.0],
+            [-15.0, 15.0],
+            [5.0, 5.0],
+            [15.0, 15.0],
+        ]),
+    };
+    let big_targets = default.targets(&big_walls);
+    g.bench_function("shares_40m_arena_7_robots", |b| {
+        b.iter(|| {
+            let mut t = big_targets.clone();
+            big.mark_nearest(t.iter_mut());
+            t.len()
+        })
+    });
     g.finish();
 }
 

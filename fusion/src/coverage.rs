@@ -78,6 +78,18 @@ impl Default for CoverageConfig {
     }
 }
 
+/// The steps from a cell to its 8 neighbours: (columns, rows, cost in hundredths of a cell).
+pub const STEPS: [(i64, i64, u64); 8] = [
+    (1, 0, 100),
+    (-1, 0, 100),
+    (0, 1, 100),
+    (0, -1, 100),
+    (1, 1, 141),
+    (1, -1, 141),
+    (-1, 1, 141),
+    (-1, -1, 141),
+];
+
 /// The seen cells of an arena.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Coverage {
@@ -164,6 +176,97 @@ impl Coverage {
         d <= FOOTPRINT_M
             || ((near..=far).contains(&d)
                 && crate::look::wrap(off).abs() <= self.cfg.fov_deg.to_radians() / 2.0)
+    }
+
+    /// The cell holding `xy`, if it lies in the arena.
+    pub fn cell_of(&self, xy: [f64; 2]) -> Option<usize> {
+        let c = self.cfg.cell_m;
+        let u = ((xy[0] - self.arena.min[0]) / c).floor();
+        let v = ((xy[1] - self.arena.min[1]) / c).floor();
+        (u >= 0.0 && v >= 0.0 && (u as usize) < self.w && (v as usize) < self.h)
+            .then(|| v as usize * self.w + u as usize)
+    }
+
+    /// For each cell, the steps to its 8 neighbours ([`STEPS`], one bit each) that cross one
+    /// of `walls`: each wall is tried only on the cells around it (its bounding box, one cell
+    /// wider), so the cost grows with the walls' length, not with the arena's area.
+    pub fn blocked_steps(&self, walls: &[Wall]) -> Vec<u8> {
+        let mut blocked = vec![0u8; self.seen.len()];
+        let (c, min) = (self.cfg.cell_m, self.arena.min);
+        for wall in walls {
+            let span = |k: usize| {
+                let (a, b) = (wall.from[k].min(wall.to[k]), wall.from[k].max(wall.to[k]));
+                let lo = ((a - min[k]) / c).floor() as i64 - 1;
+                let hi = ((b - min[k]) / c).floor() as i64 + 1;
+                (lo.max(0), hi)
+            };
+            let ((u0, u1), (v0, v1)) = (span(0), span(1));
+            for v in v0..=v1.min(self.h as i64 - 1) {
+                for u in u0..=u1.min(self.w as i64 - 1) {
+                    let i = v as usize * self.w + u as usize;
+                    let here = self.centre(i);
+                    for (bit, &(du, dv, _)) in STEPS.iter().enumerate() {
+                        let Some(j) = self.step(i, du, dv) else {
+                            continue;
+                        };
+                        if crate::look::crosses(wall, here, self.centre(j)) {
+                            blocked[i] |= 1 << bit;
+                        }
+                    }
+                }
+            }
+        }
+        blocked
+    }
+
+    /// The neighbour of cell `i` `du` columns and `dv` rows away, if in the grid.
+    fn step(&self, i: usize, du: i64, dv: i64) -> Option<usize> {
+        let (u, v) = ((i % self.w) as i64 + du, (i / self.w) as i64 + dv);
+        (u >= 0 && v >= 0 && u < self.w as i64 && v < self.h as i64)
+            .then(|| v as usize * self.w + u as usize)
+    }
+
+    /// The length of the shortest way from `from` to every cell (m): over the grid's cells,
+    /// 8-connected, no step crossing a wall (`blocked`, from [`Coverage::blocked_steps`]).
+    /// What a robot drives, through the doors, rather than the straight line through a
+    /// wall. Cells it cannot reach, and every cell when `from` lies outside the arena, are
+    /// infinitely far. Dijkstra's algorithm on integer costs (hundredths of a cell), so that
+    /// the heap's order is total.
+    pub fn path_distances(&self, from: [f64; 2], blocked: &[u8]) -> Vec<f64> {
+        let mut best = vec![u64::MAX; self.seen.len()];
+        if let Some(start) = self.cell_of(from) {
+            let mut heap = std::collections::BinaryHeap::new();
+            best[start] = 0;
+            heap.push(std::cmp::Reverse((0u64, start)));
+            while let Some(std::cmp::Reverse((d, i))) = heap.pop() {
+                if d > best[i] {
+                    continue;
+                }
+                let walls = blocked.get(i).copied().unwrap_or(0);
+                for (bit, &(du, dv, cost)) in STEPS.iter().enumerate() {
+                    if walls & (1 << bit) != 0 {
+                        continue;
+                    }
+                    let Some(j) = self.step(i, du, dv) else {
+                        continue;
+                    };
+                    if d + cost < best[j] {
+                        best[j] = d + cost;
+                        heap.push(std::cmp::Reverse((d + cost, j)));
+                    }
+                }
+            }
+        }
+        let c = self.cfg.cell_m;
+        best.into_iter()
+            .map(|b| {
+                if b == u64::MAX {
+                    f64::INFINITY
+                } else {
+                    b as f64 / 100.0 * c
+                }
+            })
+            .collect()
     }
 
     /// The next-best views (see the module documentation): greedily, each target the one that
@@ -292,6 +395,46 @@ mod tests {
             min: [0.0, 0.0, 0.0],
             max: [6.0, 3.0, 2.5],
         }
+    }
+
+    #[test]
+    fn the_way_goes_round_walls_through_the_doors() {
+        let c = Coverage::new(arena(), CoverageConfig::default());
+        let at = |xy: [f64; 2]| c.cell_of(xy).unwrap();
+        // No wall: the grid's 8-connected distance, within a cell and the octile error of
+        // the straight line.
+        let open = c.path_distances([0.1, 0.1], &c.blocked_steps(&[]));
+        let d = open[at([5.9, 2.9])];
+        let line = (5.75f64).hypot(2.75);
+        assert!(d >= line - 0.01 && d <= line * 1.09, "{d} against {line}");
+        assert_eq!(open[at([0.1, 0.1])], 0.0);
+        // A wall at x = 3 with a door at its top (y 2.5-3): from (2, 0.5) to (4, 0.5), the way
+        // goes up to the door and down again, about 2 × √(1² + 2.25²).
+        let wall = Wall {
+            from: [3.0, 0.0],
+            to: [3.0, 2.5],
+            thickness: 0.1,
+        };
+        let blocked = c.blocked_steps(std::slice::from_ref(&wall));
+        let d = c.path_distances([2.0, 0.5], &blocked)[at([4.0, 0.5])];
+        let round = 2.0 * 1.0f64.hypot(2.25);
+        assert!(d > round - 0.3 && d < round * 1.1, "{d} against {round}");
+        // A closed room: its cells cannot be reached.
+        let closed = [
+            wall,
+            Wall {
+                from: [3.0, 2.5],
+                to: [3.0, 3.0],
+                thickness: 0.1,
+            },
+        ];
+        let field = c.path_distances([2.0, 0.5], &c.blocked_steps(&closed));
+        assert!(field[at([4.0, 0.5])].is_infinite());
+        assert!(field[at([1.0, 2.0])].is_finite());
+        // From outside the arena, nothing is reachable.
+        let outside = c.path_distances([-1.0, 0.5], &blocked);
+        assert!(outside.iter().all(|d| d.is_infinite()));
+        assert_eq!(c.cell_of([6.5, 1.0]), None);
     }
 
     #[test]

@@ -220,7 +220,8 @@ pub struct Viewpoint {
     /// Why: `unseen_side` (a side no robot has seen it from), `distance` (seen only from
     /// outside the reliable band) or, for explore targets, `unexplored`.
     pub reason: String,
-    /// The online robot nearest to it: for an explore target, its share of the arena (robots
+    /// The online robot nearest to it (by the way there through the floor plan's doors, the
+    /// straight line without one): for an explore target, its share of the arena (robots
     /// take their own targets first, so that they spread out); for an object's viewpoint, the
     /// robot that looks first (the others wait `[look] handoff_s` before they take it).
     #[serde(default, skip_serializing_if = "Option::is_none")]
