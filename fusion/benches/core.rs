@@ -186,13 +186,14 @@ fn explore(c: &mut Criterion) {
         walls: walls.clone(),
         robots: robots(&[[2.0, 2.0], [9.0, 6.0], [4.0, 6.0]]),
     };
+    let shares = |e: &Exploration, targets: &[cartomatic_proto::Viewpoint]| {
+        let mut t = targets.to_vec();
+        e.mark_nearest(t.iter_mut());
+        t.len()
+    };
     let targets = room.targets(&walls);
     g.bench_function("shares_demo_arena_3_robots", |b| {
-        b.iter(|| {
-            let mut t = targets.clone();
-            demo.mark_nearest(t.iter_mut());
-            t.len()
-        })
+        b.iter(|| shares(&demo, &targets))
     });
     let big_walls = vec![
         wall([-20.0, -20.0], [20.0, -20.0]),
@@ -220,11 +221,7 @@ fn explore(c: &mut Criterion) {
     };
     let big_targets = default.targets(&big_walls);
     g.bench_function("shares_40m_arena_7_robots", |b| {
-        b.iter(|| {
-            let mut t = big_targets.clone();
-            big.mark_nearest(t.iter_mut());
-            t.len()
-        })
+        b.iter(|| shares(&big, &big_targets))
     });
     g.finish();
 }

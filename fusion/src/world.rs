@@ -854,10 +854,10 @@ impl Exploration {
     /// arena, a closed room).
     ///
     /// Why the way and not the straight line: a robot on the other side of a wall is near in
-    /// a straight line and far to drive. With straight lines, two robots that started in one
-    /// room of `cartomatic-active`'s seed 26 shared the next room's targets, while the robot
-    /// next door, through a door, was left the far end of the arena: its last objects were
-    /// found after 47 s. With the way there, after 25 s. On the demo's ten arenas of
+    /// a straight line and far to drive. With straight lines, on `cartomatic-active`'s seed
+    /// 26, the two robots that started in one room both drove on into the room south of it,
+    /// through its one door, and the last objects, at the arena's east end, made 95 % right
+    /// after 47 s; with the way there, after 25 s. On the demo's ten arenas of
     /// `cartomatic-active` (seeds 23–32, simulated clock), 95 % of the objects right after
     /// 32.4 s on average against 33.6 s; on the exploration model's 60 arenas
     /// (`cartomatic_demo::explore`), 34.1 s against 34.4 s to find 95 % of them, the slowest

@@ -201,6 +201,14 @@ impl ServerConfig {
         }
         self.association.validate()?;
         self.fusion.validate()?;
+        let period = self.look.period_s;
+        if !(period.is_finite() && period >= 0.0) {
+            return Err(bad(
+                "look.period_s",
+                period,
+                "must be ≥ 0 s (0: only when the server's owner asks)",
+            ));
+        }
         for (a, axis) in ["x", "y", "z"].iter().enumerate() {
             let (lo, hi) = (self.arena.min[a], self.arena.max[a]);
             if !(lo.is_finite() && hi.is_finite() && lo < hi) {

@@ -348,10 +348,11 @@ impl Shared {
                 world.exploration(),
             )
         };
-        // Outside the world's lock: the next-best views take milliseconds.
-        let explore = exploration
+        // Outside the world's lock: the next-best views take milliseconds. Their shares are
+        // marked below, with the objects' viewpoints, from one set of way lengths.
+        let mut explore = exploration
             .as_ref()
-            .map(|e| e.targets())
+            .map(|e| e.coverage.targets(&e.walls))
             .unwrap_or_default();
         let objects_per_m2 = exploration
             .as_ref()
@@ -374,7 +375,11 @@ impl Shared {
             cfg,
         );
         if let Some(e) = &exploration {
-            e.mark_nearest(requests.iter_mut().flat_map(|r| r.viewpoints.iter_mut()));
+            e.mark_nearest(
+                explore
+                    .iter_mut()
+                    .chain(requests.iter_mut().flat_map(|r| r.viewpoints.iter_mut())),
+            );
         }
         cartomatic_proto::LookRequests {
             requests,

@@ -88,14 +88,17 @@ fn each_view_is_the_nearest_robots_share() {
     let e = exploration(&[("r1", [3.0, 4.0]), ("r3", [10.0, 2.0])]);
     let t = e.targets();
     assert!(t.len() >= 3, "{t:?}");
+    let mut checked = 0;
     for v in &t {
         let (d1, d3) = (way([3.0, 4.0], [v.x, v.y]), way([10.0, 2.0], [v.x, v.y]));
         // The grid's ways are within a few per cent of the true ones: ties are not checked.
         if (d1 - d3).abs() > 0.1 * d1.min(d3) + 0.5 {
             let nearest = if d1 < d3 { "r1" } else { "r3" };
             assert_eq!(v.nearest_robot.as_deref(), Some(nearest), "{v:?}");
+            checked += 1;
         }
     }
+    assert!(2 * checked >= t.len(), "{checked} of {} checked", t.len());
     // Both have a share: the west room's edges for r1, the unseen east room for r3.
     assert!(t.iter().any(|v| v.nearest_robot.as_deref() == Some("r1")));
     assert!(

@@ -318,3 +318,24 @@ async fn look_requests_go_out_when_asked_with_no_period() {
     );
     server.shutdown().await;
 }
+
+/// `[look] period_s`: 1 s by default, 0 for "only when asked", and nothing below 0 or not a
+/// number (a clear error naming the key, not a silent "never").
+#[test]
+fn the_look_period_is_checked_as_loaded() {
+    use cartomatic_server::config::ServerConfig;
+    assert_eq!(ServerConfig::parse("").unwrap().look.period_s, 1.0);
+    assert_eq!(
+        ServerConfig::parse("[look]\nperiod_s = 0\n")
+            .unwrap()
+            .look
+            .period_s,
+        0.0
+    );
+    for bad in ["-1", "nan", "inf"] {
+        let e = ServerConfig::parse(&format!("[look]\nperiod_s = {bad}\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("look.period_s"), "{bad}: {e}");
+    }
+}
