@@ -25,6 +25,22 @@
 //! observation's log-likelihood (1 = plain Bayes) for deployments that find the posterior
 //! over-confident.
 //!
+//! **Views from nearer than the table measured** ([`FusionConfig::near_m`], 0.8 m: the
+//! simulated training database's least viewing distance) are scored by their best class alone,
+//! `P(best = b | t)`, as a single-label classifier's. There the camera sees part of the object,
+//! and the sets are not the ones the table measured: of the views of a fan or a white box in
+//! `cartomatic-active`'s five arenas whose set held both with "fan" on top, 80 % (264 of 328)
+//! were of white boxes from 0.8 m or farther, as the table says, but 35 % (25 of 72) nearer.
+//! Scored by their sets, a robot circling a fan at 0.55 m made it a white box for 46 s
+//! (seed 25); scored by their best class, they make it a fan. Such a view also weighs
+//! [`FusionConfig::near_weight`] (0.3) of a far one: its best class is right 73 % of the time
+//! there, against 93–98 % from 0.8 to 4.4 m, and with a weight of 0.3 the table's odds for a
+//! near fan-on-top view (0.857 against 0.115) become the 65 % fans measured above. A near view
+//! with no member, or two members tied on top, is scored by its set, at the same weight. With
+//! this, the five arenas take 30.2 s to 95 % right, against 32.6 s with near views scored by
+//! their sets, and 39.6 s with near views left out altogether (the object then stays
+//! unresolved until the fleet has explored the arena).
+//!
 //! **Fallback** when the observation's `model_id` is unknown to the server (no calibration
 //! loaded): each candidate is a member with probability `fallback_hit_rate` (0.9) when it is
 //! the true class and `fallback_false_rate` (0.2) otherwise: roughly the thesis's split-and-
@@ -59,6 +75,11 @@ pub struct FusionConfig {
     pub evidence_weight: f64,
     /// Model files (`robot-agent train` output) whose calibration tables the server uses.
     pub models: Vec<std::path::PathBuf>,
+    /// Views from nearer than this (m, robot to object in the map plane) are scored by their
+    /// best class alone; 0: never.
+    pub near_m: f64,
+    /// Weight of such a view's log-likelihood, times `evidence_weight`.
+    pub near_weight: f64,
 }
 
 impl Default for FusionConfig {
@@ -70,6 +91,8 @@ impl Default for FusionConfig {
             fallback_false_rate: 0.2,
             evidence_weight: 1.0,
             models: Vec::new(),
+            near_m: 0.8,
+            near_weight: 0.3,
         }
     }
 }
@@ -96,6 +119,20 @@ impl FusionConfig {
                 "fusion.evidence_weight",
                 self.evidence_weight,
                 "must be in (0, 1]",
+            ));
+        }
+        if !(self.near_weight > 0.0 && self.near_weight <= 1.0) {
+            return Err(crate::ConfigError::new(
+                "fusion.near_weight",
+                self.near_weight,
+                "must be in (0, 1]",
+            ));
+        }
+        if !(self.near_m.is_finite() && self.near_m >= 0.0) {
+            return Err(crate::ConfigError::new(
+                "fusion.near_m",
+                self.near_m,
+                "must be a finite distance ≥ 0",
             ));
         }
         Ok(())
@@ -178,6 +215,10 @@ impl ModelLikelihood {
     /// `ln P(observation's candidates | t)` for every true class `t` of `list` (the list the
     /// tables were made for).
     pub fn log_likelihood(&self, obs: &Observation, list: &ClassList) -> ClassVector {
+        self.log_likelihood_of(obs, list, false)
+    }
+
+    fn log_likelihood_of(&self, obs: &Observation, list: &ClassList, near: bool) -> ClassVector {
         let n = self.n;
         let mut is_member = [false; MAX_CLASSES];
         let mut best = None;
@@ -214,6 +255,13 @@ impl ModelLikelihood {
                 .map(|(&(yes, no), &m)| if m { yes } else { no })
                 .sum();
         }
+        // A near view: its best member alone (with no member, or a tie on top, its set).
+        if near && let Some((b, _, false)) = top {
+            for t in 0..n {
+                out[t] = self.best[t * n + b];
+            }
+            return out;
+        }
         // The order of the set: which member scored best. `P(best = b | t, S)` is taken as
         // the held-out confusion restricted to the set's members (see the module doc).
         if let Some((b, _, false)) = top {
@@ -238,6 +286,8 @@ pub struct Likelihoods {
     models: HashMap<String, ModelLikelihood>,
     fallback: ModelLikelihood,
     weight: f64,
+    near_m: f64,
+    near_weight: f64,
     classes: Arc<ClassList>,
 }
 
@@ -248,6 +298,8 @@ impl Likelihoods {
             models: HashMap::new(),
             fallback: ModelLikelihood::fallback(cfg, classes.len()),
             weight: cfg.evidence_weight,
+            near_m: cfg.near_m,
+            near_weight: cfg.near_weight,
             classes,
         }
     }
@@ -268,9 +320,16 @@ impl Likelihoods {
     /// Weighted `ln P(candidates | t)` of one observation.
     pub fn log_likelihood(&self, obs: &Observation) -> ClassVector {
         let table = self.models.get(&obs.model_id).unwrap_or(&self.fallback);
-        let mut l = table.log_likelihood(obs, &self.classes);
+        let (p, r) = (obs.position, obs.robot_pose.position);
+        let near = (p[0] - r[0]).hypot(p[1] - r[1]) < self.near_m;
+        let mut l = table.log_likelihood_of(obs, &self.classes, near);
+        let w = if near {
+            self.weight * self.near_weight
+        } else {
+            self.weight
+        };
         for v in l.iter_mut() {
-            *v *= self.weight;
+            *v *= w;
         }
         l
     }
@@ -377,5 +436,105 @@ mod tests {
         // a white-box set worse.
         assert!(class_affinity(&sum, &lik.log_likelihood(&obs(&[8]), &list)) > 0.0);
         assert!(class_affinity(&sum, &lik.log_likelihood(&obs(&[3]), &list)) < -1.0);
+    }
+
+    /// A white box's set usually holds "fan" too, a fan's almost never holds "white box"
+    /// (the demo model's held-out table): a {fan, white box} set is a white box's, even with
+    /// "fan" on top, from the training database's distances. From nearer than any of them
+    /// (a robot circling a fan at 0.55 m, `cartomatic-active` seed 25) the top class alone
+    /// counts, at the near weight, since the sets there are not the ones the table measured.
+    #[test]
+    fn a_near_view_is_scored_by_its_best_class_alone() {
+        let list = ClassList::thesis();
+        let n = list.len();
+        let (fan, white_box) = (list.index("fan").unwrap(), list.index("white_box").unwrap());
+        let mut member_rate = vec![vec![0.0; n]; n];
+        let mut best_rate = vec![vec![0.0; n]; n];
+        for t in 0..n {
+            member_rate[t][t] = 0.98;
+            best_rate[t][t] = 1.0;
+        }
+        member_rate[fan][white_box] = 0.02;
+        member_rate[white_box][fan] = 0.765;
+        best_rate[white_box] = vec![0.0; n];
+        best_rate[white_box][white_box] = 0.88;
+        best_rate[white_box][fan] = 0.12;
+        let model = ModelInfo {
+            format_version: cartomatic_proto::model::MODEL_FORMAT_VERSION,
+            model_id: "sha256:near".into(),
+            multi_label: true,
+            classes: list.names().to_vec(),
+            calibration: Calibration {
+                folds: 5,
+                items: vec![50; n],
+                member_rate,
+                best_rate,
+                score_edges: Vec::new(),
+                score_histogram: Vec::new(),
+            },
+        };
+        let view = |distance: f64| {
+            let mut o: Observation =
+                serde_json::from_str(include_str!("../../data/observation.json")).unwrap();
+            o.model_id = model.model_id.clone();
+            o.robot_pose.position = [o.position[0] - distance, o.position[1], 0.0];
+            o.candidates = vec![
+                cartomatic_proto::Candidate {
+                    class: "fan".into(),
+                    score: 0.84,
+                    member: true,
+                },
+                cartomatic_proto::Candidate {
+                    class: "white_box".into(),
+                    score: 0.54,
+                    member: true,
+                },
+            ];
+            o
+        };
+        // ln P(view | fan) − ln P(view | white box).
+        let odds = |cfg: &FusionConfig, distance: f64| {
+            let mut lik = Likelihoods::new(cfg, Arc::new(list.clone()));
+            lik.add_model(&model, cfg).unwrap();
+            let l = lik.log_likelihood(&view(distance));
+            l[fan] - l[white_box]
+        };
+        let cfg = FusionConfig::default();
+        assert!(odds(&cfg, 2.0) < 0.0);
+        assert!(odds(&cfg, cfg.near_m + 0.01) < 0.0);
+        // Near: ln (P(best = fan | fan) / P(best = fan | white box)), Laplace-smoothed over
+        // 50 items and 10 outcomes, times the near weight.
+        let top_only = ((50.0 + 1.0) / 60.0f64).ln() - ((0.12 * 50.0 + 1.0) / 60.0f64).ln();
+        let near = odds(&cfg, 0.55);
+        assert!((near - cfg.near_weight * top_only).abs() < 1e-9, "{near}");
+        assert!(near > 0.0);
+        let never = FusionConfig { near_m: 0.0, ..cfg };
+        assert!(odds(&never, 0.55) < 0.0);
+    }
+
+    #[test]
+    fn the_near_settings_are_checked() {
+        assert!(FusionConfig::default().validate().is_ok());
+        let off = FusionConfig {
+            near_m: 0.0,
+            ..FusionConfig::default()
+        };
+        assert!(off.validate().is_ok());
+        for bad in [-0.1, f64::NAN, f64::INFINITY] {
+            let cfg = FusionConfig {
+                near_m: bad,
+                ..FusionConfig::default()
+            };
+            let e = cfg.validate().unwrap_err().to_string();
+            assert!(e.contains("fusion.near_m"), "{bad}: {e}");
+        }
+        for bad in [0.0, 1.5, f64::NAN] {
+            let cfg = FusionConfig {
+                near_weight: bad,
+                ..FusionConfig::default()
+            };
+            let e = cfg.validate().unwrap_err().to_string();
+            assert!(e.contains("fusion.near_weight"), "{bad}: {e}");
+        }
     }
 }
