@@ -17,7 +17,8 @@ pub const SERVER_UPDATES: &str = "cartomatic/v1/server/updates";
 /// server applies too.
 pub const SERVER_ADMIN: &str = "cartomatic/v1/server/admin";
 /// The look requests (`{"requests": [LookRequest]}` JSON, every second, from the active
-/// server): where robots should look next to resolve the map.
+/// server): where robots should look next to resolve the map. The server's publisher caches
+/// the latest list (zenoh-ext): a subscriber with history has it as it joins.
 pub const SERVER_LOOK_REQUESTS: &str = "cartomatic/v1/server/look_requests";
 /// Every active server's liveliness token (`.../server/active/{name}`): at most one holds it.
 pub const ALL_SERVER_ACTIVE: &str = "cartomatic/v1/server/active/*";

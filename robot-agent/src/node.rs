@@ -26,7 +26,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use zenoh::Wait;
 use zenoh::bytes::Encoding;
-use zenoh_ext::AdvancedPublisherBuilderExt;
+use zenoh_ext::{AdvancedPublisherBuilderExt, AdvancedSubscriberBuilderExt};
 
 /// Errors of the networked agent.
 #[derive(Debug, thiserror::Error)]
@@ -778,8 +778,11 @@ pub fn run_agent(
             }
             let receive = f.receiver();
             Some(
+                // With history: the server's latest list at once (its publisher caches
+                // it), and again from a server that starts after this robot.
                 session
                     .declare_subscriber(keys::SERVER_LOOK_REQUESTS)
+                    .history(presets::history())
                     .callback(move |sample| receive(&sample.payload().to_bytes()))
                     .wait()
                     .map_err(zerr)?,

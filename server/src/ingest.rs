@@ -31,7 +31,7 @@ use std::sync::Arc;
 use std::time::Instant;
 use zenoh::Wait;
 use zenoh::sample::SampleKind;
-use zenoh_ext::AdvancedSubscriberBuilderExt;
+use zenoh_ext::{AdvancedPublisherBuilderExt, AdvancedSubscriberBuilderExt};
 
 /// Errors of the Zenoh side.
 #[derive(Debug, thiserror::Error)]
@@ -654,9 +654,17 @@ impl ZenohIngest {
                 }
             }
         });
+        // The latest list is cached: a robot that joins (or a server that restarts under
+        // running robots, with publisher detection) has it at once, not at the next period.
+        // In `cartomatic-demo` real time, two robots of three started just after the server's
+        // first list and went without one for a second, while the third chose at once. (A
+        // cache needs sequence numbers: the miss detection's, in lieu of timestamping.)
         let look_pub = session
             .declare_publisher(keys::SERVER_LOOK_REQUESTS)
             .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
+            .cache(presets::cache(1))
+            .sample_miss_detection(presets::miss_detection())
+            .publisher_detection()
             .await
             .map_err(z)?;
         let s = Arc::clone(shared);

@@ -319,6 +319,35 @@ async fn look_requests_go_out_when_asked_with_no_period() {
     server.shutdown().await;
 }
 
+/// A robot that joins after a list went out has it at once, not a period later: the server's
+/// publisher caches its latest list, and an agent's subscriber asks for it (history). Here the
+/// period is 30 s, so without the cache nothing would come before the test's limit.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_robot_that_joins_late_has_the_latest_list_at_once() {
+    use zenoh_ext::AdvancedSubscriberBuilderExt;
+    let (server, client, _rx, _publisher) = start(|c| c.look.period_s = 30.0).await;
+    // The first list went out as the server started, before this session connected.
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let (tx, late) = flume::unbounded();
+    let _sub = client
+        .declare_subscriber(keys::SERVER_LOOK_REQUESTS)
+        .history(cartomatic_zenoh::presets::history())
+        .callback(move |s| {
+            let _ = tx.send(s.payload().to_bytes().into_owned());
+        })
+        .await
+        .unwrap();
+    let body = tokio::time::timeout(Duration::from_secs(5), late.recv_async())
+        .await
+        .expect("the cached list, within 5 s")
+        .unwrap();
+    let got: cartomatic_proto::LookRequests = serde_json::from_slice(&body).unwrap();
+    // An empty map: no object requests, the whole arena to explore.
+    assert!(got.requests.is_empty(), "{got:?}");
+    assert!(!got.explore.is_empty(), "{got:?}");
+    server.shutdown().await;
+}
+
 /// `[look] period_s`: 1 s by default, 0 for "only when asked", and nothing below 0 or not a
 /// number (a clear error naming the key, not a silent "never").
 #[test]
