@@ -100,34 +100,27 @@ impl Default for FusionConfig {
 impl FusionConfig {
     /// Checks the parameters.
     pub fn validate(&self) -> Result<(), crate::ConfigError> {
-        let p = |name: &str, v: f64| {
-            if v > 0.0 && v < 1.0 {
+        // In (0, 1), or (0, 1] for a weight.
+        let unit = |name: &str, v: f64, one: bool| {
+            if v > 0.0 && (v < 1.0 || (one && v == 1.0)) {
                 Ok(())
             } else {
                 Err(crate::ConfigError::new(
                     format!("fusion.{name}"),
                     v,
-                    "must be in (0, 1)",
+                    if one {
+                        "must be in (0, 1]"
+                    } else {
+                        "must be in (0, 1)"
+                    },
                 ))
             }
         };
-        p("resolve_confidence", self.resolve_confidence)?;
-        p("fallback_hit_rate", self.fallback_hit_rate)?;
-        p("fallback_false_rate", self.fallback_false_rate)?;
-        if !(self.evidence_weight > 0.0 && self.evidence_weight <= 1.0) {
-            return Err(crate::ConfigError::new(
-                "fusion.evidence_weight",
-                self.evidence_weight,
-                "must be in (0, 1]",
-            ));
-        }
-        if !(self.near_weight > 0.0 && self.near_weight <= 1.0) {
-            return Err(crate::ConfigError::new(
-                "fusion.near_weight",
-                self.near_weight,
-                "must be in (0, 1]",
-            ));
-        }
+        unit("resolve_confidence", self.resolve_confidence, false)?;
+        unit("fallback_hit_rate", self.fallback_hit_rate, false)?;
+        unit("fallback_false_rate", self.fallback_false_rate, false)?;
+        unit("evidence_weight", self.evidence_weight, true)?;
+        unit("near_weight", self.near_weight, true)?;
         if !(self.near_m.is_finite() && self.near_m >= 0.0) {
             return Err(crate::ConfigError::new(
                 "fusion.near_m",
@@ -239,9 +232,14 @@ impl ModelLikelihood {
             }
         }
         let mut out = ClassVector::zeros(n);
-        if !self.multi_label
-            && let Some(b) = best
-        {
+        // Scored by one class: a single-label classifier's best, or a near view's best member
+        // (a near view with no member, or a tie on top, is scored by its set).
+        let single = if self.multi_label {
+            top.filter(|&(_, _, tied)| near && !tied).map(|(b, _, _)| b)
+        } else {
+            best
+        };
+        if let Some(b) = single {
             for t in 0..n {
                 out[t] = self.best[t * n + b];
             }
@@ -254,13 +252,6 @@ impl ModelLikelihood {
                 .zip(&is_member[..n])
                 .map(|(&(yes, no), &m)| if m { yes } else { no })
                 .sum();
-        }
-        // A near view: its best member alone (with no member, or a tie on top, its set).
-        if near && let Some((b, _, false)) = top {
-            for t in 0..n {
-                out[t] = self.best[t * n + b];
-            }
-            return out;
         }
         // The order of the set: which member scored best. `P(best = b | t, S)` is taken as
         // the held-out confusion restricted to the set's members (see the module doc).

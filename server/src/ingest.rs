@@ -658,12 +658,13 @@ impl ZenohIngest {
         // running robots, with publisher detection) has it at once, not at the next period.
         // In `cartomatic-demo` real time, two robots of three started just after the server's
         // first list and went without one for a second, while the third chose at once. (A
-        // cache needs sequence numbers: the miss detection's, in lieu of timestamping.)
+        // cache needs sequence numbers: the miss detection's, without heartbeats, in lieu of
+        // timestamping.)
         let look_pub = session
             .declare_publisher(keys::SERVER_LOOK_REQUESTS)
             .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
             .cache(presets::cache(1))
-            .sample_miss_detection(presets::miss_detection())
+            .sample_miss_detection(zenoh_ext::MissDetectionConfig::default())
             .publisher_detection()
             .await
             .map_err(z)?;
