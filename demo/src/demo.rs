@@ -22,6 +22,7 @@ use cartomatic_classify::model::{ClassifierSpec, Model};
 use cartomatic_classify::{Dataset, FeatureSets};
 use cartomatic_fusion::floorplan::Wall;
 use cartomatic_fusion::world::ObjectFilter;
+use cartomatic_perception::relocalise::RelocaliseConfig;
 use cartomatic_proto::{FusedObject, ObjectStatus, Observation, THESIS_CLASSES, keys};
 use cartomatic_server::app::{self, Running, ServeOptions, StartError};
 use cartomatic_server::config::ServerConfig;
@@ -112,6 +113,9 @@ pub struct DemoOptions {
     /// Train the demo's model with a `background` class ([`demo_model_with`]): the agents
     /// then publish only what is not background.
     pub background: bool,
+    /// With a floor plan and a drifting localisation (`hard`), the agents correct their poses
+    /// against the walls ([`relocalise_of`]) and the server's relative drift filter stays off.
+    pub relocalise: bool,
     /// Print a progress line this often (none: quiet).
     pub progress_every: Option<Duration>,
 }
@@ -136,6 +140,7 @@ impl Default for DemoOptions {
             floorplan: true,
             active: false,
             background: false,
+            relocalise: true,
             progress_every: Some(Duration::from_secs(5)),
         }
     }
@@ -278,6 +283,23 @@ pub fn walls_of(sim: &Simulation) -> Vec<Wall> {
             thickness: f64::from(w.thickness),
         })
         .collect()
+}
+
+/// The agents' correction of a drifting localisation against the arena's walls
+/// ([`cartomatic_perception::relocalise`]), with the simulator's drift as its prior; `None`
+/// for a LIDAR's localisation (the default arena's few centimetres).
+pub fn relocalise_of(sim: &Simulation) -> Option<(RelocaliseConfig, Vec<Wall>)> {
+    let robot = &sim.config.robot;
+    if robot.position_drift_m <= RobotConfig::default().position_drift_m {
+        return None;
+    }
+    let config = RelocaliseConfig {
+        position_sigma_m: f64::from(robot.position_drift_m * DRIFT_SIGMA_PER_AMPLITUDE),
+        heading_sigma_deg: f64::from(robot.heading_drift_rad * DRIFT_SIGMA_PER_AMPLITUDE)
+            .to_degrees(),
+        ..RelocaliseConfig::default()
+    };
+    Some((config, walls_of(sim)))
 }
 
 /// The nearest true object to `xy` and its distance.
@@ -876,6 +898,16 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
     };
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let mut config = server_config(&sim, &opts.http, &opts.log_dir, &model_file);
+    let relocalise = (opts.floorplan && opts.relocalise)
+        .then(|| relocalise_of(&sim))
+        .flatten();
+    if relocalise.is_some() {
+        // The agents put their poses right against the walls, in absolute terms; the server's
+        // relative filter, with the raw drift's σ as its prior, would move the corrected views
+        // by more than what is left of their drift (hard arena, seeds 23–27 on the simulated
+        // clock: median position error 0.08–0.15 m with it, 0.08–0.09 m without).
+        config.association.drift.enabled = false;
+    }
     if opts.lockstep {
         // The look requests go out when the conductor says, once a simulated second.
         config.look.period_s = 0.0;
@@ -924,6 +956,7 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
         cfg.unpaced = opts.unpaced || opts.lockstep;
         cfg.look = opts.active.then(robot_agent::look::LookFollow::default);
         cfg.lockstep = clock.as_ref().map(|c| (Arc::clone(c), r));
+        cfg.relocalise = relocalise.clone();
         let phase = if opts.lockstep {
             Duration::ZERO
         } else {

@@ -88,6 +88,10 @@ struct DemoArgs {
     /// the map without a floor plan.
     #[arg(long)]
     background: bool,
+    /// With --hard and the floor plan, the agents do not correct their drifting poses against
+    /// its walls (the server's relative drift filter then does what it can).
+    #[arg(long)]
+    no_relocalise: bool,
     /// Print the final report as JSON instead of the table.
     #[arg(long)]
     json: bool,
@@ -123,6 +127,7 @@ async fn demo(a: DemoArgs) -> Result<()> {
         floorplan: !a.no_floorplan,
         active: a.active,
         background: a.background,
+        relocalise: !a.no_relocalise,
         progress_every: Some(std::time::Duration::from_secs_f64(a.progress)),
     };
     eprintln!(

@@ -1,31 +1,14 @@
 //! The floor plan the map page draws (`GET /api/v1/floorplan`): the arena bounds of
 //! `[arena]` and, when known, the walls. Pure.
 //!
-//! The walls come from `[arena].floorplan_file`, a JSON document with a `walls` array of
-//! `{"from": [x, y], "to": [x, y], "thickness": t}` in `map` (m); other fields are ignored, so
-//! the simulator's ground truth (`cartomatic-demo --truth-out`) is a valid floor plan. The demo
-//! sets its arena's walls directly. Without walls the page draws the bounds only.
+//! The walls come from `[arena].floorplan_file`, a floor-plan document
+//! ([`cartomatic_proto::floorplan`]: the simulator's ground truth is one). The demo sets its
+//! arena's walls directly. Without walls the page draws the bounds only.
 
 use crate::validate::ArenaBounds;
+pub use cartomatic_proto::floorplan::{MAX_WALLS, Wall};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
-
-/// One wall segment on the floor.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
-pub struct Wall {
-    /// One end (m).
-    pub from: [f64; 2],
-    /// The other end (m).
-    pub to: [f64; 2],
-    /// Thickness (m).
-    #[serde(default = "default_thickness")]
-    pub thickness: f64,
-}
-
-fn default_thickness() -> f64 {
-    0.1
-}
 
 /// The rectangle robots explore.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -47,9 +30,6 @@ pub struct FloorPlan {
     pub walls: Vec<Wall>,
 }
 
-/// Most walls a floor-plan file may hold.
-pub const MAX_WALLS: usize = 10_000;
-
 impl FloorPlan {
     /// The bounds of `arena`, no walls.
     pub fn bounds(arena: &ArenaBounds) -> Self {
@@ -62,32 +42,14 @@ impl FloorPlan {
         }
     }
 
-    /// Parses the `walls` of a floor-plan JSON document; checks every number is finite.
+    /// Parses the `walls` of a floor-plan JSON document ([`cartomatic_proto::floorplan`]).
     pub fn parse_walls(json: &[u8]) -> Result<Vec<Wall>, String> {
-        #[derive(Deserialize)]
-        struct Doc {
-            walls: Vec<Wall>,
-        }
-        let doc: Doc = serde_json::from_slice(json).map_err(|e| e.to_string())?;
-        if doc.walls.len() > MAX_WALLS {
-            return Err(format!("{} walls, at most {MAX_WALLS}", doc.walls.len()));
-        }
-        for (i, w) in doc.walls.iter().enumerate() {
-            let all = [w.from[0], w.from[1], w.to[0], w.to[1], w.thickness];
-            if all.iter().any(|v| !v.is_finite()) || w.thickness < 0.0 {
-                return Err(format!(
-                    "wall {i}: coordinates and thickness must be finite, thickness ≥ 0"
-                ));
-            }
-        }
-        Ok(doc.walls)
+        cartomatic_proto::floorplan::parse_walls(json)
     }
 
     /// Reads the walls of a floor-plan file.
     pub fn load_walls(path: &Path) -> Result<Vec<Wall>, String> {
-        let bytes =
-            std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-        Self::parse_walls(&bytes).map_err(|e| format!("{}: {e}", path.display()))
+        cartomatic_proto::floorplan::load_walls(path)
     }
 }
 
@@ -128,18 +90,5 @@ mod tests {
         assert!((distance_to_centreline([1.0, 0.3], &w) - 0.3).abs() < 1e-12);
         assert!((distance_to_centreline([3.0, 0.0], &w) - 1.0).abs() < 1e-12);
         assert!((distance_to_centreline([-3.0, 4.0], &w) - 5.0).abs() < 1e-12);
-    }
-
-    #[test]
-    fn bad_floor_plans_are_refused() {
-        assert!(FloorPlan::parse_walls(b"{}").is_err());
-        assert!(FloorPlan::parse_walls(b"not json").is_err());
-        assert!(FloorPlan::parse_walls(br#"{"walls":[{"from":[0,0],"to":[1,1e999]}]}"#).is_err());
-        assert!(
-            FloorPlan::parse_walls(br#"{"walls":[{"from":[0,0],"to":[1,0],"thickness":-1}]}"#)
-                .is_err()
-        );
-        let ok = FloorPlan::parse_walls(br#"{"walls":[{"from":[0,0],"to":[1,0]}]}"#).unwrap();
-        assert_eq!(ok[0].thickness, 0.1);
     }
 }

@@ -28,6 +28,7 @@ pub mod io;
 pub mod pipeline;
 pub mod placement;
 pub mod preview;
+pub mod relocalise;
 pub mod segment;
 
 pub use cloud::PointCloud;

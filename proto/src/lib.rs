@@ -19,6 +19,7 @@
 
 pub mod classes;
 pub mod csv;
+pub mod floorplan;
 pub mod keys;
 pub mod model;
 pub mod wire;

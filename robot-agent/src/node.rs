@@ -15,7 +15,9 @@ use cartomatic_perception::pipeline::{Perception, PerceptionConfig};
 use cartomatic_perception::placement::{
     FrameContext, PlacementConfig, map_from_robot, observation, place,
 };
+use cartomatic_perception::relocalise::{RelocaliseConfig, Relocaliser};
 use cartomatic_perception::{FloorMode, PointCloud};
+use cartomatic_proto::floorplan::Wall;
 use cartomatic_proto::{Observation, Pose, RobotStatus, keys};
 use cartomatic_sim::{Renderer, Simulation};
 use cartomatic_zenoh::presets;
@@ -400,6 +402,9 @@ pub struct AgentConfig {
     /// observations and status in turn, stamps from the clock's epoch ([`crate::lockstep`]).
     /// Implies `unpaced`.
     pub lockstep: Option<(std::sync::Arc<crate::lockstep::Lockstep>, usize)>,
+    /// Correct the localisation's drift against these walls of the floor plan
+    /// ([`cartomatic_perception::relocalise`]); `None`: the reported pose as it is.
+    pub relocalise: Option<(RelocaliseConfig, Vec<Wall>)>,
 }
 
 impl AgentConfig {
@@ -421,6 +426,7 @@ impl AgentConfig {
             publish_unrecognised: false,
             look: None,
             lockstep: None,
+            relocalise: None,
         }
     }
 }
@@ -441,6 +447,13 @@ pub struct AgentStats {
     pub look_goals: u64,
     /// Segments the model's `background` class took: not objects, not published.
     pub background_rejected: u64,
+    /// Frames whose pose the floor plan's walls corrected (`--floorplan`: enough wall points
+    /// in view); the others kept the correction of the frames before.
+    pub frames_relocalised: u64,
+    /// The correction in use against the floor plan: `[dx, dy]` (m) and `dyaw` (rad) added to
+    /// the reported pose.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pose_correction: Option<[f64; 3]>,
     /// Errors by kind.
     pub errors: BTreeMap<String, u64>,
     /// Per-frame processing times of the last frames (ms).
@@ -462,6 +475,9 @@ pub struct AgentFile {
     pub extrinsic: Option<Extrinsic>,
     /// `[look]`: follow the server's look requests with these settings.
     pub look: Option<crate::look::LookFollow>,
+    /// `[relocalise]`: the correction against the floor plan (`robot-agent run --floorplan`
+    /// turns it on).
+    pub relocalise: Option<RelocaliseConfig>,
 }
 
 impl AgentFile {
@@ -595,6 +611,8 @@ pub struct FrameProcessor {
     pub background_rejected: u64,
     /// The agent run its observations carry (`Observation::session`); 0 until set.
     pub session: u32,
+    /// The localisation's correction against the floor plan, if it has one.
+    pub relocaliser: Option<Relocaliser>,
 }
 
 /// The class name that means "not an object" in a model ([`FrameProcessor`] drops what it
@@ -637,6 +655,10 @@ impl FrameProcessor {
             background: model.classes.iter().position(|c| c == BACKGROUND_CLASS),
             background_rejected: 0,
             session: 0,
+            relocaliser: config
+                .relocalise
+                .as_ref()
+                .map(|(c, walls)| Relocaliser::new(c.clone(), walls)),
             model,
         })
     }
@@ -681,6 +703,15 @@ impl FrameProcessor {
         pose: [f64; 3],
     ) -> Vec<(Observation, Vec<u32>, [[f64; 3]; 3])> {
         let result = self.perception.process(cloud, &self.floor);
+        // The wall points put the pose right before anything is placed with it.
+        let pose = match self.relocaliser.as_mut() {
+            Some(r) => {
+                let walls = r.wall_points(cloud, &result.objects, &self.robot_from_camera, pose);
+                r.correct(stamp_ns as f64 * 1e-9, pose, &walls);
+                r.apply(pose)
+            }
+            None => pose,
+        };
         let m = map_from_robot(pose[0], pose[1], pose[2]);
         let ctx = FrameContext {
             robot_id,
@@ -929,9 +960,18 @@ pub fn run_agent(
             stats.background_rejected = processor.background_rejected;
             cache_watch.warn(&config.robot_id);
             stats.observations_evicted = cache_watch.evicted();
+            // The status reports the pose the frame's objects were placed with.
+            let pose = match &processor.relocaliser {
+                Some(r) => {
+                    stats.frames_relocalised = r.frames_fixed;
+                    stats.pose_correction = Some(r.correction());
+                    r.apply(frame.pose)
+                }
+                None => frame.pose,
+            };
             last_pose = Some(Pose {
-                position: [frame.pose[0], frame.pose[1], 0.0],
-                orientation: cartomatic_perception::placement::yaw_quaternion(frame.pose[2]),
+                position: [pose[0], pose[1], 0.0],
+                orientation: cartomatic_perception::placement::yaw_quaternion(pose[2]),
             });
             if let Some(f) = follower.as_mut()
                 && let Some((object, viewpoint)) =

@@ -42,6 +42,11 @@ pub struct RunArgs {
     /// simulator's.
     #[arg(long, value_name = "N")]
     sim_objects: Option<usize>,
+    /// The `sim` source's arena is the hard one (`cartomatic-demo --hard`: touching clusters,
+    /// a SLAM-like drift of σ 0.15 m and 3°); match `--sim-robots` and `--sim-objects` to the
+    /// demo's (3 and 60 in issue #19's setting).
+    #[arg(long)]
+    sim_hard: bool,
     /// Simulation time of the first frame (s).
     #[arg(long, default_value_t = 0.0)]
     start: f32,
@@ -61,9 +66,16 @@ pub struct RunArgs {
     /// the distance, dwell, topic and timeouts, and turns this on too).
     #[arg(long)]
     follow_looks: bool,
+    /// The arena's floor plan (a JSON document with a `walls` array, as the server's
+    /// `[arena].floorplan_file`): the agent corrects its localisation's drift by putting the
+    /// wall points of each frame on the walls, before it places objects (the config file's
+    /// `[relocalise]` table sets the prior and the gates).
+    #[arg(long, value_name = "FILE")]
+    floorplan: Option<PathBuf>,
     /// TOML file with `[extrinsic]` (the camera on the robot), `[perception]` (floor and
-    /// segmentation), `[placement]` (localisation and depth uncertainties) and `[look]`
-    /// (following look requests) tables; flags override it.
+    /// segmentation), `[placement]` (localisation and depth uncertainties), `[look]`
+    /// (following look requests) and `[relocalise]` (the correction against `--floorplan`)
+    /// tables; flags override it.
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
     #[command(flatten)]
@@ -149,10 +161,25 @@ impl RosArgs {
 pub fn run(a: RunArgs) -> Result<()> {
     let model = Model::load(&a.model).context("loading the model")?;
     let mut config = AgentConfig::new(&a.robot_id);
+    let mut relocalise = None;
     if let Some(path) = &a.config {
-        robot_agent::node::AgentFile::load(path)
-            .map_err(anyhow::Error::msg)?
-            .apply(&mut config);
+        let file = robot_agent::node::AgentFile::load(path).map_err(anyhow::Error::msg)?;
+        relocalise = file.relocalise.clone();
+        file.apply(&mut config);
+    }
+    if let Some(path) = &a.floorplan {
+        let walls = cartomatic_proto::floorplan::load_walls(path)
+            .map_err(anyhow::Error::msg)
+            .context("loading the floor plan")?;
+        let settings = relocalise.unwrap_or_default();
+        settings
+            .validate()
+            .context("checking the config's [relocalise] table")?;
+        tracing::info!(
+            walls = walls.len(),
+            "correcting the localisation against the floor plan"
+        );
+        config.relocalise = Some((settings, walls));
     }
     if !(a.rate.is_finite() && a.rate > 0.0) {
         bail!(
@@ -210,7 +237,11 @@ pub fn run(a: RunArgs) -> Result<()> {
             node: Box::new(join_ros2(&a, &config)?),
         },
         "sim" => {
-            let mut cfg = SimConfig::default();
+            let mut cfg = if a.sim_hard {
+                SimConfig::hard(SimConfig::default().robots)
+            } else {
+                SimConfig::default()
+            };
             if let Some(n) = a.sim_robots {
                 if n == 0 {
                     bail!("--sim-robots must be at least 1");

@@ -9,5 +9,6 @@ mod inputs;
 mod publish;
 mod python;
 mod recovery;
+mod relocalise;
 mod ros2;
 mod rosbag;

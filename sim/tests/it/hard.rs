@@ -57,3 +57,79 @@ fn the_hard_arena_has_touching_clusters_and_a_slam_like_drift() {
     // white noise, twice).
     assert!(step < 0.1 + 4.0 * 0.02, "{step}");
 }
+
+/// The hard arena's walls as a floor plan.
+fn floor_plan(sim: &Simulation) -> Vec<cartomatic_proto::floorplan::Wall> {
+    sim.arena
+        .walls
+        .iter()
+        .map(|w| cartomatic_proto::floorplan::Wall {
+            from: w.from.map(f64::from),
+            to: w.to.map(f64::from),
+            thickness: f64::from(w.thickness),
+        })
+        .collect()
+}
+
+/// A robot that knows the floor plan corrects its drifting pose with the walls its camera sees
+/// (`cartomatic_perception::relocalise`): over 30 s of rendered frames of the hard arena, the
+/// corrected pose is a fraction of the reported one's error off the true pose.
+#[test]
+fn a_robot_that_knows_the_floor_plan_corrects_its_drift_with_the_walls_it_sees() {
+    use cartomatic_perception::relocalise::{RelocaliseConfig, Relocaliser};
+    use cartomatic_perception::{FloorMode, Perception};
+    let cfg = SimConfig::hard(3);
+    let sim = Simulation::new(23, &cfg);
+    let rc = cfg.extrinsic().robot_from_camera();
+    let mut perception = Perception::new(cfg.perception());
+    let mut relocaliser = Relocaliser::new(RelocaliseConfig::default(), &floor_plan(&sim));
+    let mut renderer = cartomatic_sim::Renderer::default();
+    let (mut reported, mut corrected) = ((0.0, 0.0), (0.0, 0.0));
+    let (mut n, mut fixed) = (0.0, 0);
+    for r in 0..3 {
+        for k in 0..60 {
+            let t = k as f32 * 0.5;
+            let f = sim.frame_with(&mut renderer, r, t);
+            let p = f.reported_pose;
+            let pose = [f64::from(p.x), f64::from(p.y), f64::from(p.yaw)];
+            let result = perception.process(&f.cloud, &FloorMode::Calibrated(rc));
+            let walls = relocaliser.wall_points(&f.cloud, &result.objects, &rc, pose);
+            relocaliser.correct(f64::from(t), pose, &walls);
+            let c = relocaliser.apply(pose);
+            let truth = f.true_pose;
+            let err = |q: [f64; 3]| {
+                let dyaw = (q[2] - f64::from(truth.yaw) + std::f64::consts::PI)
+                    .rem_euclid(std::f64::consts::TAU)
+                    - std::f64::consts::PI;
+                (
+                    (q[0] - f64::from(truth.x)).hypot(q[1] - f64::from(truth.y)),
+                    dyaw.abs().to_degrees(),
+                )
+            };
+            let (a, b) = (err(pose), err(c));
+            reported = (reported.0 + a.0, reported.1 + a.1);
+            corrected = (corrected.0 + b.0, corrected.1 + b.1);
+            n += 1.0;
+        }
+        fixed += relocaliser.frames_fixed;
+        relocaliser = Relocaliser::new(RelocaliseConfig::default(), &floor_plan(&sim));
+    }
+    let (reported, corrected) = (
+        (reported.0 / n, reported.1 / n),
+        (corrected.0 / n, corrected.1 / n),
+    );
+    eprintln!(
+        "mean pose error: reported {:.3} m {:.2}°, corrected {:.3} m {:.2}° ({fixed} of {n} frames \
+         saw walls)",
+        reported.0, reported.1, corrected.0, corrected.1
+    );
+    assert!(reported.0 > 0.1, "the hard arena drifts: {reported:?}");
+    assert!(
+        corrected.0 < 0.4 * reported.0,
+        "{reported:?} → {corrected:?}"
+    );
+    assert!(
+        corrected.1 < 0.5 * reported.1,
+        "{reported:?} → {corrected:?}"
+    );
+}
