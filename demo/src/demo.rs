@@ -951,6 +951,7 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
     for r in 0..opts.robots {
         let z = zenoh_config(&[], std::slice::from_ref(&endpoint), None)?;
         let mut cfg = AgentConfig::new(&Simulation::robot_id(r));
+        cfg.perception = sim.config.perception();
         cfg.rate_hz = opts.rate_hz;
         cfg.max_frames = Some(frames);
         cfg.unpaced = opts.unpaced || opts.lockstep;

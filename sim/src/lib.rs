@@ -50,6 +50,14 @@ pub struct SimConfig {
 /// 2 · E[a²] · ½ / 4 = 0.1458 (E[a²] = 7/12).
 pub const DRIFT_SIGMA_PER_AMPLITUDE: f32 = 0.381_88;
 
+/// The footprint merge's group diameter where objects touch (m): two neighbours whose
+/// footprints fit in 0.7 m together (a ball and a box) would join, while a chair's parts
+/// need 0.55–0.7 m. Measured on the hard arena (`cartomatic-demo --hard --robots 3 --objects
+/// 60 --duration 30 --background --active --lockstep`, seeds 23–27, floor plan on): with 0.7
+/// m, 240 of 300 true objects found, fused accuracy 91.1 %, 1 duplicate; 0.6 m: 266, 97.0 %,
+/// 6; 0.55 m: 267, 97.1 %, 8; 0.5 m: 268, 96.8 %, 13; no second stage: 269, 91.5 %, 39.
+pub const TOUCHING_GROUP_DIAMETER_M: f64 = 0.6;
+
 impl Default for SimConfig {
     fn default() -> Self {
         Self {
@@ -88,11 +96,16 @@ impl SimConfig {
     /// arena), groups up to 0.7 m across joined (the arena keeps objects `clearance_m` = 0.3 m
     /// apart, and no object is wider than 0.7 m), and walls removed from segments wider than any
     /// object. Edge-aware segmentation was measured too and recovers no more here (81 %, before
-    /// wall removal).
+    /// wall removal). Where objects may touch (`clearance_m` below 0.3 m: the hard arena),
+    /// groups up to [`TOUCHING_GROUP_DIAMETER_M`] only.
     pub fn perception(&self) -> cartomatic_perception::pipeline::PerceptionConfig {
         let mut c = cartomatic_perception::pipeline::PerceptionConfig::default();
         c.segmentation.footprint.enabled = true;
-        c.segmentation.footprint.group_diameter_m = 0.7;
+        c.segmentation.footprint.group_diameter_m = if self.arena.clearance_m >= 0.3 {
+            0.7
+        } else {
+            TOUCHING_GROUP_DIAMETER_M
+        };
         c.segmentation.structure.enabled = true;
         c
     }

@@ -162,6 +162,10 @@ pub fn run(a: RunArgs) -> Result<()> {
     let model = Model::load(&a.model).context("loading the model")?;
     let mut config = AgentConfig::new(&a.robot_id);
     let mut relocalise = None;
+    if a.sim_hard && a.source == "sim" {
+        // The hard arena's objects touch: its perception settings.
+        config.perception = SimConfig::hard(1).perception();
+    }
     if let Some(path) = &a.config {
         let file = robot_agent::node::AgentFile::load(path).map_err(anyhow::Error::msg)?;
         relocalise = file.relocalise.clone();
