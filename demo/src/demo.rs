@@ -800,6 +800,8 @@ pub struct DemoReport {
     pub look_goals: u64,
     /// Segments the agents' background class took (`--background`): not published.
     pub background_rejected: u64,
+    /// Frames whose pose the agents corrected against the floor plan's walls.
+    pub frames_relocalised: u64,
     /// Seconds until 95 % of the true objects were resolved with their right class (none:
     /// never in the run).
     pub time_to_95_right_s: Option<f64>,
@@ -1080,6 +1082,7 @@ impl Demo {
         }
         let mut per_robot = Vec::new();
         let (mut frames, mut dropped, mut published, mut goals, mut background) = (0, 0, 0, 0, 0);
+        let mut relocalised = 0;
         for a in agents {
             let id = a.robot_id.clone();
             let st = a
@@ -1090,6 +1093,7 @@ impl Demo {
             published += st.observations_published;
             goals += st.look_goals;
             background += st.background_rejected;
+            relocalised += st.frames_relocalised;
             per_robot.push((
                 id,
                 st.frames_processed,
@@ -1146,6 +1150,7 @@ impl Demo {
             single_view,
             look_goals: goals,
             background_rejected: background,
+            frames_relocalised: relocalised,
             time_to_95_right_s: time_to_right(&series, truth.len(), 0.95),
             lockstep_timeouts,
             series,
@@ -1380,6 +1385,10 @@ pub fn summary_table(r: &DemoReport) -> String {
     row(
         "segments taken as background (--background)",
         r.background_rejected.to_string(),
+    );
+    row(
+        "frames relocalised against the walls (--hard)",
+        r.frames_relocalised.to_string(),
     );
     if let Some(c) = r.cpu_cores_used {
         row("CPU (cores busy on average)", format!("{c:.2}"));
