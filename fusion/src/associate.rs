@@ -66,6 +66,16 @@ pub struct AssociationConfig {
     /// (footprint circles 0.3 m apart) are never that close, and neither are the red ball and
     /// the orange cylinder 0.3 m apart of the fusion tests (0.8 × 0.27 m).
     pub overlap_merge: f64,
+    /// Two tracks whose posteriors both put more than [`SAME_CLASS_SURE`] on one class merge
+    /// when closer than this share of the longer one's longest extent: pieces of one chair
+    /// (its seat and legs in some frames, its backrest in others) that `overlap_merge`, with
+    /// the footprint's narrower width, keeps apart where objects touch. Two objects of one
+    /// class standing side by side are at least their width apart. 0 turns it off. 0.7: on
+    /// the hard arena (`cartomatic-demo --hard --robots 3 --objects 60 --duration 30
+    /// --background --active --lockstep`, seeds 23–27) duplicates 6 → 1 with 265 of 300 true
+    /// objects found (266 without); 0.6: 3 duplicates, 266 found; 0.8: 2 and 261 (two objects
+    /// of one class taken for one).
+    pub same_class_merge: f64,
     /// Most tracks in all; an observation that would start one more is refused
     /// (`track_cap`). A CAROTTE arena holds tens of objects; the cap bounds memory (each track
     /// keeps `recent_observations` payloads) and the cost of each tick's object list.
@@ -98,6 +108,7 @@ impl Default for AssociationConfig {
             merge: true,
             wall_margin_m: 0.1,
             overlap_merge: 0.8,
+            same_class_merge: 0.7,
             max_tracks: 10_000,
             max_tracks_per_robot: 1_000,
             tentative_expiry_s: 600,
@@ -127,8 +138,13 @@ impl AssociationConfig {
                 return err(name, v, "must be > 0");
             }
         }
-        if !(self.overlap_merge.is_finite() && (0.0..=1.0).contains(&self.overlap_merge)) {
-            return err("overlap_merge", self.overlap_merge, "must be in [0, 1]");
+        for (name, v) in [
+            ("overlap_merge", self.overlap_merge),
+            ("same_class_merge", self.same_class_merge),
+        ] {
+            if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
+                return err(name, v, "must be in [0, 1]");
+            }
         }
         for (name, v) in [
             ("wall_margin_m", self.wall_margin_m),
@@ -746,7 +762,11 @@ impl Tracker {
                 continue;
             }
             let wider = width.max(o.size()[1].max(0.0));
-            if delta.norm() < self.cfg.overlap_merge * wider
+            let longer = t.size()[0].max(o.size()[0]).max(0.0);
+            let same_class = self.cfg.same_class_merge > 0.0
+                && delta.norm() < self.cfg.same_class_merge * longer
+                && sure_of_one_class(&post_t, &posterior(&o.evidence));
+            if (delta.norm() < self.cfg.overlap_merge * wider || same_class)
                 && t.class_override
                     .is_none_or(|c| o.class_override.is_none_or(|d| c == d))
             {
@@ -863,4 +883,22 @@ impl Tracker {
             None => false,
         }
     }
+}
+
+/// The least posterior on one class for [`AssociationConfig::same_class_merge`]: a little
+/// below `[fusion] resolve_confidence` (0.95), so that a track about to be resolved counts.
+pub const SAME_CLASS_SURE: f64 = 0.9;
+
+/// Both posteriors put more than [`SAME_CLASS_SURE`] on the same class.
+fn sure_of_one_class(a: &[f64], b: &[f64]) -> bool {
+    let best = |p: &[f64]| {
+        p.iter()
+            .copied()
+            .enumerate()
+            .max_by(|x, y| x.1.total_cmp(&y.1))
+    };
+    matches!(
+        (best(a), best(b)),
+        (Some((i, p)), Some((j, q))) if i == j && p > SAME_CLASS_SURE && q > SAME_CLASS_SURE
+    )
 }

@@ -1,5 +1,7 @@
 //! One simulated 640×480 frame rendered (ray casting plus sensor noise), one core. Issue #3
-//! target: at most 15 ms.
+//! target: at most 15 ms. And the correction of a drifting pose against the floor plan's walls
+//! (`cartomatic_perception::relocalise`) on frames of the hard arena, beside the perception of
+//! the same frames.
 #![allow(missing_docs)]
 
 use cartomatic_sim::{Renderer, SimConfig, Simulation};
@@ -18,5 +20,58 @@ fn render(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, render);
+fn relocalise(c: &mut Criterion) {
+    use cartomatic_perception::relocalise::{RelocaliseConfig, Relocaliser};
+    use cartomatic_perception::{FloorMode, Perception};
+    let cfg = SimConfig::hard(3);
+    let sim = Simulation::new(23, &cfg);
+    let rc = cfg.extrinsic().robot_from_camera();
+    let walls: Vec<cartomatic_proto::floorplan::Wall> = sim
+        .arena
+        .walls
+        .iter()
+        .map(|w| cartomatic_proto::floorplan::Wall {
+            from: w.from.map(f64::from),
+            to: w.to.map(f64::from),
+            thickness: f64::from(w.thickness),
+        })
+        .collect();
+    let mut perception = Perception::new(cfg.perception());
+    // Ten frames of robot r1 over its first 10 s, with the objects perception found in each.
+    let frames: Vec<_> = (0..10)
+        .map(|k| {
+            let f = sim.frame(0, k as f32);
+            let objects = perception
+                .process(&f.cloud, &FloorMode::Calibrated(rc))
+                .objects;
+            let p = f.reported_pose;
+            (
+                f.cloud,
+                objects,
+                [f64::from(p.x), f64::from(p.y), f64::from(p.yaw)],
+            )
+        })
+        .collect();
+    let mut group = c.benchmark_group("relocalise");
+    group.sample_size(20);
+    group.bench_function("perception_10_frames", |b| {
+        b.iter(|| {
+            for (cloud, _, _) in &frames {
+                std::hint::black_box(perception.process(cloud, &FloorMode::Calibrated(rc)));
+            }
+        })
+    });
+    group.bench_function("relocalise_10_frames", |b| {
+        b.iter(|| {
+            let mut r = Relocaliser::new(RelocaliseConfig::default(), &walls);
+            for (k, (cloud, objects, pose)) in frames.iter().enumerate() {
+                let points = r.wall_points(cloud, objects, &rc, *pose);
+                std::hint::black_box(r.correct(k as f64, *pose, &points));
+            }
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, render, relocalise);
 criterion_main!(benches);

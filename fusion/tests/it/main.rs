@@ -5,4 +5,5 @@
 mod covariance;
 mod drift;
 mod explore;
+mod merge;
 mod validate;
