@@ -54,8 +54,8 @@ pub const DRIFT_SIGMA_PER_AMPLITUDE: f32 = 0.381_88;
 /// footprints fit in 0.7 m together (a ball and a box) would join, while a chair's parts
 /// need 0.55–0.7 m. Measured on the hard arena (`cartomatic-demo --hard --robots 3 --objects
 /// 60 --duration 30 --background --active --lockstep`, seeds 23–27, floor plan on): with 0.7
-/// m, 240 of 300 true objects found, fused accuracy 91.1 %, 1 duplicate; 0.6 m: 266, 97.0 %,
-/// 6; 0.55 m: 267, 97.1 %, 8; 0.5 m: 268, 96.8 %, 13; no second stage: 269, 91.5 %, 39.
+/// m, 240 of 300 true objects found, fused accuracy 95.8 %, 1 duplicate; 0.6 m: 266, 97.0 %,
+/// 6; 0.55 m: 267, 97.1 %, 8; 0.5 m: 268, 96.8 %, 13; no second stage: 269, 92.4 %, 39.
 pub const TOUCHING_GROUP_DIAMETER_M: f64 = 0.6;
 
 impl Default for SimConfig {
