@@ -274,15 +274,7 @@ pub fn truth_of(sim: &Simulation) -> Vec<TruthObject> {
 
 /// The walls of a simulation, for the map page.
 pub fn walls_of(sim: &Simulation) -> Vec<Wall> {
-    sim.arena
-        .walls
-        .iter()
-        .map(|w| Wall {
-            from: [f64::from(w.from[0]), f64::from(w.from[1])],
-            to: [f64::from(w.to[0]), f64::from(w.to[1])],
-            thickness: f64::from(w.thickness),
-        })
-        .collect()
+    sim.arena.floor_plan()
 }
 
 /// The agents' correction of a drifting localisation against the arena's walls

@@ -198,11 +198,6 @@ impl Relocaliser {
         }
     }
 
-    /// Its parameters.
-    pub fn config(&self) -> &RelocaliseConfig {
-        &self.config
-    }
-
     /// The current correction (tx, ty in m, ψ in rad).
     pub fn correction(&self) -> [f64; 3] {
         self.mean.into()

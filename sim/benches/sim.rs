@@ -26,16 +26,7 @@ fn relocalise(c: &mut Criterion) {
     let cfg = SimConfig::hard(3);
     let sim = Simulation::new(23, &cfg);
     let rc = cfg.extrinsic().robot_from_camera();
-    let walls: Vec<cartomatic_proto::floorplan::Wall> = sim
-        .arena
-        .walls
-        .iter()
-        .map(|w| cartomatic_proto::floorplan::Wall {
-            from: w.from.map(f64::from),
-            to: w.to.map(f64::from),
-            thickness: f64::from(w.thickness),
-        })
-        .collect();
+    let walls = sim.arena.floor_plan();
     let mut perception = Perception::new(cfg.perception());
     // Ten frames of robot r1 over its first 10 s, with the objects perception found in each.
     let frames: Vec<_> = (0..10)

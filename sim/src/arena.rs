@@ -240,6 +240,19 @@ impl Arena {
         }
     }
 
+    /// The walls as a floor plan (`cartomatic_proto::floorplan`): what the server masks and
+    /// draws, and what an agent corrects its pose against.
+    pub fn floor_plan(&self) -> Vec<cartomatic_proto::floorplan::Wall> {
+        self.walls
+            .iter()
+            .map(|w| cartomatic_proto::floorplan::Wall {
+                from: w.from.map(f64::from),
+                to: w.to.map(f64::from),
+                thickness: f64::from(w.thickness),
+            })
+            .collect()
+    }
+
     /// Ground truth as JSON: objects (id, class, position, yaw, size) and walls.
     pub fn ground_truth(&self) -> serde_json::Value {
         let objects: Vec<_> = self

@@ -163,8 +163,8 @@ pub fn run(a: RunArgs) -> Result<()> {
     let mut config = AgentConfig::new(&a.robot_id);
     let mut relocalise = None;
     if a.sim_hard && a.source == "sim" {
-        // The hard arena's objects touch: its perception settings.
-        config.perception = SimConfig::hard(1).perception();
+        // The hard arena's objects touch: its perception settings (the file's override them).
+        config.perception = SimConfig::hard(SimConfig::default().robots).perception();
     }
     if let Some(path) = &a.config {
         let file = robot_agent::node::AgentFile::load(path).map_err(anyhow::Error::msg)?;
@@ -184,6 +184,8 @@ pub fn run(a: RunArgs) -> Result<()> {
             "correcting the localisation against the floor plan"
         );
         config.relocalise = Some((settings, walls));
+    } else if relocalise.is_some() {
+        tracing::warn!("the config's [relocalise] table does nothing without --floorplan");
     }
     if !(a.rate.is_finite() && a.rate > 0.0) {
         bail!(

@@ -19,17 +19,12 @@ fn hard_arena() -> Simulation {
     Simulation::new(23, &cfg)
 }
 
-fn walls(sim: &Simulation) -> Vec<cartomatic_proto::floorplan::Wall> {
-    let json = serde_json::to_vec(&sim.arena.ground_truth()).unwrap();
-    cartomatic_proto::floorplan::parse_walls(&json).unwrap()
-}
-
 /// Mean distance from robot r1's observations to the nearest true object (those within
 /// 0.5 m), over 20 s of the hard arena.
 fn placement_error(sim: &Simulation, relocalise: bool) -> (f64, usize) {
     let mut config = AgentConfig::new("r1");
     if relocalise {
-        config.relocalise = Some((RelocaliseConfig::default(), walls(sim)));
+        config.relocalise = Some((RelocaliseConfig::default(), sim.arena.floor_plan()));
     }
     let mut p = FrameProcessor::new(common::sim_model(), &config).unwrap();
     let mut renderer = cartomatic_sim::Renderer::default();

@@ -58,19 +58,6 @@ fn the_hard_arena_has_touching_clusters_and_a_slam_like_drift() {
     assert!(step < 0.1 + 4.0 * 0.02, "{step}");
 }
 
-/// The hard arena's walls as a floor plan.
-fn floor_plan(sim: &Simulation) -> Vec<cartomatic_proto::floorplan::Wall> {
-    sim.arena
-        .walls
-        .iter()
-        .map(|w| cartomatic_proto::floorplan::Wall {
-            from: w.from.map(f64::from),
-            to: w.to.map(f64::from),
-            thickness: f64::from(w.thickness),
-        })
-        .collect()
-}
-
 /// A robot that knows the floor plan corrects its drifting pose with the walls its camera sees
 /// (`cartomatic_perception::relocalise`): over 30 s of rendered frames of the hard arena, the
 /// corrected pose is a fraction of the reported one's error off the true pose.
@@ -82,7 +69,7 @@ fn a_robot_that_knows_the_floor_plan_corrects_its_drift_with_the_walls_it_sees()
     let sim = Simulation::new(23, &cfg);
     let rc = cfg.extrinsic().robot_from_camera();
     let mut perception = Perception::new(cfg.perception());
-    let mut relocaliser = Relocaliser::new(RelocaliseConfig::default(), &floor_plan(&sim));
+    let mut relocaliser = Relocaliser::new(RelocaliseConfig::default(), &sim.arena.floor_plan());
     let mut renderer = cartomatic_sim::Renderer::default();
     let (mut reported, mut corrected) = ((0.0, 0.0), (0.0, 0.0));
     let (mut n, mut fixed) = (0.0, 0);
@@ -112,7 +99,7 @@ fn a_robot_that_knows_the_floor_plan_corrects_its_drift_with_the_walls_it_sees()
             n += 1.0;
         }
         fixed += relocaliser.frames_fixed;
-        relocaliser = Relocaliser::new(RelocaliseConfig::default(), &floor_plan(&sim));
+        relocaliser = Relocaliser::new(RelocaliseConfig::default(), &sim.arena.floor_plan());
     }
     let (reported, corrected) = (
         (reported.0 / n, reported.1 / n),
