@@ -89,6 +89,13 @@ pub struct AssociationConfig {
     /// [`crate::world::EXPIRY_EVERY`] observations of the robot, from the robots' own stamps
     /// (so a replay expires the same tracks).
     pub tentative_expiry_s: u64,
+    /// Frames in which one robot alone must see a track before it is confirmed (no longer
+    /// `tentative`); two robots confirm it in two frames. One robot's artefact (a sliver of
+    /// floor, a door frame's edge) repeats in two consecutive frames more often than in three.
+    /// On the hard arena (`cartomatic-demo --hard --robots 3 --objects 60 --duration 45
+    /// --background --active --lockstep`, seeds 23–27), 3 against 2: false objects 2 → 0,
+    /// duplicates 3 → 2, true objects found 286 → 282 of 300.
+    pub confirm_solo_frames: u64,
     /// Each robot's localisation drift, estimated from the other robots' views and corrected
     /// before association ([`crate::drift`]; off by default: a LIDAR's localisation does not
     /// drift).
@@ -112,6 +119,7 @@ impl Default for AssociationConfig {
             max_tracks: 10_000,
             max_tracks_per_robot: 1_000,
             tentative_expiry_s: 600,
+            confirm_solo_frames: 3,
             drift: DriftConfig::default(),
         }
     }
@@ -153,6 +161,13 @@ impl AssociationConfig {
             if !(v.is_finite() && v >= 0.0) {
                 return err(name, v, "must be ≥ 0");
             }
+        }
+        if self.confirm_solo_frames == 0 {
+            return Err(crate::ConfigError::new(
+                "association.confirm_solo_frames",
+                self.confirm_solo_frames,
+                "must be ≥ 1",
+            ));
         }
         if self.max_tracks == 0 || self.max_tracks_per_robot == 0 {
             return Err(crate::ConfigError::new(
@@ -270,9 +285,10 @@ impl Track {
         self.size_sum.map(|s| s / n)
     }
 
-    /// Seen in two frames at least (by one robot twice or by two robots).
-    pub fn confirmed(&self) -> bool {
-        self.distinct_frames >= 2
+    /// Seen in two frames by two robots at least, or by one robot alone in `solo_frames`
+    /// frames (`[association] confirm_solo_frames`).
+    pub fn confirmed(&self, solo_frames: u64) -> bool {
+        self.distinct_frames >= solo_frames || (self.distinct_frames >= 2 && self.robots.len() >= 2)
     }
 
     fn has_frame(&self, f: (u32, u64)) -> bool {

@@ -518,6 +518,7 @@ impl World {
         if ttl == 0 {
             return;
         }
+        let solo_frames = self.cfg.association.confirm_solo_frames;
         let Some(solo) = self.solo_tracks.get(robot) else {
             return;
         };
@@ -527,7 +528,7 @@ impl World {
             .copied()
             .filter(|t| {
                 self.tracker.get(*t).is_some_and(|t| {
-                    !t.confirmed()
+                    !t.confirmed(solo_frames)
                         && t.class_override.is_none()
                         && t.last_seen_ns.saturating_add(ttl) < now_ns
                 })
@@ -680,8 +681,12 @@ impl World {
 
     fn fused_from(&self, t: &Track) -> FusedObject {
         let post = posterior(&t.evidence);
-        let (mut status, best, mut confidence) =
-            decide(&post, t.observations, t.confirmed(), &self.cfg.fusion);
+        let (mut status, best, mut confidence) = decide(
+            &post,
+            t.observations,
+            t.confirmed(self.cfg.association.confirm_solo_frames),
+            &self.cfg.fusion,
+        );
         let classes = &self.cfg.classes;
         let mut class = best.map(|k| classes.name(k).to_owned());
         if let Some(k) = t.class_override {

@@ -144,7 +144,7 @@ pub struct RobotStatus {
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum ObjectStatus {
-    /// Seen once (or by one robot only once): not yet confirmed.
+    /// Not yet confirmed: seen once, or by one robot in fewer than `confirm_solo_frames` frames.
     Tentative,
     /// Confirmed, with several classes still possible.
     Ambiguous,

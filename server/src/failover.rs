@@ -276,8 +276,13 @@ pub async fn start(
         foxglove_port: Arc::new(std::sync::Mutex::new(None)),
     });
     shared.set_active(false);
-    // The active servers already there: a liveliness query, done when every route answered
-    // or after `probe_ms` (the subscriber's history brings the same tokens again, later).
+    // The active servers already there: a liveliness query, and whatever the subscriber's
+    // history brings, for the whole of `probe_ms`. The query alone is not enough: on a
+    // session that has only just opened, its routes to the other servers may not be up yet,
+    // and a query with no route ends at once with no answer (a restarted primary then took
+    // itself for the only server and briefly answered beside the standby that had taken
+    // over, `server/tests/it/standby.rs`).
+    let probe_until = tokio::time::Instant::now() + Duration::from_millis(cfg.probe_ms);
     let mut others = BTreeSet::new();
     let replies = ctx
         .ingest
@@ -293,6 +298,11 @@ pub async fn start(
         {
             note(&mut others, &name, n.to_owned(), true);
         }
+    }
+    while others.is_empty()
+        && let Ok(Ok((n, present))) = tokio::time::timeout_at(probe_until, rx.recv_async()).await
+    {
+        note(&mut others, &name, n, present);
     }
     match (cfg.role, others.is_empty()) {
         (Role::Primary, true) => {

@@ -67,3 +67,24 @@ fn on_sixty_arenas_the_active_fleet_finds_the_objects_sooner() {
     );
     assert!(a < 0.6 * p, "active {a:.1} s against passive {p:.1} s");
 }
+
+/// The hard arena (`SimConfig::hard`: 60 objects, 3 robots) is why its runs last 45 s: the
+/// active fleet brings at least 90 % of the objects into view within 45 s on every seed of
+/// the demo's figures, which it does not within 30 s (44–56 of 60 there: a run that short
+/// measures the exploration, not the recognition).
+#[test]
+fn in_the_hard_arena_the_active_fleet_sees_nine_tenths_of_the_objects_in_45_s() {
+    use cartomatic_sim::{SimConfig, Simulation};
+    for seed in [23, 24, 25, 26, 27] {
+        let found = |d: f64| {
+            run(Simulation::new(seed, &SimConfig::hard(3)), d, true)
+                .found_at
+                .iter()
+                .flatten()
+                .count()
+        };
+        let (short, long) = (found(30.0), found(45.0));
+        eprintln!("seed {seed}: {short} of 60 in view within 30 s, {long} within 45 s");
+        assert!(long >= 54, "seed {seed}: {long} of 60 within 45 s");
+    }
+}

@@ -2,6 +2,7 @@
 //! module is one former test file.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod confirm;
 mod covariance;
 mod drift;
 mod explore;
