@@ -246,10 +246,11 @@ async fn observations_subscriber(
     shared: &Arc<Shared>,
     session: &zenoh::Session,
     limits: &Arc<Limits>,
+    keys: &KeyDeclarer,
 ) -> Result<zenoh_ext::AdvancedSubscriber<()>, IngestError> {
     let s = Arc::clone(shared);
     let limits = Arc::clone(limits);
-    let keys = KeyDeclarer::new(session);
+    let keys = keys.clone();
     let subscriber = session
         .declare_subscriber(keys::ALL_OBSERVATIONS)
         .history(presets::history())
@@ -346,15 +347,22 @@ pub async fn start(
 ) -> Result<ZenohIngest, IngestError> {
     let limits = Arc::new(limits);
     let gap_filler = start_gap_filler(&shared, &session, &limits);
+    // One for the session's life: the re-sync's subscriber takes over the keys the first one
+    // declared. (A declarer per subscriber undeclared its keys with the subscriber it replaced,
+    // while the agents' advanced publishers went on sending their heartbeats by the ids of
+    // those declarations: Zenoh dropped each as "Received Data for unknown key_expr: Remote
+    // resource N not found", one per robot every heartbeat.)
+    let keys = KeyDeclarer::new(&session);
     let observations = Arc::new(std::sync::Mutex::new(Some(
-        observations_subscriber(&shared, &session, &limits).await?,
+        observations_subscriber(&shared, &session, &limits, &keys).await?,
     )));
     let resync = {
-        let (shared, session, slot, limits) = (
+        let (shared, session, slot, limits, keys) = (
             Arc::clone(&shared),
             session.clone(),
             Arc::clone(&observations),
             Arc::clone(&limits),
+            keys.clone(),
         );
         tokio::spawn(async move {
             let started = Instant::now();
@@ -375,7 +383,7 @@ pub async fn start(
                 if pending == 0 || stable_since.elapsed() < RESYNC_SETTLE {
                     continue;
                 }
-                match observations_subscriber(&shared, &session, &limits).await {
+                match observations_subscriber(&shared, &session, &limits, &keys).await {
                     Ok(sub) => {
                         let old = slot
                             .lock()

@@ -6,19 +6,7 @@ use std::time::Duration;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_demo_run_records_its_accuracy_every_second_and_plots_it() {
-    let dir = std::env::temp_dir().join(format!("cartomatic-timeline-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    let opts = DemoOptions {
-        robots: 2,
-        objects: 8,
-        seed: 11,
-        duration_s: 4.0,
-        http: "127.0.0.1:0".into(),
-        log_dir: dir.join("logs"),
-        cache_dir: dir.join("cache"),
-        progress_every: None,
-        ..DemoOptions::default()
-    };
+    let (opts, dir) = crate::small_demo("timeline", 4.0);
     let d = demo::start(opts).await.unwrap();
     let report = d.finish(Duration::from_secs(10)).await.unwrap();
     let s = &report.series;
@@ -47,20 +35,11 @@ async fn a_demo_run_records_its_accuracy_every_second_and_plots_it() {
 /// they take goals and still build the map.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn active_robots_take_the_servers_look_requests_as_goals() {
-    let dir = std::env::temp_dir().join(format!("cartomatic-active-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let (opts, dir) = crate::small_demo("active", 30.0);
     let opts = DemoOptions {
-        robots: 2,
-        objects: 8,
-        seed: 11,
-        duration_s: 30.0,
-        http: "127.0.0.1:0".into(),
-        log_dir: dir.join("logs"),
-        cache_dir: dir.join("cache"),
         unpaced: true,
         active: true,
-        progress_every: None,
-        ..DemoOptions::default()
+        ..opts
     };
     let d = demo::start(opts).await.unwrap();
     let report = d.finish(Duration::from_secs(10)).await.unwrap();
@@ -75,21 +54,13 @@ async fn active_robots_take_the_servers_look_requests_as_goals() {
 /// samples, goals and observations, second by second on simulated time.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_lockstep_active_run_repeats_exactly() {
-    let dir = std::env::temp_dir().join(format!("cartomatic-lockstep-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let (base, dir) = crate::small_demo("lockstep", 15.0);
     let run = |n: usize| {
         let opts = DemoOptions {
-            robots: 2,
-            objects: 8,
-            seed: 11,
-            duration_s: 15.0,
-            http: "127.0.0.1:0".into(),
             log_dir: dir.join(format!("logs-{n}")),
-            cache_dir: dir.join("cache"),
             active: true,
             lockstep: true,
-            progress_every: None,
-            ..DemoOptions::default()
+            ..base.clone()
         };
         async move {
             let d = demo::start(opts).await.unwrap();
