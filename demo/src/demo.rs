@@ -272,11 +272,6 @@ pub fn truth_of(sim: &Simulation) -> Vec<TruthObject> {
         .collect()
 }
 
-/// The walls of a simulation, for the map page.
-pub fn walls_of(sim: &Simulation) -> Vec<Wall> {
-    sim.arena.floor_plan()
-}
-
 /// The agents' correction of a drifting localisation against the arena's walls
 /// ([`cartomatic_perception::relocalise`]), with the simulator's drift as its prior; `None`
 /// for a LIDAR's localisation (the default arena's few centimetres).
@@ -291,7 +286,7 @@ pub fn relocalise_of(sim: &Simulation) -> Option<(RelocaliseConfig, Vec<Wall>)> 
             .to_degrees(),
         ..RelocaliseConfig::default()
     };
-    Some((config, walls_of(sim)))
+    Some((config, sim.arena.floor_plan()))
 }
 
 /// The nearest true object to `xy` and its distance.
@@ -911,7 +906,7 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
         zenoh: zenoh_config(std::slice::from_ref(&endpoint), &[], None)?,
         replay: true,
         log: true,
-        walls: opts.floorplan.then(|| walls_of(&sim)),
+        walls: opts.floorplan.then(|| sim.arena.floor_plan()),
     })
     .await?;
     let single_view = Arc::new(Mutex::new(SingleView::default()));

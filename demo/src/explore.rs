@@ -75,7 +75,7 @@ fn sees(p: Pose2, o: [f64; 2], radius: f64, walls: &[Wall]) -> bool {
 /// Runs the model on `sim` for `duration_s`, its robots following the explore targets
 /// (`active`) or their planned paths.
 pub fn run(mut sim: Simulation, duration_s: f64, active: bool) -> ModelRun {
-    let walls = crate::demo::walls_of(&sim);
+    let walls = sim.arena.floor_plan();
     let arena = ArenaRect {
         min: [0.0, 0.0, -0.5],
         max: [

@@ -76,7 +76,7 @@ pub async fn start_server(
         zenoh,
         replay: true,
         log: true,
-        walls: Some(demo::walls_of(sim)),
+        walls: Some(sim.arena.floor_plan()),
     })
     .await
     .unwrap_or_else(|e| panic!("server start: {e}"))

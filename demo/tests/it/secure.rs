@@ -151,7 +151,7 @@ async fn secure_setup_admits_robots_as_themselves_only() {
         zenoh: server_config(&certs, port),
         replay: false,
         log: true,
-        walls: Some(demo::walls_of(&sim)),
+        walls: Some(sim.arena.floor_plan()),
     })
     .await
     .unwrap();

@@ -192,7 +192,7 @@ async fn server_without_resync(
         zenoh: zenoh(&[endpoint(port)], &[], "peer"),
         replay: false,
         log: true,
-        walls: Some(demo::walls_of(sim)),
+        walls: Some(sim.arena.floor_plan()),
     })
     .await
     .unwrap()
