@@ -87,6 +87,8 @@ pub struct DemoOptions {
     pub http: String,
     /// Write the ground truth JSON here at start.
     pub truth_out: Option<PathBuf>,
+    /// Write the final fused map (every object, as `GET /objects` gives it) as JSON here.
+    pub map_out: Option<PathBuf>,
     /// A model file; none trains one on the embedded database (cached in `cache_dir`).
     pub model: Option<PathBuf>,
     /// MCAP log folder (a fresh one per run by default).
@@ -130,6 +132,7 @@ impl Default for DemoOptions {
             duration_s: 60.0,
             http: "127.0.0.1:8080".into(),
             truth_out: None,
+            map_out: None,
             model: None,
             log_dir: PathBuf::from("logs/demo"),
             cache_dir: default_cache_dir(),
@@ -1110,6 +1113,12 @@ impl Demo {
             let w = self.server.shared.world();
             (w.objects(&ObjectFilter::default()), w.counts())
         };
+        if let Some(path) = &self.opts.map_out {
+            let json =
+                serde_json::to_vec_pretty(&objects).map_err(|e| DemoError::Io(e.to_string()))?;
+            std::fs::write(path, json)
+                .map_err(|e| DemoError::Io(format!("{}: {e}", path.display())))?;
+        }
         let single_view = self
             .single_view
             .lock()

@@ -41,6 +41,9 @@ struct DemoArgs {
     /// Write the simulator's ground truth (objects, walls) as JSON here at start.
     #[arg(long, value_name = "FILE")]
     truth_out: Option<PathBuf>,
+    /// Write the final fused map (every object, as `GET /objects` gives it) as JSON here.
+    #[arg(long, value_name = "FILE")]
+    map_out: Option<PathBuf>,
     /// A model from `robot-agent train` [default: split-and-merge RBF trained on the
     /// embedded simulated database, cached in the cache folder].
     #[arg(long, value_name = "FILE")]
@@ -118,6 +121,7 @@ async fn demo(a: DemoArgs) -> Result<()> {
         duration_s: a.duration,
         http: a.http,
         truth_out: a.truth_out,
+        map_out: a.map_out,
         model: a.model,
         log_dir,
         cache_dir: a.cache_dir.unwrap_or_else(demo::default_cache_dir),

@@ -1,5 +1,6 @@
 //! Issue #19, item 5: a real demo run (the server and two simulated robots in one process)
-//! records its state every second, and its report's series draws as an SVG plot.
+//! records its state every second, and its report's series draws as an SVG plot; its final
+//! map can be written out (`--map-out`).
 
 use cartomatic_demo::demo::{self, DemoOptions};
 use std::time::Duration;
@@ -7,8 +8,22 @@ use std::time::Duration;
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_demo_run_records_its_accuracy_every_second_and_plots_it() {
     let (opts, dir) = crate::small_demo("timeline", 4.0);
+    let map = dir.join("map.json");
+    let opts = DemoOptions {
+        map_out: Some(map.clone()),
+        ..opts
+    };
     let d = demo::start(opts).await.unwrap();
     let report = d.finish(Duration::from_secs(10)).await.unwrap();
+    // `--map-out`: the final map, the objects the report scored.
+    let objects: Vec<cartomatic_proto::FusedObject> =
+        serde_json::from_slice(&std::fs::read(&map).unwrap()).unwrap();
+    assert_eq!(objects.len(), report.score.objects);
+    let confirmed = objects
+        .iter()
+        .filter(|o| o.status != cartomatic_proto::ObjectStatus::Tentative)
+        .count();
+    assert_eq!(confirmed, report.score.confirmed);
     let s = &report.series;
     // A sample at the start, one a second, one at the end.
     assert!(s.len() >= 4, "{} samples", s.len());
