@@ -104,7 +104,8 @@ pub struct DemoOptions {
     /// the same order in every run. An active run then repeats exactly, as a passive one does
     /// in real time. Implies `unpaced`.
     pub lockstep: bool,
-    /// The harder arena ([`SimConfig::hard`]: objects in touching clusters, SLAM-like drift).
+    /// The harder arena ([`SimConfig::hard`]: objects in touching clusters, SLAM-like drift),
+    /// and a model that learnt its views too ([`Training::hard`]).
     pub hard: bool,
     /// Give the server the arena's floor plan, whose walls it masks (the default); without
     /// it, wall and door pieces the agents publish reach the map unless they reject them.
@@ -169,7 +170,50 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 /// The model of the demo: `path` if given, else the cached one trained on the embedded
 /// simulated database (trained and cached on first use). Returns it and its file.
 pub fn demo_model(path: Option<&Path>, cache_dir: &Path) -> Result<(Model, PathBuf), DemoError> {
-    demo_model_with(path, cache_dir, false)
+    demo_model_with(path, cache_dir, Training::default())
+}
+
+/// What the demo's model is trained on besides the embedded database ([`demo_model_with`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Training {
+    /// An 11th class, `background`, of what the training arenas' walls and furniture give the
+    /// pipeline.
+    pub background: bool,
+    /// The views of the hard arena's training arenas too ([`hard_training_rows`]).
+    pub hard: bool,
+}
+
+/// The hard arena's training arenas ([`hard_training_rows`]): seeds 1 to 3 of
+/// [`SimConfig::hard`], as the embedded database's are of the default arena.
+pub const HARD_TRAINING_ARENAS: usize = 3;
+
+/// Training rows (the embedded database's CSV columns, `columns` of them) of the views of
+/// `config`'s arenas built as hard arenas ([`SimConfig::hard`], with its perception):
+/// objects in touching clusters, seen partly hidden by their neighbours, and the segments
+/// the touching-object perception makes of them. The embedded database's arenas keep
+/// objects 0.3 m apart, so a model trained on it alone has seen few of the partial views a
+/// cluster gives; a black chair behind a box, seen as its backrest and two legs, then looks
+/// more like a wheeled chair than like any black chair it learnt. Only the training share
+/// of each class ([`cartomatic_sim::dataset::DatasetConfig::train_fraction`]) is kept, as in the embedded database;
+/// segments below its purity (two objects joined) are left out. Returns the rows and their
+/// number.
+pub fn hard_training_rows(
+    config: &cartomatic_sim::dataset::DatasetConfig,
+    columns: usize,
+) -> (String, usize) {
+    let (samples, _) = cartomatic_sim::dataset::build(config, &SimConfig::hard(1), |_, _| {});
+    let mut text = String::new();
+    let mut n = 0;
+    for sample in samples.iter().filter(|s| s.train) {
+        let mut row = vec![THESIS_CLASSES[sample.class].to_owned()];
+        row.extend(sample.features.iter().map(|v| format!("{v:.6}")));
+        // The bookkeeping columns the classifiers ignore.
+        row.resize(columns, "0".to_owned());
+        text.push_str(&row.join(","));
+        text.push('\n');
+        n += 1;
+    }
+    (text, n)
 }
 
 /// Background segments in the demo's training set when asked for ([`demo_model_with`]):
@@ -178,15 +222,19 @@ pub fn demo_model(path: Option<&Path>, cache_dir: &Path) -> Result<(Model, PathB
 const BACKGROUND_VIEWS: usize = 120;
 const BACKGROUND_SAMPLES: usize = 150;
 
-/// [`demo_model`], with `background` an 11th class, `background`, trained on what the walls and
-/// furniture of the training arenas give the pipeline
-/// ([`cartomatic_sim::dataset::background`]); the agents drop what it scores best (issue #19,
-/// item 4: no floor plan needed to keep wall pieces out of the map).
+/// [`demo_model`], trained on more than the embedded database:
+/// - with `training.background`, an 11th class, `background`, trained on what the walls and
+///   furniture of the training arenas give the pipeline
+///   ([`cartomatic_sim::dataset::background`]); the agents drop what it scores best (issue
+///   #19, item 4: no floor plan needed to keep wall pieces out of the map);
+/// - with `training.hard`, the views of the hard arena's training arenas
+///   ([`hard_training_rows`]; about a minute on first use, then cached).
 pub fn demo_model_with(
     path: Option<&Path>,
     cache_dir: &Path,
-    background: bool,
+    training: Training,
 ) -> Result<(Model, PathBuf), DemoError> {
+    let Training { background, hard } = training;
     if let Some(p) = path {
         let m = Model::load(p).map_err(|e| DemoError::Model(format!("{}: {e}", p.display())))?;
         return Ok((m, p.to_owned()));
@@ -194,9 +242,14 @@ pub fn demo_model_with(
     let (name, param) = DEMO_CLASSIFIER;
     let key = fnv1a(
         format!(
-            "{SIM_DB_TRAIN}\n{name} {param}{}",
+            "{SIM_DB_TRAIN}\n{name} {param}{}{}",
             if background {
                 format!(" background {BACKGROUND_VIEWS} {BACKGROUND_SAMPLES}")
+            } else {
+                String::new()
+            },
+            if hard {
+                format!(" hard {HARD_TRAINING_ARENAS}")
             } else {
                 String::new()
             }
@@ -208,6 +261,18 @@ pub fn demo_model_with(
         return Ok((m, file));
     }
     let mut text = SIM_DB_TRAIN.to_owned();
+    let columns = SIM_DB_TRAIN
+        .lines()
+        .next()
+        .map_or(0, |h| h.split(',').count());
+    if hard {
+        tracing::info!("training the demo's model on the hard arena's views too (once, cached)");
+        let config = cartomatic_sim::dataset::DatasetConfig {
+            arenas: HARD_TRAINING_ARENAS,
+            ..Default::default()
+        };
+        text.push_str(&hard_training_rows(&config, columns).0);
+    }
     if background {
         let found = cartomatic_sim::dataset::background(
             &cartomatic_sim::dataset::DatasetConfig::default(),
@@ -216,10 +281,6 @@ pub fn demo_model_with(
             AgentConfig::new("r1").min_points,
         );
         let step = (found.len() as f64 / BACKGROUND_SAMPLES as f64).max(1.0);
-        let columns = SIM_DB_TRAIN
-            .lines()
-            .next()
-            .map_or(0, |h| h.split(',').count());
         for k in 0..BACKGROUND_SAMPLES.min(found.len()) {
             let f = &found[(k as f64 * step) as usize];
             let mut row = vec![cartomatic_sim::dataset::BACKGROUND.to_owned()];
@@ -870,8 +931,11 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
     }
     let (model, model_file) = {
         let (m, c) = (opts.model.clone(), opts.cache_dir.clone());
-        let b = opts.background;
-        tokio::task::spawn_blocking(move || demo_model_with(m.as_deref(), &c, b))
+        let t = Training {
+            background: opts.background,
+            hard: opts.hard,
+        };
+        tokio::task::spawn_blocking(move || demo_model_with(m.as_deref(), &c, t))
             .await
             .map_err(|e| DemoError::Model(e.to_string()))??
     };

@@ -76,7 +76,9 @@ struct DemoArgs {
     /// The harder arena: objects in clusters that touch and a SLAM-like localisation drift
     /// (σ 0.15 m and 3°, slowly varying) instead of 5 cm; use it with --robots 3 --objects 60
     /// (the setting) and --duration 45 (shorter than the default, long enough for three
-    /// robots to bring 90 % of the objects into view).
+    /// robots to bring 90 % of the objects into view). The model then learns the hard
+    /// arena's views too (its training arenas 1–3, built as hard arenas; about a minute the
+    /// first time, then cached).
     #[arg(long)]
     hard: bool,
     /// Do not give the server the arena's floor plan (its walls are then not masked: the

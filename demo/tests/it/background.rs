@@ -16,7 +16,15 @@ fn best_is_background(model: &cartomatic_classify::model::Model, x: &[f64]) -> b
 #[test]
 fn the_background_class_takes_wall_pieces_and_leaves_objects() {
     let dir = std::env::temp_dir().join(format!("cartomatic-bg-{}", std::process::id()));
-    let (model, _) = demo::demo_model_with(None, &dir, true).unwrap();
+    let (model, _) = demo::demo_model_with(
+        None,
+        &dir,
+        demo::Training {
+            background: true,
+            hard: false,
+        },
+    )
+    .unwrap();
     assert_eq!(model.classes.len(), 11, "{:?}", model.classes);
     // Another arena's non-object segments.
     let cfg = DatasetConfig {

@@ -8,6 +8,7 @@ mod heartbeats;
 mod loadgen;
 mod secure;
 mod timeline;
+mod training;
 
 /// A small demo (two robots, eight objects, seed 11) of `duration_s`, its logs and model cache
 /// in a fresh temporary folder named after `name`, which it returns too.
