@@ -249,7 +249,12 @@ pub fn demo_model_with(
                 String::new()
             },
             if hard {
-                format!(" hard {HARD_TRAINING_ARENAS}")
+                // The arena and perception parameters the views are made with: a change to
+                // either trains the model again.
+                let sim = SimConfig::hard(1);
+                let perception = serde_json::to_string(&sim.perception()).unwrap_or_default();
+                let sim = serde_json::to_string(&sim).unwrap_or_default();
+                format!(" hard {HARD_TRAINING_ARENAS} {sim} {perception}")
             } else {
                 String::new()
             }
