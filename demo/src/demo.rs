@@ -187,33 +187,36 @@ pub struct Training {
 /// [`SimConfig::hard`], as the embedded database's are of the default arena.
 pub const HARD_TRAINING_ARENAS: usize = 3;
 
-/// Training rows (the embedded database's CSV columns, `columns` of them) of the views of
-/// `config`'s arenas built as hard arenas ([`SimConfig::hard`], with its perception):
-/// objects in touching clusters, seen partly hidden by their neighbours, and the segments
-/// the touching-object perception makes of them. The embedded database's arenas keep
-/// objects 0.3 m apart, so a model trained on it alone has seen few of the partial views a
-/// cluster gives; a black chair behind a box, seen as its backrest and two legs, then looks
-/// more like a wheeled chair than like any black chair it learnt. Only the training share
-/// of each class ([`cartomatic_sim::dataset::DatasetConfig::train_fraction`]) is kept, as in the embedded database;
-/// segments below its purity (two objects joined) are left out. Returns the rows and their
-/// number.
-pub fn hard_training_rows(
-    config: &cartomatic_sim::dataset::DatasetConfig,
-    columns: usize,
-) -> (String, usize) {
+/// Training rows, in the embedded database's CSV columns, of the views of `config`'s arenas
+/// built as hard arenas ([`SimConfig::hard`], with its perception): objects in touching
+/// clusters, seen partly hidden by their neighbours, and the segments the touching-object
+/// perception makes of them. The embedded database's arenas keep objects 0.3 m apart, so a
+/// model trained on it alone has seen few of the partial views a cluster gives; a black chair
+/// behind a box, seen as its backrest and two legs, then looks more like a wheeled chair than
+/// like any black chair it learnt. Only the training share of each class
+/// ([`cartomatic_sim::dataset::DatasetConfig::train_fraction`]) is kept, as in the embedded
+/// database; segments below its purity (two objects joined) are left out.
+pub fn hard_training_rows(config: &cartomatic_sim::dataset::DatasetConfig) -> String {
     let (samples, _) = cartomatic_sim::dataset::build(config, &SimConfig::hard(1), |_, _| {});
     let mut text = String::new();
-    let mut n = 0;
     for sample in samples.iter().filter(|s| s.train) {
-        let mut row = vec![THESIS_CLASSES[sample.class].to_owned()];
-        row.extend(sample.features.iter().map(|v| format!("{v:.6}")));
-        // The bookkeeping columns the classifiers ignore.
-        row.resize(columns, "0".to_owned());
-        text.push_str(&row.join(","));
-        text.push('\n');
-        n += 1;
+        push_training_row(&mut text, THESIS_CLASSES[sample.class], &sample.features);
     }
-    (text, n)
+    text
+}
+
+/// Appends one row in the embedded database's columns: the label, the 12 features, and zeros
+/// in the bookkeeping columns the classifiers ignore.
+fn push_training_row(text: &mut String, label: &str, features: &[f64]) {
+    let columns = SIM_DB_TRAIN
+        .lines()
+        .next()
+        .map_or(0, |h| h.split(',').count());
+    let mut row = vec![label.to_owned()];
+    row.extend(features.iter().map(|v| format!("{v:.6}")));
+    row.resize(columns, "0".to_owned());
+    text.push_str(&row.join(","));
+    text.push('\n');
 }
 
 /// Background segments in the demo's training set when asked for ([`demo_model_with`]):
@@ -266,17 +269,13 @@ pub fn demo_model_with(
         return Ok((m, file));
     }
     let mut text = SIM_DB_TRAIN.to_owned();
-    let columns = SIM_DB_TRAIN
-        .lines()
-        .next()
-        .map_or(0, |h| h.split(',').count());
     if hard {
         tracing::info!("training the demo's model on the hard arena's views too (once, cached)");
         let config = cartomatic_sim::dataset::DatasetConfig {
             arenas: HARD_TRAINING_ARENAS,
             ..Default::default()
         };
-        text.push_str(&hard_training_rows(&config, columns).0);
+        text.push_str(&hard_training_rows(&config));
     }
     if background {
         let found = cartomatic_sim::dataset::background(
@@ -288,12 +287,7 @@ pub fn demo_model_with(
         let step = (found.len() as f64 / BACKGROUND_SAMPLES as f64).max(1.0);
         for k in 0..BACKGROUND_SAMPLES.min(found.len()) {
             let f = &found[(k as f64 * step) as usize];
-            let mut row = vec![cartomatic_sim::dataset::BACKGROUND.to_owned()];
-            row.extend(f.iter().map(|v| format!("{v:.6}")));
-            // The bookkeeping columns the classifiers ignore.
-            row.resize(columns, "0".to_owned());
-            text.push_str(&row.join(","));
-            text.push('\n');
+            push_training_row(&mut text, cartomatic_sim::dataset::BACKGROUND, f);
         }
     }
     let data = Dataset::parse_csv(&text, Path::new("data/sim-db/train.csv"))

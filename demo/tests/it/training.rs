@@ -1,6 +1,6 @@
 //! Issue #19, item 2: with `--hard`, the demo's model learns the hard arena's views too. Its
 //! training rows are views of hard arenas (objects in touching clusters) through the hard
-//! arena's perception, in the embedded database's columns, and train a model with it.
+//! arena's perception, in the embedded database's columns.
 
 use cartomatic_classify::data::Dataset;
 use cartomatic_demo::demo;
@@ -19,8 +19,8 @@ fn the_hard_arenas_views_are_training_rows_of_the_embedded_databases_form() {
         views: 2,
         ..DatasetConfig::default()
     };
-    let (rows, n) = demo::hard_training_rows(&config, columns);
-    assert_eq!(rows.lines().count(), n);
+    let rows = demo::hard_training_rows(&config);
+    let n = rows.lines().count();
     // The training share (62 %) of the views that found their object: of 120 views, as the
     // hard arena holds 60 objects (a default arena's 30 would give at most 38 rows).
     assert!((40..=80).contains(&n), "{n} rows");
