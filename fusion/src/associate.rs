@@ -20,7 +20,10 @@
 //! A uniform grid of `cell_m` ≥ `max_gate_radius_m` indexes the tracks, so an observation
 //! looks at 9 cells whatever the map size. After each update, tracks that have converged onto
 //! the updated one (within the gate of each other, compatible classes, never seen in one frame)
-//! merge into the older one.
+//! merge into the older one, and so do pieces of one object that the gate keeps apart: two
+//! footprints over each other (`overlap_merge`), two tracks sure of one class
+//! (`same_class_merge`), and a face or a sliver never seen in one frame with the object it
+//! agrees with (`piece_merge`).
 
 use crate::drift::{Drift, DriftConfig};
 use crate::fusion::{ClassVector, posterior};
@@ -76,6 +79,20 @@ pub struct AssociationConfig {
     /// objects found (266 without); 0.6: 3 duplicates, 266 found; 0.8: 2 and 261 (two objects
     /// of one class taken for one).
     pub same_class_merge: f64,
+    /// Two tracks never seen in one frame, one of them a face or a sliver (thinner than
+    /// [`PIECE_THIN_M`]), whose posteriors agree (the chance that both name the same class,
+    /// `Σ p q`, above [`PIECE_AGREE`]) merge when closer than this share of the longer one's
+    /// longest extent: a face of an object that only some viewpoints show, placed off its
+    /// centre (a box's face 0.37 m from the box, a chair's seat 0.5 m from its track), is not
+    /// a second object. Two objects that touch are seen together in the frames that see
+    /// either, which keeps them apart (each track remembers, for its whole life, the tracks
+    /// seen in one frame with it; letting pairs seen together in one frame in ten through, as
+    /// a face split from its box in a frame would be, found 6 fewer objects over the seeds
+    /// below). 0 turns it off. 1.0: on the hard arena
+    /// (`cartomatic-demo --hard --robots 3 --objects 60 --duration 45 --background
+    /// --lockstep`, seeds 23–35), passive, the same frames: duplicates 5 → 3, true objects
+    /// found 564 either way; active: duplicates 14 → 8, found 722 → 721.
+    pub piece_merge: f64,
     /// Most tracks in all; an observation that would start one more is refused
     /// (`track_cap`). A CAROTTE arena holds tens of objects; the cap bounds memory (each track
     /// keeps `recent_observations` payloads) and the cost of each tick's object list.
@@ -116,6 +133,7 @@ impl Default for AssociationConfig {
             wall_margin_m: 0.1,
             overlap_merge: 0.8,
             same_class_merge: 0.7,
+            piece_merge: 1.0,
             max_tracks: 10_000,
             max_tracks_per_robot: 1_000,
             tentative_expiry_s: 600,
@@ -149,6 +167,7 @@ impl AssociationConfig {
         for (name, v) in [
             ("overlap_merge", self.overlap_merge),
             ("same_class_merge", self.same_class_merge),
+            ("piece_merge", self.piece_merge),
         ] {
             if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
                 return err(name, v, "must be in [0, 1]");
@@ -214,6 +233,18 @@ pub const MAX_DRIFT_LEVER_M: f64 = 8.0;
 /// Frames remembered per track for the one-observation-per-frame rule.
 const FRAME_RING: usize = 16;
 
+/// The least agreement `Σ p q` of two posteriors for [`AssociationConfig::piece_merge`]: more
+/// likely the same class than not.
+pub const PIECE_AGREE: f64 = 0.5;
+
+/// [`AssociationConfig::piece_merge`] takes a pair only when one of the two tracks is thinner
+/// than this (its mean third PCA extent, m): a face or a sliver, which the camera saw from
+/// one side (a box's face 6 cm thick, a chair's seat 5 cm), where the objects of the arena
+/// are solids at least 0.25 m across. Two whole objects of one class that touch (two plants,
+/// two fans, 0.18–0.2 m thick as seen) are left to the other rules: on the hard arena, active,
+/// seeds 28–35, the rule without this condition took three such pairs for one object.
+pub const PIECE_THIN_M: f64 = 0.08;
+
 /// A recent observation of a track, kept as its validated JSON (the bytes the robot sent,
 /// shared with the log): one buffer instead of a decoded `Observation`'s dozen allocations.
 /// Kept decoded, the 20 recent observations of 1,000 tracks cost a fifth of the load
@@ -250,6 +281,9 @@ pub struct Track {
     /// Summed log-likelihoods over classes.
     pub evidence: ClassVector,
     frames: VecDeque<(u32, u64)>, // (agent run, frame_seq)
+    /// The tracks seen in one frame with this one (sorted ids), over its whole life: two
+    /// objects, whatever their classes and positions say (see `piece_merge`).
+    seen_with: Vec<u64>,
     distinct_frames: u64,
     /// Robots that saw it (sorted).
     pub robots: Vec<String>,
@@ -394,6 +428,11 @@ pub struct Tracker {
     runs: u64,
     next_id: u64,
     merges: u64,
+    /// Per agent run (the `robot` index of the frame keys): its latest frame and the tracks
+    /// that frame's observations joined, which tells which tracks were seen together
+    /// ([`Track`]'s `seen_with`). An agent publishes a frame's objects together, so they
+    /// arrive one after the other; one entry per run, reused, costs no allocation per frame.
+    frame_tracks: FxHashMap<u32, (u64, Vec<u64>)>,
 }
 
 impl Tracker {
@@ -410,6 +449,7 @@ impl Tracker {
             runs: 0,
             next_id: 1,
             merges: 0,
+            frame_tracks: FxHashMap::default(),
         }
     }
 
@@ -709,11 +749,51 @@ impl Tracker {
                 survivor = keep;
             }
         }
+        self.seen_in_frame(frame, survivor);
         Some(Association {
             track: survivor,
             created,
             absorbed,
         })
+    }
+
+    /// Records that `id` was seen in `frame`, and so with every track seen in it before.
+    fn seen_in_frame(&mut self, (run, seq): (u32, u64), id: u64) {
+        let entry = self.frame_tracks.entry(run).or_insert((seq, Vec::new()));
+        if seq < entry.0 {
+            // A late observation of an older frame: not linked.
+            return;
+        }
+        if seq > entry.0 {
+            entry.0 = seq;
+            entry.1.clear();
+        }
+        if entry.1.contains(&id) {
+            return;
+        }
+        entry.1.push(id);
+        if entry.1.len() == 1 {
+            return;
+        }
+        let others = std::mem::take(&mut entry.1);
+        for &o in &others {
+            if o != id {
+                self.link(id, o);
+                self.link(o, id);
+            }
+        }
+        if let Some(e) = self.frame_tracks.get_mut(&run) {
+            e.1 = others;
+        }
+    }
+
+    /// Adds `other` to `id`'s `seen_with`.
+    fn link(&mut self, id: u64, other: u64) {
+        if let Some(t) = self.tracks.get_mut(&id)
+            && let Err(i) = t.seen_with.binary_search(&other)
+        {
+            t.seen_with.insert(i, other);
+        }
     }
 
     fn create(&mut self, cell: (i32, i32), classes: usize) -> u64 {
@@ -731,6 +811,7 @@ impl Tracker {
                 observations: 0,
                 evidence: ClassVector::zeros(classes),
                 frames: VecDeque::new(),
+                seen_with: Vec::new(),
                 distinct_frames: 0,
                 robots: Vec::new(),
                 first_seen_ns: 0,
@@ -782,7 +863,13 @@ impl Tracker {
             let same_class = self.cfg.same_class_merge > 0.0
                 && delta.norm() < self.cfg.same_class_merge * longer
                 && sure_of_one_class(&post_t, &posterior(&o.evidence));
-            if (delta.norm() < self.cfg.overlap_merge * wider || same_class)
+            let piece = self.cfg.piece_merge > 0.0
+                && delta.norm() < self.cfg.piece_merge * longer
+                && t.size()[2].min(o.size()[2]) < PIECE_THIN_M
+                && t.seen_with.binary_search(&other).is_err()
+                && !o.frames.iter().any(|f| t.has_frame(*f))
+                && agreement(&post_t, &posterior(&o.evidence)) > PIECE_AGREE;
+            if (delta.norm() < self.cfg.overlap_merge * wider || same_class || piece)
                 && t.class_override
                     .is_none_or(|c| o.class_override.is_none_or(|d| c == d))
             {
@@ -809,7 +896,7 @@ impl Tracker {
                 // ln (K Σ p q): 0 for uninformative posteriors, ln K for identical certain
                 // ones, very negative for disjoint ones.
                 let post_o = posterior(&o.evidence);
-                let overlap: f64 = post_t.iter().zip(post_o.iter()).map(|(p, q)| p * q).sum();
+                let overlap = agreement(&post_t, &post_o);
                 if (post_t.len() as f64 * overlap).ln() < -self.cfg.class_veto {
                     continue;
                 }
@@ -883,6 +970,32 @@ impl Tracker {
             for b in g.by_robot {
                 t.add_by_robot(&b.robot, b.info, b.info_mean);
             }
+            for &o in &g.seen_with {
+                if let Err(i) = t.seen_with.binary_search(&o) {
+                    t.seen_with.insert(i, o);
+                }
+            }
+            t.seen_with.retain(|&o| o != keep && o != gone);
+        }
+        // Who was seen with `gone` was seen with `keep`.
+        for &o in &g.seen_with {
+            if let Some(u) = self.tracks.get_mut(&o) {
+                u.seen_with.retain(|&x| x != gone);
+                if o != keep
+                    && let Err(i) = u.seen_with.binary_search(&keep)
+                {
+                    u.seen_with.insert(i, keep);
+                }
+            }
+        }
+        for (_, ids) in self.frame_tracks.values_mut() {
+            if let Some(k) = ids.iter().position(|&x| x == gone) {
+                if ids.contains(&keep) {
+                    ids.swap_remove(k);
+                } else {
+                    ids[k] = keep;
+                }
+            }
         }
         self.move_in_grid(keep, old_cell);
         self.merges += 1;
@@ -904,6 +1017,11 @@ impl Tracker {
 /// The least posterior on one class for [`AssociationConfig::same_class_merge`]: a little
 /// below `[fusion] resolve_confidence` (0.95), so that a track about to be resolved counts.
 pub const SAME_CLASS_SURE: f64 = 0.9;
+
+/// The chance that two posteriors name the same class, `Σ p q`.
+fn agreement(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(p, q)| p * q).sum()
+}
 
 /// Both posteriors put more than [`SAME_CLASS_SURE`] on the same class.
 fn sure_of_one_class(a: &[f64], b: &[f64]) -> bool {

@@ -1,7 +1,8 @@
 //! Issue #19, item 2: where objects touch, a chair seen as two pieces (its seat and legs, and
 //! its backrest) is one chair when both pieces' tracks are sure of the class
-//! (`[association] same_class_merge`), while two chairs side by side, or a chair and the ball
-//! beside it, stay two.
+//! (`[association] same_class_merge`), and a box's face that other viewpoints show off the box's
+//! centre is one box with it when the two are never seen in one frame (`piece_merge`), while
+//! two chairs side by side, two boxes that touch, or a chair and the ball beside it, stay two.
 
 use cartomatic_fusion::world::{CoreConfig, World};
 use cartomatic_proto::{Candidate, Observation};
@@ -17,16 +18,28 @@ struct Piece {
     xy: [f64; 2],
     size: [f64; 3],
     class: &'static str,
+    /// The frames that see it: `first..end`.
+    frames: (u64, u64),
 }
 
-/// Twenty frames, 0.2 s apart, each seeing every piece; the map's objects (class, position).
-fn run(pieces: &[Piece], same_class_merge: f64) -> Vec<(Option<String>, [f64; 3])> {
+/// Frames 0.2 s apart, each seeing the pieces whose frames it is in; the map's objects
+/// (class, position). `same_class_merge` and `piece_merge` as in `[association]`.
+fn run(
+    pieces: &[Piece],
+    same_class_merge: f64,
+    piece_merge: f64,
+) -> Vec<(Option<String>, [f64; 3])> {
     let mut cfg = CoreConfig::default();
     cfg.association.same_class_merge = same_class_merge;
+    cfg.association.piece_merge = piece_merge;
     let mut world = World::new(cfg);
     let base = template();
-    for k in 0..20u64 {
+    let end = pieces.iter().map(|p| p.frames.1).max().unwrap_or(0);
+    for k in 0..end {
         for (i, p) in pieces.iter().enumerate() {
+            if !(p.frames.0..p.frames.1).contains(&k) {
+                continue;
+            }
             let mut o = base.clone();
             o.robot_id = "r1".into();
             o.frame_seq = k;
@@ -34,6 +47,8 @@ fn run(pieces: &[Piece], same_class_merge: f64) -> Vec<(Option<String>, [f64; 3]
             o.stamp_ns = 1_765_560_000_000_000_000 + k * 200_000_000;
             o.robot_pose.position = [3.0, 0.5, 0.0];
             o.position = [p.xy[0], p.xy[1], 0.3];
+            // A Kinect's centroid noise at 2 m, and 3 cm of localisation.
+            o.position_covariance = [[1e-3, 0.0, 0.0], [0.0, 1e-3, 0.0], [0.0, 0.0, 1e-3]];
             o.size = p.size;
             o.candidates = vec![Candidate {
                 class: p.class.into(),
@@ -54,6 +69,7 @@ const SEAT: Piece = Piece {
     xy: [3.0, 2.0],
     size: [0.7, 0.45, 0.3],
     class: "black_chair",
+    frames: (0, 20),
 };
 
 /// The backrest, 0.38 m behind the seat's centre: beyond `overlap_merge` (0.8 × 0.45 m).
@@ -61,17 +77,27 @@ const BACKREST: Piece = Piece {
     xy: [3.0, 2.38],
     size: [0.45, 0.2, 0.1],
     class: "black_chair",
+    frames: (0, 20),
 };
+
+/// `pieces` with the rules `on` (`same_class_merge`, `piece_merge`) are one object of their
+/// class, between the two; with the rules `off`, two objects.
+fn one_between(pieces: [Piece; 2], on: (f64, f64), off: (f64, f64)) {
+    let merged = run(&pieces, on.0, on.1);
+    assert_eq!(merged.len(), 1, "{merged:?}");
+    assert_eq!(merged[0].0.as_deref(), Some(pieces[0].class));
+    let y = merged[0].1[1];
+    assert!(
+        y > pieces[0].xy[1] && y < pieces[1].xy[1],
+        "between the pieces: {y}"
+    );
+    let apart = run(&pieces, off.0, off.1);
+    assert_eq!(apart.len(), 2, "the rule off: {apart:?}");
+}
 
 #[test]
 fn the_pieces_of_one_chair_are_one_chair() {
-    let merged = run(&[SEAT, BACKREST], 0.7);
-    assert_eq!(merged.len(), 1, "{merged:?}");
-    assert_eq!(merged[0].0.as_deref(), Some("black_chair"));
-    let y = merged[0].1[1];
-    assert!(y > 2.0 && y < 2.38, "between the pieces: {y}");
-    let apart = run(&[SEAT, BACKREST], 0.0);
-    assert_eq!(apart.len(), 2, "the rule off: {apart:?}");
+    one_between([SEAT, BACKREST], (0.7, 0.0), (0.0, 1.0));
 }
 
 #[test]
@@ -80,13 +106,59 @@ fn two_chairs_side_by_side_and_a_ball_beside_a_chair_stay_apart() {
         xy: [3.6, 2.0],
         ..SEAT
     };
-    let two = run(&[SEAT, beside], 0.7);
+    let two = run(&[SEAT, beside], 0.7, 1.0);
     assert_eq!(two.len(), 2, "two chairs 0.6 m apart: {two:?}");
     let ball = Piece {
         class: "red_ball",
         size: [0.25, 0.25, 0.2],
         ..BACKREST
     };
-    let two = run(&[SEAT, ball], 0.7);
+    let two = run(&[SEAT, ball], 0.7, 1.0);
     assert_eq!(two.len(), 2, "a ball 0.38 m from a chair: {two:?}");
+}
+
+/// A white box seen whole in the first ten frames, and in the last ten only its face, placed
+/// 0.5 m off the box's centre: beyond the association's gate, `overlap_merge` (0.8 × 0.3 m) and
+/// `same_class_merge` (0.7 × 0.55 m), within `piece_merge` (1.0 × 0.55 m).
+const BOX: Piece = Piece {
+    xy: [3.0, 2.0],
+    size: [0.55, 0.3, 0.3],
+    class: "white_box",
+    frames: (0, 10),
+};
+const FACE: Piece = Piece {
+    xy: [3.0, 2.5],
+    size: [0.4, 0.3, 0.05],
+    class: "white_box",
+    frames: (10, 20),
+};
+
+#[test]
+fn a_face_never_seen_with_its_box_is_the_box() {
+    one_between([BOX, FACE], (0.7, 1.0), (0.7, 0.0));
+}
+
+#[test]
+fn two_boxes_seen_together_once_stay_two() {
+    // Seen together in frame 19 alone, then apart for 20 frames: two objects for good, long
+    // after the frame rings of the one-observation-per-frame rule have forgotten frame 19.
+    let first = Piece {
+        frames: (0, 20),
+        ..BOX
+    };
+    let second = Piece {
+        frames: (19, 40),
+        size: [0.55, 0.3, 0.3],
+        ..FACE
+    };
+    let two = run(&[first, second], 0.7, 1.0);
+    assert_eq!(two.len(), 2, "{two:?}");
+    // Another class beside it is another object, seen together or not.
+    let ball = Piece {
+        class: "red_ball",
+        size: [0.25, 0.25, 0.2],
+        ..FACE
+    };
+    let two = run(&[BOX, ball], 0.7, 1.0);
+    assert_eq!(two.len(), 2, "a ball 0.5 m from a box: {two:?}");
 }
