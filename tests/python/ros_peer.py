@@ -328,16 +328,23 @@ def publish(endpoint, rawdir, mode="cloud"):
             cond.notify_all()
 
     with zenoh.open(conf) as session:
-        # The agent in the graph: its node and its subscription to the cloud topic.
+        # The agent in the graph: its node and its subscriptions to every topic it needs (the
+        # cloud, or the depth and colour images and the camera info; and TF). A frame published
+        # before one of them is matched is lost, and the agent then waits for a frame that
+        # never comes.
         graph = []
+        wanted = (["%camera%depth%points/"] if mode == "cloud" else
+                  ["%camera%depth%image_rect_raw/", "%camera%color%image_raw/",
+                   "%camera%depth%camera_info/"]) + ["%tf/"]
         deadline = time.time() + 60
         while time.time() < deadline:
             graph = [str(r.ok.key_expr) for r in session.liveliness().get("@ros2_lv/0/**")
                      if r.ok is not None]
-            wanted = "%camera%depth%points" if mode == "cloud" else "%camera%depth%image_rect_raw"
-            if any("/MS/" in t and wanted in t for t in graph):
+            if all(any("/MS/" in t and w in t for t in graph) for w in wanted):
                 break
             time.sleep(0.2)
+        # The subscriptions' routes reach this session with their tokens or just after.
+        time.sleep(0.2)
         print("GRAPH " + json.dumps(sorted(graph)), flush=True)
         sub = session.declare_subscriber(f"0/detections/{DET_DDS}/*", on_detections)
         gid = hashlib.sha256(b"ros_peer").digest()[:16]
