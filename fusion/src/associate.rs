@@ -325,6 +325,13 @@ impl Track {
         self.distinct_frames >= solo_frames || (self.distinct_frames >= 2 && self.robots.len() >= 2)
     }
 
+    /// Adds `other` to the tracks seen with this one (kept sorted, each once).
+    fn add_seen_with(&mut self, other: u64) {
+        if let Err(i) = self.seen_with.binary_search(&other) {
+            self.seen_with.insert(i, other);
+        }
+    }
+
     fn has_frame(&self, f: (u32, u64)) -> bool {
         self.frames.contains(&f)
     }
@@ -789,10 +796,8 @@ impl Tracker {
 
     /// Adds `other` to `id`'s `seen_with`.
     fn link(&mut self, id: u64, other: u64) {
-        if let Some(t) = self.tracks.get_mut(&id)
-            && let Err(i) = t.seen_with.binary_search(&other)
-        {
-            t.seen_with.insert(i, other);
+        if let Some(t) = self.tracks.get_mut(&id) {
+            t.add_seen_with(other);
         }
     }
 
@@ -867,6 +872,8 @@ impl Tracker {
                 && delta.norm() < self.cfg.piece_merge * longer
                 && t.size()[2].min(o.size()[2]) < PIECE_THIN_M
                 && t.seen_with.binary_search(&other).is_err()
+                // The frame being associated is recorded in `seen_with` only once its merges
+                // are done; the frame rings hold it already.
                 && !o.frames.iter().any(|f| t.has_frame(*f))
                 && agreement(&post_t, &posterior(&o.evidence)) > PIECE_AGREE;
             if (delta.norm() < self.cfg.overlap_merge * wider || same_class || piece)
@@ -971,9 +978,7 @@ impl Tracker {
                 t.add_by_robot(&b.robot, b.info, b.info_mean);
             }
             for &o in &g.seen_with {
-                if let Err(i) = t.seen_with.binary_search(&o) {
-                    t.seen_with.insert(i, o);
-                }
+                t.add_seen_with(o);
             }
             t.seen_with.retain(|&o| o != keep && o != gone);
         }
@@ -981,10 +986,8 @@ impl Tracker {
         for &o in &g.seen_with {
             if let Some(u) = self.tracks.get_mut(&o) {
                 u.seen_with.retain(|&x| x != gone);
-                if o != keep
-                    && let Err(i) = u.seen_with.binary_search(&keep)
-                {
-                    u.seen_with.insert(i, keep);
+                if o != keep {
+                    u.add_seen_with(keep);
                 }
             }
         }
