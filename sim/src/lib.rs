@@ -58,6 +58,16 @@ pub const DRIFT_SIGMA_PER_AMPLITUDE: f32 = 0.381_88;
 /// 6; 0.55 m: 267, 97.1 %, 8; 0.5 m: 268, 96.8 %, 13; no second stage: 269, 92.4 %, 39.
 pub const TOUCHING_GROUP_DIAMETER_M: f64 = 0.6;
 
+/// The footprint merge's part gap where objects touch (m; its third stage, colour distance 0.2
+/// and union diameter 0.8 m, the defaults): a wheeled chair's spoke or a chair's backrest cut
+/// off its chair. Chosen on the pairs of segments within 9 cm of each other in the hard arena's
+/// frames (seeds 23-35, 3 robots, a frame every 0.5 s for 45 s): 6 cm joins 453 of the 576
+/// pairs that are one object and 1 of the 409 that are two; 3 cm joins 297 and 1, 9 cm 507 and
+/// 2. Objects cut into pieces in a frame: 1,017 without it, 588 with it; segments joining two
+/// objects: 256 and 255 (`hard::parts_of_one_colour_join_their_object...` checks it on seeds
+/// 40-41).
+pub const TOUCHING_PART_GAP_M: f64 = 0.06;
+
 impl Default for SimConfig {
     fn default() -> Self {
         Self {
@@ -97,15 +107,20 @@ impl SimConfig {
     /// apart, and no object is wider than 0.7 m), and walls removed from segments wider than any
     /// object. Edge-aware segmentation was measured too and recovers no more here (81 %, before
     /// wall removal). Where objects may touch (`clearance_m` below 0.3 m: the hard arena),
-    /// groups up to [`TOUCHING_GROUP_DIAMETER_M`] only.
+    /// groups up to [`TOUCHING_GROUP_DIAMETER_M`] only, and then the parts of one colour within
+    /// [`TOUCHING_PART_GAP_M`] of each other (a chair is wider than that diameter).
     pub fn perception(&self) -> cartomatic_perception::pipeline::PerceptionConfig {
         let mut c = cartomatic_perception::pipeline::PerceptionConfig::default();
         c.segmentation.footprint.enabled = true;
-        c.segmentation.footprint.group_diameter_m = if self.arena.clearance_m >= 0.3 {
-            0.7
-        } else {
+        let touching = self.arena.clearance_m < 0.3;
+        c.segmentation.footprint.group_diameter_m = if touching {
             TOUCHING_GROUP_DIAMETER_M
+        } else {
+            0.7
         };
+        if touching {
+            c.segmentation.footprint.part_gap_m = TOUCHING_PART_GAP_M;
+        }
         c.segmentation.structure.enabled = true;
         c
     }

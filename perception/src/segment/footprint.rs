@@ -10,6 +10,10 @@
 //! objects that stand apart have footprints apart. Merged groups are limited to `max_extent_m`
 //! across, so a wall (a long footprint) never swallows the object in front of it. Off by default:
 //! stacked objects (table-top scenes) share footprints and must not merge.
+//!
+//! Two later stages join what the overlap leaves apart: groups whose union is compact
+//! ([`FootprintConfig::group_diameter_m`], for arenas whose objects stand apart), and parts of one
+//! colour that stand next to each other ([`FootprintConfig::part_gap_m`], where objects touch).
 
 use super::UnionFind;
 use crate::cloud::PointCloud;
@@ -37,6 +41,16 @@ pub struct FootprintConfig {
     /// grazing angle, and its backrest 0.4 m behind). Only safe when objects are at least this
     /// far apart; 0 disables it.
     pub group_diameter_m: f64,
+    /// Third stage, for arenas whose objects touch: groups whose footprints come within this
+    /// distance (m) of each other, whose mean colours (HSV, cartesian `(S·cos H, S·sin H, V)`)
+    /// differ by less than `part_colour_distance`, and whose union fits in a footprint of
+    /// `part_diameter_m`, merge (the closest colours first). A chair's spoke or armrest cut off
+    /// its chair shares the chair's colour; two objects that touch mostly do not. 0 disables it.
+    pub part_gap_m: f64,
+    /// See `part_gap_m`.
+    pub part_colour_distance: f64,
+    /// See `part_gap_m` (m).
+    pub part_diameter_m: f64,
 }
 
 impl Default for FootprintConfig {
@@ -48,6 +62,9 @@ impl Default for FootprintConfig {
             stride: 3,
             min_fragment_points: 10,
             group_diameter_m: 0.0,
+            part_gap_m: 0.0,
+            part_colour_distance: 0.2,
+            part_diameter_m: 0.8,
         }
     }
 }
@@ -71,7 +88,10 @@ pub fn merge_footprints(
     let mut uf = UnionFind::default();
     uf.reset(segments.len());
     let mut pairs: Vec<(u32, u32)> = Vec::new();
+    // Per segment: the sum of its sampled points' colours and their number (the third stage).
+    let mut colour: Vec<([f64; 3], usize)> = Vec::with_capacity(segments.len());
     for (k, seg) in segments.iter().enumerate() {
+        let mut sum = ([0.0; 3], 0);
         let mut ext = [
             f32::INFINITY,
             f32::NEG_INFINITY,
@@ -82,6 +102,11 @@ pub fn merge_footprints(
             let Some(p) = cloud.xyz.get(i as usize) else {
                 continue;
             };
+            if let Some(&rgb) = cloud.rgb.get(i as usize) {
+                let c = crate::features::colour::hsv_cartesian(rgb);
+                sum.0 = [sum.0[0] + c[0], sum.0[1] + c[1], sum.0[2] + c[2]];
+                sum.1 += 1;
+            }
             let p = nalgebra::Vector3::from(*p);
             let (a, b) = (p.dot(&e1), p.dot(&e2));
             ext = [ext[0].min(a), ext[1].max(a), ext[2].min(b), ext[3].max(b)];
@@ -95,6 +120,7 @@ pub fn merge_footprints(
             }
         }
         extent.push(ext);
+        colour.push(sum);
     }
     // A part whose footprint centre lies inside another part's footprint rectangle stands over
     // it too (a fan's pole inside the ring of its base, seen only at its rim).
@@ -137,6 +163,9 @@ pub fn merge_footprints(
     }
     if config.group_diameter_m > 0.0 {
         merge_compact_groups(&owner, &mut uf, config);
+    }
+    if config.part_gap_m > 0.0 {
+        merge_parts(&owner, &colour, &mut uf, config);
     }
     let mut groups: HashMap<u32, Vec<u32>> = HashMap::new();
     for (k, seg) in segments.into_iter().enumerate() {
@@ -187,18 +216,7 @@ fn merge_compact_groups(
     uf: &mut UnionFind,
     config: &FootprintConfig,
 ) {
-    let c = config.cell_m as f32;
-    let empty: Dop = [[f32::INFINITY, f32::NEG_INFINITY]; 4];
-    let mut dops: HashMap<u32, Dop> = HashMap::new();
-    for (&(i, j), &seg) in owner {
-        let root = uf.find(seg);
-        let d = dops.entry(root).or_insert(empty);
-        let (x, y) = ((i as f32 + 0.5) * c, (j as f32 + 0.5) * c);
-        for (k, dir) in DOP_DIRS.iter().enumerate() {
-            let t = x * dir[0] + y * dir[1];
-            d[k] = [d[k][0].min(t - c / 2.0), d[k][1].max(t + c / 2.0)];
-        }
-    }
+    let dops = group_dops(owner, uf, config.cell_m as f32);
     let limit = config.group_diameter_m as f32;
     // Deterministic order: groups by root id.
     let mut live: Vec<(u32, Dop)> = dops
@@ -220,6 +238,120 @@ fn merge_compact_groups(
         let (gone, dop_b) = live.swap_remove(b);
         uf.union(live[a].0, gone);
         live[a] = (uf.find(live[a].0), dop_union(&live[a].1, &dop_b));
+    }
+}
+
+/// The 8-DOP of each group's floor cells (union-find roots over the segments).
+fn group_dops(
+    owner: &HashMap<(i32, i32), u32>,
+    uf: &mut UnionFind,
+    cell: f32,
+) -> HashMap<u32, Dop> {
+    let empty: Dop = [[f32::INFINITY, f32::NEG_INFINITY]; 4];
+    let mut dops: HashMap<u32, Dop> = HashMap::new();
+    for (&(i, j), &seg) in owner {
+        let root = uf.find(seg);
+        let d = dops.entry(root).or_insert(empty);
+        let (x, y) = ((i as f32 + 0.5) * cell, (j as f32 + 0.5) * cell);
+        for (k, dir) in DOP_DIRS.iter().enumerate() {
+            let t = x * dir[0] + y * dir[1];
+            d[k] = [d[k][0].min(t - cell / 2.0), d[k][1].max(t + cell / 2.0)];
+        }
+    }
+    dops
+}
+
+/// The third stage of [`merge_footprints`]: groups whose floor cells come within `part_gap_m`,
+/// whose mean colours are closer than `part_colour_distance`, and whose union fits in
+/// `part_diameter_m`, merge, the pair of closest colours first (beyond the thesis, for arenas
+/// whose objects touch).
+///
+/// From a low camera a wheeled chair's spoke or armrest, or a four-legged chair's backrest seen
+/// apart from its seat, is cut off its chair by a depth jump, and a chair's footprint (up to
+/// 0.75 m across) is wider than the compact stage may join where objects touch. Measured on the
+/// hard arena's frames (13 seeds, 3 robots, 45 s), the pairs of groups within 6 cm of each other
+/// that are one object have mean colours a median 0.05 apart (90 % under 0.2), the pairs that
+/// are two objects a median 0.82 (90 % over 0.35): one colour and one place make one object
+/// where neither does alone. Two touching objects of one colour (two yellow chairs) are kept
+/// apart by the diameter bound, unless one of them is only a part.
+fn merge_parts(
+    owner: &HashMap<(i32, i32), u32>,
+    colour: &[([f64; 3], usize)],
+    uf: &mut UnionFind,
+    config: &FootprintConfig,
+) {
+    let cell = config.cell_m as f32;
+    let reach = (config.part_gap_m / config.cell_m).round().max(1.0) as i32;
+    // Neighbouring groups: any two cells within `reach` cells (Chebyshev) of each other.
+    let mut near: Vec<(u32, u32)> = Vec::new();
+    for (&(i, j), &seg) in owner {
+        let a = uf.find(seg);
+        for di in -reach..=reach {
+            for dj in -reach..=reach {
+                if let Some(&other) = owner.get(&(i + di, j + dj)) {
+                    let b = uf.find(other);
+                    if a < b {
+                        near.push((a, b));
+                    }
+                }
+            }
+        }
+    }
+    near.sort_unstable();
+    near.dedup();
+    if near.is_empty() {
+        return;
+    }
+    let mut dops = group_dops(owner, uf, cell);
+    // Colour sums per group.
+    let mut sums: HashMap<u32, ([f64; 3], usize)> = HashMap::new();
+    for (k, &(c, n)) in colour.iter().enumerate() {
+        let e = sums.entry(uf.find(k as u32)).or_insert(([0.0; 3], 0));
+        e.0 = [e.0[0] + c[0], e.0[1] + c[1], e.0[2] + c[2]];
+        e.1 += n;
+    }
+    let mean = |s: &([f64; 3], usize)| s.0.map(|v| v / s.1.max(1) as f64);
+    let distance = |a: [f64; 3], b: [f64; 3]| {
+        ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+    };
+    let limit = config.part_diameter_m as f32;
+    // Candidate pairs, closest colours first; a pair is checked again against the merged groups
+    // it now joins.
+    let colour_of =
+        |r: u32, sums: &HashMap<u32, ([f64; 3], usize)>| sums.get(&r).map(mean).unwrap_or([0.0; 3]);
+    let mut order: Vec<(f64, u32, u32)> = near
+        .into_iter()
+        .map(|(a, b)| (distance(colour_of(a, &sums), colour_of(b, &sums)), a, b))
+        .collect();
+    order.sort_by(|x, y| x.0.total_cmp(&y.0).then((x.1, x.2).cmp(&(y.1, y.2))));
+    for (_, a, b) in order {
+        let (ra, rb) = (uf.find(a), uf.find(b));
+        if ra == rb {
+            continue;
+        }
+        let (Some(&da), Some(&db)) = (dops.get(&ra), dops.get(&rb)) else {
+            continue;
+        };
+        let union = dop_union(&da, &db);
+        let (ca, cb) = (colour_of(ra, &sums), colour_of(rb, &sums));
+        if dop_diameter(&union) > limit || distance(ca, cb) >= config.part_colour_distance {
+            continue;
+        }
+        uf.union(ra, rb);
+        let root = uf.find(ra);
+        let (sa, sb) = (sums.remove(&ra), sums.remove(&rb));
+        let merged = match (sa, sb) {
+            (Some(x), Some(y)) => (
+                [x.0[0] + y.0[0], x.0[1] + y.0[1], x.0[2] + y.0[2]],
+                x.1 + y.1,
+            ),
+            (Some(x), None) | (None, Some(x)) => x,
+            (None, None) => ([0.0; 3], 0),
+        };
+        sums.insert(root, merged);
+        dops.remove(&ra);
+        dops.remove(&rb);
+        dops.insert(root, union);
     }
 }
 
@@ -255,6 +387,56 @@ mod tests {
         };
         let out = merge_footprints(&cloud, &plane, vec![front, back, ball], config);
         out.iter().map(Vec::len).collect()
+    }
+
+    /// A dark chair's body 0.4 m wide, and beside it its spoke, cut off by 5 cm, or a blue box
+    /// 4 cm from it (each union wider than the compact stage's 0.6 m).
+    fn parts(config: &FootprintConfig, spoke: bool) -> Vec<usize> {
+        let mut xyz = Vec::new();
+        let body = strip(&mut xyz, [0.0, 0.4], 2.0, [0.0, 0.45]);
+        let dark = [30, 30, 36];
+        let mut rgb = vec![dark; xyz.len()];
+        let other = if spoke {
+            strip(&mut xyz, [0.45, 0.65], 2.0, [0.0, 0.05])
+        } else {
+            strip(&mut xyz, [-0.3, -0.04], 2.0, [0.0, 0.3])
+        };
+        rgb.resize(xyz.len(), if spoke { dark } else { [40, 72, 170] });
+        let cloud = PointCloud::unorganized(xyz, rgb);
+        let plane = Plane {
+            normal: [0.0, -1.0, 0.0],
+            d: 0.35,
+        };
+        let out = merge_footprints(&cloud, &plane, vec![body, other], config);
+        out.iter().map(Vec::len).collect()
+    }
+
+    #[test]
+    fn a_part_of_one_colour_beside_its_object_joins_it_and_another_colour_stays_apart() {
+        let compact = FootprintConfig {
+            enabled: true,
+            group_diameter_m: 0.6,
+            ..FootprintConfig::default()
+        };
+        assert_eq!(parts(&compact, true).len(), 2);
+        let with_parts = FootprintConfig {
+            part_gap_m: 0.06,
+            ..compact.clone()
+        };
+        assert_eq!(parts(&with_parts, true), vec![40 * 45 + 20 * 5]);
+        let tight = FootprintConfig {
+            part_diameter_m: 0.6,
+            ..with_parts.clone()
+        };
+        assert_eq!(parts(&tight, true).len(), 2);
+        // The box is as close, and its union as compact, as the spoke's: its colour keeps it
+        // apart, and only that.
+        assert_eq!(parts(&with_parts, false).len(), 2);
+        let any_colour = FootprintConfig {
+            part_colour_distance: 2.0,
+            ..with_parts
+        };
+        assert_eq!(parts(&any_colour, false).len(), 1);
     }
 
     #[test]

@@ -120,3 +120,68 @@ fn a_robot_that_knows_the_floor_plan_corrects_its_drift_with_the_walls_it_sees()
         "{reported:?} → {corrected:?}"
     );
 }
+
+/// Over the hard arena's frames (`seeds`, 3 robots, one frame a second for 45 s): objects cut
+/// into several segments in one frame (each extra segment whose points are mostly that object's
+/// counts once), and segments that join two objects (the second holds over a fifth of it).
+fn splits_and_joins(seeds: &[u64], part_gap_m: f64) -> (usize, usize) {
+    use cartomatic_perception::floor::FloorMode;
+    use cartomatic_perception::pipeline::Perception;
+    use std::collections::HashMap;
+    let cfg = SimConfig::hard(3);
+    let mut pc = cfg.perception();
+    pc.segmentation.footprint.part_gap_m = part_gap_m;
+    let floor = FloorMode::Calibrated(cfg.extrinsic().robot_from_camera());
+    let (mut splits, mut joins) = (0, 0);
+    for &seed in seeds {
+        let sim = Simulation::new(seed, &cfg);
+        let mut perception = Perception::new(pc.clone());
+        let mut renderer = cartomatic_sim::Renderer::default();
+        for r in 0..3 {
+            for t in 0..45 {
+                let frame = sim.frame_with(&mut renderer, r, t as f32);
+                let labels = frame.cloud.labels.as_ref().unwrap();
+                let mut segments_of: HashMap<u32, usize> = HashMap::new();
+                for o in perception.process(&frame.cloud, &floor).objects {
+                    let mut count: HashMap<u32, usize> = HashMap::new();
+                    for &i in &o.indices {
+                        *count.entry(labels[i as usize]).or_default() += 1;
+                    }
+                    let mut count: Vec<(u32, usize)> = count.into_iter().collect();
+                    count.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+                    let (owner, _) = count[0];
+                    if owner == 0 {
+                        continue;
+                    }
+                    *segments_of.entry(owner).or_default() += 1;
+                    if count
+                        .get(1)
+                        .is_some_and(|&(l, n)| l != 0 && 5 * n > o.indices.len())
+                    {
+                        joins += 1;
+                    }
+                }
+                splits += segments_of.values().map(|n| n - 1).sum::<usize>();
+            }
+        }
+    }
+    (splits, joins)
+}
+
+/// Where objects touch, the footprint merge's third stage joins the parts of one colour that
+/// stand next to each other (a wheeled chair's spoke, a chair's backrest seen apart from its
+/// seat). On arenas the thresholds were not chosen on (seeds 40 and 41; they were measured on
+/// 23-35), it leaves far fewer objects in pieces and joins no more objects together.
+#[test]
+fn parts_of_one_colour_join_their_object_and_touching_objects_stay_apart() {
+    let seeds = [40, 41];
+    let (split_off, join_off) = splits_and_joins(&seeds, 0.0);
+    let (split_on, join_on) = splits_and_joins(&seeds, 0.06);
+    eprintln!("parts off: {split_off} splits, {join_off} joins; on: {split_on}, {join_on}");
+    assert!(split_off >= 40, "{split_off}");
+    assert!(10 * split_on <= 7 * split_off, "{split_on} of {split_off}");
+    assert!(
+        join_on <= join_off + join_off / 20,
+        "{join_on} against {join_off}"
+    );
+}
