@@ -1,7 +1,7 @@
 //! One simulated 640×480 frame rendered (ray casting plus sensor noise), one core. Issue #3
 //! target: at most 15 ms. And the correction of a drifting pose against the floor plan's walls
 //! (`cartomatic_perception::relocalise`) on frames of the hard arena, beside the perception of
-//! the same frames.
+//! the same frames, with the footprint merge's part stage and with its compact stage alone.
 #![allow(missing_docs)]
 
 use cartomatic_sim::{Renderer, SimConfig, Simulation};
@@ -49,6 +49,18 @@ fn relocalise(c: &mut Criterion) {
         b.iter(|| {
             for (cloud, _, _) in &frames {
                 std::hint::black_box(perception.process(cloud, &FloorMode::Calibrated(rc)));
+            }
+        })
+    });
+    // The footprint merge before the part stage: the compact stage alone, at 0.6 m.
+    let mut no_parts = cfg.perception();
+    no_parts.segmentation.footprint.part_gap_m = 0.0;
+    no_parts.segmentation.footprint.group_diameter_m = 0.6;
+    let mut no_parts = Perception::new(no_parts);
+    group.bench_function("perception_10_frames_compact_only", |b| {
+        b.iter(|| {
+            for (cloud, _, _) in &frames {
+                std::hint::black_box(no_parts.process(cloud, &FloorMode::Calibrated(rc)));
             }
         })
     });

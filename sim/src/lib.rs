@@ -50,23 +50,31 @@ pub struct SimConfig {
 /// 2 · E[a²] · ½ / 4 = 0.1458 (E[a²] = 7/12).
 pub const DRIFT_SIGMA_PER_AMPLITUDE: f32 = 0.381_88;
 
-/// The footprint merge's group diameter where objects touch (m): two neighbours whose
-/// footprints fit in 0.7 m together (a ball and a box) would join, while a chair's parts
-/// need 0.55–0.7 m. Measured on the hard arena (`cartomatic-demo --hard --robots 3 --objects
-/// 60 --duration 30 --background --active --lockstep`, seeds 23–27, floor plan on): with 0.7
-/// m, 240 of 300 true objects found, fused accuracy 95.8 %, 1 duplicate; 0.6 m: 266, 97.0 %,
-/// 6; 0.55 m: 267, 97.1 %, 8; 0.5 m: 268, 96.8 %, 13; no second stage: 269, 92.4 %, 39.
-pub const TOUCHING_GROUP_DIAMETER_M: f64 = 0.6;
+/// The footprint merge's group diameter where objects touch (m): its compact stage joins, whatever
+/// their colours, only groups that fit in 0.4 m together (a fan's head and pole, a plant's
+/// foliage and pot: objects of two colours); the wider parts of one colour are the part stage's
+/// ([`TOUCHING_PART_GAP_M`]). Without the part stage 0.6 m was the best trade (seeds 23-27,
+/// active, 30 s): 0.7 m found 240 of the 300 objects against 266 (neighbours joined), 0.5 m left
+/// 13 duplicates against 6 (chairs in pieces).
+pub const TOUCHING_GROUP_DIAMETER_M: f64 = 0.4;
 
-/// The footprint merge's part gap where objects touch (m; its third stage, colour distance 0.2
-/// and union diameter 0.8 m, the defaults): a wheeled chair's spoke or a chair's backrest cut
-/// off its chair. Chosen on the pairs of segments within 9 cm of each other in the hard arena's
-/// frames (seeds 23-35, 3 robots, a frame every 0.5 s for 45 s): 6 cm joins 453 of the 576
-/// pairs that are one object and 1 of the 409 that are two; 3 cm joins 297 and 1, 9 cm 507 and
-/// 2. Objects cut into pieces in a frame: 1,017 without it, 588 with it; segments joining two
-/// objects: 256 and 255 (`hard::parts_of_one_colour_join_their_object...` checks it on seeds
-/// 40-41).
-pub const TOUCHING_PART_GAP_M: f64 = 0.06;
+/// The footprint merge's part gap where objects touch (m; its part stage, with colour distance
+/// [`TOUCHING_PART_COLOUR_DISTANCE`] and the default union diameter 0.8 m): a wheeled chair's
+/// spoke, or a chair's backrest seen apart from its seat, cut off its chair by a depth jump.
+///
+/// Measured against the simulator's labels in the hard arena's frames (seeds 23-27, 3 robots,
+/// a frame every 0.5 s for 45 s; objects cut into several pieces in a frame, and segments that
+/// join two objects): the compact stage alone at 0.6 m, 404 pieces and 110 joins; at 0.4 m, 871
+/// and 18; 0.6 m and parts within 6 cm (colour 0.2), 218 and 110; 0.4 m and parts within
+/// 0.4 m: colour 0.2, 45 and 118; colour 0.15, 95 and 48 (chosen); colour 0.1, 151 and 39;
+/// within 0.3 m (0.15), 115 and 42. The colour of two touching objects mostly differs by more
+/// than 0.35, that of one object's parts by less than 0.2 (90 %); a wheeled chair's dark base
+/// and its fabric are about 0.15 apart. `hard::parts_of_one_colour_join_their_object...`
+/// checks it on seeds 40-41.
+pub const TOUCHING_PART_GAP_M: f64 = 0.4;
+
+/// See [`TOUCHING_PART_GAP_M`].
+pub const TOUCHING_PART_COLOUR_DISTANCE: f64 = 0.15;
 
 impl Default for SimConfig {
     fn default() -> Self {
@@ -107,8 +115,8 @@ impl SimConfig {
     /// apart, and no object is wider than 0.7 m), and walls removed from segments wider than any
     /// object. Edge-aware segmentation was measured too and recovers no more here (81 %, before
     /// wall removal). Where objects may touch (`clearance_m` below 0.3 m: the hard arena),
-    /// groups up to [`TOUCHING_GROUP_DIAMETER_M`] only, and then the parts of one colour within
-    /// [`TOUCHING_PART_GAP_M`] of each other (a chair is wider than that diameter).
+    /// groups up to [`TOUCHING_GROUP_DIAMETER_M`] only, then the parts of one colour within
+    /// [`TOUCHING_PART_GAP_M`] of each other up to 0.8 m (a chair's parts).
     pub fn perception(&self) -> cartomatic_perception::pipeline::PerceptionConfig {
         let mut c = cartomatic_perception::pipeline::PerceptionConfig::default();
         c.segmentation.footprint.enabled = true;
@@ -120,6 +128,7 @@ impl SimConfig {
         };
         if touching {
             c.segmentation.footprint.part_gap_m = TOUCHING_PART_GAP_M;
+            c.segmentation.footprint.part_colour_distance = TOUCHING_PART_COLOUR_DISTANCE;
         }
         c.segmentation.structure.enabled = true;
         c

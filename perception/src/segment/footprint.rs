@@ -273,7 +273,9 @@ fn group_dops(
 /// that are one object have mean colours a median 0.05 apart (90 % under 0.2), the pairs that
 /// are two objects a median 0.82 (90 % over 0.35): one colour and one place make one object
 /// where neither does alone. Two touching objects of one colour (two yellow chairs) are kept
-/// apart by the diameter bound, unless one of them is only a part.
+/// apart by the diameter bound, unless one of them is only a part. The simulator's hard arena
+/// joins parts within 0.4 m whose colours are closer than 0.15 (`cartomatic_sim`'s
+/// `TOUCHING_PART_GAP_M`, where the figures are).
 fn merge_parts(
     owner: &HashMap<(i32, i32), u32>,
     colour: &[([f64; 3], usize)],
@@ -282,27 +284,41 @@ fn merge_parts(
 ) {
     let cell = config.cell_m as f32;
     let reach = (config.part_gap_m / config.cell_m).round().max(1.0) as i32;
-    // Neighbouring groups: any two cells within `reach` cells (Chebyshev) of each other.
+    let limit = config.part_diameter_m as f32;
+    let mut dops = group_dops(owner, uf, cell);
+    // Each group's cells, for the exact distance test below.
+    let mut cells: HashMap<u32, Vec<(i32, i32)>> = HashMap::new();
+    for (&c, &seg) in owner {
+        cells.entry(uf.find(seg)).or_default().push(c);
+    }
+    let mut roots: Vec<u32> = cells.keys().copied().collect();
+    roots.sort_unstable();
+    // Neighbouring groups: two cells within `reach` cells (Chebyshev) of each other. Only pairs
+    // whose union fits `part_diameter_m` can merge (unions only grow), which leaves a few
+    // pairs a frame; a scan of every cell's neighbourhood would cost (2·reach + 1)² lookups a
+    // cell (729 at 0.4 m), more than the rest of the merge.
     let mut near: Vec<(u32, u32)> = Vec::new();
-    for (&(i, j), &seg) in owner {
-        let a = uf.find(seg);
-        for di in -reach..=reach {
-            for dj in -reach..=reach {
-                if let Some(&other) = owner.get(&(i + di, j + dj)) {
-                    let b = uf.find(other);
-                    if a < b {
-                        near.push((a, b));
-                    }
-                }
+    for (x, &a) in roots.iter().enumerate() {
+        for &b in &roots[x + 1..] {
+            let (Some(da), Some(db)) = (dops.get(&a), dops.get(&b)) else {
+                continue;
+            };
+            if dop_diameter(&dop_union(da, db)) > limit {
+                continue;
+            }
+            let (ca, cb) = (&cells[&a], &cells[&b]);
+            let close = ca.iter().any(|&(i, j)| {
+                cb.iter()
+                    .any(|&(k, l)| (i - k).abs() <= reach && (j - l).abs() <= reach)
+            });
+            if close {
+                near.push((a, b));
             }
         }
     }
-    near.sort_unstable();
-    near.dedup();
     if near.is_empty() {
         return;
     }
-    let mut dops = group_dops(owner, uf, cell);
     // Colour sums per group.
     let mut sums: HashMap<u32, ([f64; 3], usize)> = HashMap::new();
     for (k, &(c, n)) in colour.iter().enumerate() {
@@ -314,7 +330,6 @@ fn merge_parts(
     let distance = |a: [f64; 3], b: [f64; 3]| {
         ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
     };
-    let limit = config.part_diameter_m as f32;
     // Candidate pairs, closest colours first; a pair is checked again against the merged groups
     // it now joins.
     let colour_of =

@@ -124,13 +124,16 @@ fn a_robot_that_knows_the_floor_plan_corrects_its_drift_with_the_walls_it_sees()
 /// Over the hard arena's frames (`seeds`, 3 robots, one frame a second for 45 s): objects cut
 /// into several segments in one frame (each extra segment whose points are mostly that object's
 /// counts once), and segments that join two objects (the second holds over a fifth of it).
-fn splits_and_joins(seeds: &[u64], part_gap_m: f64) -> (usize, usize) {
+fn splits_and_joins(
+    seeds: &[u64],
+    footprint: &cartomatic_perception::segment::footprint::FootprintConfig,
+) -> (usize, usize) {
     use cartomatic_perception::floor::FloorMode;
     use cartomatic_perception::pipeline::Perception;
     use std::collections::HashMap;
     let cfg = SimConfig::hard(3);
     let mut pc = cfg.perception();
-    pc.segmentation.footprint.part_gap_m = part_gap_m;
+    pc.segmentation.footprint = footprint.clone();
     let floor = FloorMode::Calibrated(cfg.extrinsic().robot_from_camera());
     let (mut splits, mut joins) = (0, 0);
     for &seed in seeds {
@@ -168,20 +171,36 @@ fn splits_and_joins(seeds: &[u64], part_gap_m: f64) -> (usize, usize) {
     (splits, joins)
 }
 
-/// Where objects touch, the footprint merge's third stage joins the parts of one colour that
-/// stand next to each other (a wheeled chair's spoke, a chair's backrest seen apart from its
-/// seat). On arenas the thresholds were not chosen on (seeds 40 and 41; they were measured on
-/// 23-35), it leaves far fewer objects in pieces and joins no more objects together.
+/// Where objects touch, the footprint merge joins groups up to 0.4 m across whatever their
+/// colours, then neighbouring parts of one colour up to 0.8 m (a wheeled chair's spoke, a
+/// chair's backrest seen apart from its seat). On arenas the thresholds were not chosen on
+/// (seeds 40 and 41; they were measured on 23-35), it leaves far fewer objects in pieces and
+/// joins far fewer objects together than the compact stage alone at 0.6 m, colour-blind; and
+/// each of its two stages alone does worse on one of the two counts.
 #[test]
 fn parts_of_one_colour_join_their_object_and_touching_objects_stay_apart() {
     let seeds = [40, 41];
-    let (split_off, join_off) = splits_and_joins(&seeds, 0.0);
-    let (split_on, join_on) = splits_and_joins(&seeds, 0.06);
-    eprintln!("parts off: {split_off} splits, {join_off} joins; on: {split_on}, {join_on}");
-    assert!(split_off >= 40, "{split_off}");
-    assert!(10 * split_on <= 7 * split_off, "{split_on} of {split_off}");
+    let now = SimConfig::hard(3).perception().segmentation.footprint;
+    let compact_only = |d: f64| cartomatic_perception::segment::footprint::FootprintConfig {
+        group_diameter_m: d,
+        part_gap_m: 0.0,
+        ..now.clone()
+    };
+    let (split, join) = splits_and_joins(&seeds, &now);
+    let (split_06, join_06) = splits_and_joins(&seeds, &compact_only(0.6));
+    let (split_04, _) = splits_and_joins(&seeds, &compact_only(0.4));
+    eprintln!(
+        "both stages: {split} pieces, {join} joins; compact 0.6 m alone: {split_06}, {join_06}; \
+         compact 0.4 m alone: {split_04} pieces"
+    );
+    assert!(split_06 >= 40, "{split_06}");
     assert!(
-        join_on <= join_off + join_off / 20,
-        "{join_on} against {join_off}"
+        10 * split <= 7 * split_06,
+        "{split} pieces against {split_06}"
+    );
+    assert!(10 * join <= 7 * join_06, "{join} joins against {join_06}");
+    assert!(
+        2 * split <= split_04,
+        "{split} pieces against {split_04} without the part stage"
     );
 }
