@@ -68,9 +68,10 @@ pub const TOUCHING_GROUP_DIAMETER_M: f64 = 0.4;
 /// and 18; 0.6 m and parts within 6 cm (colour 0.2), 218 and 110; 0.4 m and parts within
 /// 0.4 m: colour 0.2, 45 and 118; colour 0.15, 95 and 48 (chosen); colour 0.1, 151 and 39;
 /// within 0.3 m (0.15), 115 and 42. The colour of two touching objects mostly differs by more
-/// than 0.35, that of one object's parts by less than 0.2 (90 %); a wheeled chair's dark base
-/// and its fabric are about 0.15 apart. `hard::parts_of_one_colour_join_their_object...`
-/// checks it on seeds 40-41.
+/// than 0.35, that of one object's parts by less than 0.2 (90 %). A wheeled chair's dark base
+/// and its fabric are about 0.25 apart: its spokes join its base, and base and seat join only
+/// when they fit the compact stage. `hard::parts_of_one_colour_join_their_object...` checks it
+/// on seeds 40-41.
 pub const TOUCHING_PART_GAP_M: f64 = 0.4;
 
 /// See [`TOUCHING_PART_GAP_M`].
