@@ -88,10 +88,12 @@ pub fn merge_footprints(
     let mut uf = UnionFind::default();
     uf.reset(segments.len());
     let mut pairs: Vec<(u32, u32)> = Vec::new();
-    // Per segment: the sum of its sampled points' colours and their number (the third stage).
-    let mut colour: Vec<([f64; 3], usize)> = Vec::with_capacity(segments.len());
+    // Per segment: the sum of its sampled points' colours and their number, for the third
+    // stage only (off, it costs nothing).
+    let parts = config.part_gap_m > 0.0;
+    let mut colour: Vec<ColourSum> = Vec::with_capacity(segments.len());
     for (k, seg) in segments.iter().enumerate() {
-        let mut sum = ([0.0; 3], 0);
+        let mut sum = ColourSum::default();
         let mut ext = [
             f32::INFINITY,
             f32::NEG_INFINITY,
@@ -102,9 +104,8 @@ pub fn merge_footprints(
             let Some(p) = cloud.xyz.get(i as usize) else {
                 continue;
             };
-            if let Some(&rgb) = cloud.rgb.get(i as usize) {
-                let c = crate::features::colour::hsv_cartesian(rgb);
-                sum.0 = [sum.0[0] + c[0], sum.0[1] + c[1], sum.0[2] + c[2]];
+            if parts && let Some(&rgb) = cloud.rgb.get(i as usize) {
+                sum.0 += nalgebra::Vector3::from(crate::features::colour::hsv_cartesian(rgb));
                 sum.1 += 1;
             }
             let p = nalgebra::Vector3::from(*p);
@@ -164,7 +165,7 @@ pub fn merge_footprints(
     if config.group_diameter_m > 0.0 {
         merge_compact_groups(&owner, &mut uf, config);
     }
-    if config.part_gap_m > 0.0 {
+    if parts {
         merge_parts(&owner, &colour, &mut uf, config);
     }
     let mut groups: HashMap<u32, Vec<u32>> = HashMap::new();
@@ -241,6 +242,20 @@ fn merge_compact_groups(
     }
 }
 
+/// The sum of sampled points' colours (`(S·cos H, S·sin H, V)`) and their number.
+#[derive(Debug, Clone, Copy, Default)]
+struct ColourSum(nalgebra::Vector3<f64>, usize);
+
+impl ColourSum {
+    fn mean(&self) -> nalgebra::Vector3<f64> {
+        self.0 / self.1.max(1) as f64
+    }
+
+    fn add(self, other: Self) -> Self {
+        Self(self.0 + other.0, self.1 + other.1)
+    }
+}
+
 /// The 8-DOP of each group's floor cells (union-find roots over the segments).
 fn group_dops(
     owner: &HashMap<(i32, i32), u32>,
@@ -278,7 +293,7 @@ fn group_dops(
 /// `TOUCHING_PART_GAP_M`, where the figures are).
 fn merge_parts(
     owner: &HashMap<(i32, i32), u32>,
-    colour: &[([f64; 3], usize)],
+    colour: &[ColourSum],
     uf: &mut UnionFind,
     config: &FootprintConfig,
 ) {
@@ -320,23 +335,20 @@ fn merge_parts(
         return;
     }
     // Colour sums per group.
-    let mut sums: HashMap<u32, ([f64; 3], usize)> = HashMap::new();
-    for (k, &(c, n)) in colour.iter().enumerate() {
-        let e = sums.entry(uf.find(k as u32)).or_insert(([0.0; 3], 0));
-        e.0 = [e.0[0] + c[0], e.0[1] + c[1], e.0[2] + c[2]];
-        e.1 += n;
+    let mut sums: HashMap<u32, ColourSum> = HashMap::new();
+    for (k, &c) in colour.iter().enumerate() {
+        let e = sums.entry(uf.find(k as u32)).or_default();
+        *e = e.add(c);
     }
-    let mean = |s: &([f64; 3], usize)| s.0.map(|v| v / s.1.max(1) as f64);
-    let distance = |a: [f64; 3], b: [f64; 3]| {
-        ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+    let colour_distance = |a: u32, b: u32, sums: &HashMap<u32, ColourSum>| {
+        let mean = |r| sums.get(&r).copied().unwrap_or_default().mean();
+        (mean(a) - mean(b)).norm()
     };
     // Candidate pairs, closest colours first; a pair is checked again against the merged groups
     // it now joins.
-    let colour_of =
-        |r: u32, sums: &HashMap<u32, ([f64; 3], usize)>| sums.get(&r).map(mean).unwrap_or([0.0; 3]);
     let mut order: Vec<(f64, u32, u32)> = near
         .into_iter()
-        .map(|(a, b)| (distance(colour_of(a, &sums), colour_of(b, &sums)), a, b))
+        .map(|(a, b)| (colour_distance(a, b, &sums), a, b))
         .collect();
     order.sort_by(|x, y| x.0.total_cmp(&y.0).then((x.1, x.2).cmp(&(y.1, y.2))));
     for (_, a, b) in order {
@@ -348,21 +360,17 @@ fn merge_parts(
             continue;
         };
         let union = dop_union(&da, &db);
-        let (ca, cb) = (colour_of(ra, &sums), colour_of(rb, &sums));
-        if dop_diameter(&union) > limit || distance(ca, cb) >= config.part_colour_distance {
+        if dop_diameter(&union) > limit
+            || colour_distance(ra, rb, &sums) >= config.part_colour_distance
+        {
             continue;
         }
         uf.union(ra, rb);
         let root = uf.find(ra);
-        let (sa, sb) = (sums.remove(&ra), sums.remove(&rb));
-        let merged = match (sa, sb) {
-            (Some(x), Some(y)) => (
-                [x.0[0] + y.0[0], x.0[1] + y.0[1], x.0[2] + y.0[2]],
-                x.1 + y.1,
-            ),
-            (Some(x), None) | (None, Some(x)) => x,
-            (None, None) => ([0.0; 3], 0),
-        };
+        let merged = sums
+            .remove(&ra)
+            .unwrap_or_default()
+            .add(sums.remove(&rb).unwrap_or_default());
         sums.insert(root, merged);
         dops.remove(&ra);
         dops.remove(&rb);

@@ -174,7 +174,7 @@ fn splits_and_joins(
 /// Where objects touch, the footprint merge joins groups up to 0.4 m across whatever their
 /// colours, then neighbouring parts of one colour up to 0.8 m (a wheeled chair's spoke, a
 /// chair's backrest seen apart from its seat). On arenas the thresholds were not chosen on
-/// (seeds 40 and 41; they were measured on 23-35), it leaves far fewer objects in pieces and
+/// (seeds 40 and 41; they were chosen on 23-35), it leaves far fewer objects in pieces and
 /// joins far fewer objects together than the compact stage alone at 0.6 m, colour-blind; and
 /// each of its two stages alone does worse on one of the two counts.
 #[test]
