@@ -61,10 +61,11 @@ pub struct AssociationConfig {
     /// least 0.2 m from it (`cartomatic-demo`, seed 7: 509 of 513 pieces within 0.08 m, none of
     /// 1,875 object views within 0.15 m).
     pub wall_margin_m: f64,
-    /// Two tracks closer than this share of the wider one's footprint width merge whatever
-    /// their classes and frames: objects stand apart on the floor, so their centroids cannot
-    /// be that close (a chair seen as two pieces, or split in two tracks by an early class
-    /// mistake, is one chair). 0 turns it off. 0.8: in `cartomatic-demo` (3 robots, seeds 7 to
+    /// Two tracks closer than this share of the wider one's footprint width merge: objects
+    /// stand apart on the floor, so their centroids cannot be that close (a chair seen as two
+    /// pieces, or split in two tracks by an early class mistake, is one chair). Two tracks
+    /// seen in one frame that two classes explain must also have overlapping footprints
+    /// ([`OVERLAP_TOUCH`]): objects that touch. 0 turns it off. 0.8: in `cartomatic-demo` (3 robots, seeds 7 to
     /// 10) 0.5 left 8 duplicate chairs and boxes and 0.8 one; two objects of the arena
     /// (footprint circles 0.3 m apart) are never that close, and neither are the red ball and
     /// the orange cylinder 0.3 m apart of the fusion tests (0.8 × 0.27 m).
@@ -236,6 +237,24 @@ const FRAME_RING: usize = 16;
 /// The least agreement `Σ p q` of two posteriors for [`AssociationConfig::piece_merge`]: more
 /// likely the same class than not.
 pub const PIECE_AGREE: f64 = 0.5;
+
+/// Two tracks seen in one frame whose posteriors agree less than this (`Σ p q`) are taken
+/// for two objects that touch: [`AssociationConfig::overlap_merge`] joins them only when
+/// their footprints overlap ([`OVERLAP_TOUCH`]).
+pub const OVERLAP_DISAGREE: f64 = 0.1;
+
+/// Such a pair (seen in one frame, two classes) merges under `overlap_merge` only when
+/// closer than this share of the sum of their half-widths, their footprint circles over
+/// each other, not within 0.8 of the wider one's width: where objects touch, each centroid
+/// pulled towards the camera, a plant came 0.53 m from a wheeled chair 0.7 m wide (sum of
+/// half-widths 0.52 m) and a green cylinder 0.46 m from a black chair (0.42 m), both within
+/// 0.8 × the chair's width. The pieces of one object seen in one frame and taken for two
+/// classes lie much closer (at most 0.76 of their half-widths in the runs below). On the
+/// hard arena (`cartomatic-demo --hard --robots 3 --objects 60 --duration 45 --background
+/// --active --lockstep`, seeds 23–35): duplicates 6 → 4, true objects found 717 → 724, right
+/// 710 / 722 → 720 / 727. Leaving every such pair apart, whatever the distance, gave 22
+/// duplicates (chairs and plants seen in pieces).
+pub const OVERLAP_TOUCH: f64 = 0.9;
 
 /// [`AssociationConfig::piece_merge`] takes a pair only when one of the two tracks is thinner
 /// than this (its mean third PCA extent, m): a face or a sliver, which the camera saw from
@@ -868,15 +887,26 @@ impl Tracker {
             let same_class = self.cfg.same_class_merge > 0.0
                 && delta.norm() < self.cfg.same_class_merge * longer
                 && sure_of_one_class(&post_t, &posterior(&o.evidence));
+            // The frame being associated is recorded in `seen_with` only once its merges are
+            // done; the frame rings hold it already.
+            let seen_together = t.seen_with.binary_search(&other).is_ok()
+                || o.frames.iter().any(|f| t.has_frame(*f));
+            let agree = agreement(&post_t, &posterior(&o.evidence));
+            // Seen in one frame and explained by two classes: two objects unless their
+            // footprints (circles of their widths) overlap.
+            let reach = if seen_together && agree < OVERLAP_DISAGREE {
+                (self.cfg.overlap_merge * wider)
+                    .min(OVERLAP_TOUCH * 0.5 * (width + o.size()[1].max(0.0)))
+            } else {
+                self.cfg.overlap_merge * wider
+            };
+            let overlap = delta.norm() < reach;
             let piece = self.cfg.piece_merge > 0.0
                 && delta.norm() < self.cfg.piece_merge * longer
                 && t.size()[2].min(o.size()[2]) < PIECE_THIN_M
-                && t.seen_with.binary_search(&other).is_err()
-                // The frame being associated is recorded in `seen_with` only once its merges
-                // are done; the frame rings hold it already.
-                && !o.frames.iter().any(|f| t.has_frame(*f))
-                && agreement(&post_t, &posterior(&o.evidence)) > PIECE_AGREE;
-            if (delta.norm() < self.cfg.overlap_merge * wider || same_class || piece)
+                && !seen_together
+                && agree > PIECE_AGREE;
+            if (overlap || same_class || piece)
                 && t.class_override
                     .is_none_or(|c| o.class_override.is_none_or(|d| c == d))
             {

@@ -162,3 +162,43 @@ fn two_boxes_seen_together_once_stay_two() {
     let two = run(&[BOX, ball], 0.7, 1.0);
     assert_eq!(two.len(), 2, "a ball 0.5 m from a box: {two:?}");
 }
+
+/// A wheeled chair 0.7 m wide as its views give it.
+const WHEELED: Piece = Piece {
+    xy: [3.0, 2.0],
+    size: [1.1, 0.7, 0.6],
+    class: "wheeled_chair",
+    frames: (0, 20),
+};
+
+#[test]
+fn a_plant_touching_a_chair_stays_apart_and_a_piece_taken_for_another_chair_joins() {
+    // Seed 25 of the hard arena: a plant whose centroid lies 0.53 m from a wheeled chair's,
+    // within 0.8 of the chair's width, seen in every frame with it. Their footprints (0.7 and
+    // 0.33 m across) only touch: two objects.
+    let plant = Piece {
+        xy: [3.0, 2.53],
+        size: [0.6, 0.33, 0.28],
+        class: "plant",
+        frames: (0, 20),
+    };
+    let two = run(&[WHEELED, plant], 0.7, 1.0);
+    assert_eq!(two.len(), 2, "a plant 0.53 m from a wheeled chair: {two:?}");
+    // Never seen in one frame with it, the same track is a piece of the chair.
+    let later = Piece {
+        frames: (20, 40),
+        ..plant
+    };
+    let one = run(&[WHEELED, later], 0.7, 1.0);
+    assert_eq!(one.len(), 1, "never seen together: {one:?}");
+    // A piece of the chair 0.14 m from it, in the same frames, taken for a black chair: its
+    // footprint lies over the chair's, one object.
+    let piece = Piece {
+        xy: [3.0, 2.14],
+        size: [0.45, 0.3, 0.15],
+        class: "black_chair",
+        frames: (0, 20),
+    };
+    let one = run(&[WHEELED, piece], 0.7, 1.0);
+    assert_eq!(one.len(), 1, "a piece 0.14 m off: {one:?}");
+}
