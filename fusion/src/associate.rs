@@ -888,24 +888,24 @@ impl Tracker {
                 && delta.norm() < self.cfg.same_class_merge * longer
                 && sure_of_one_class(&post_t, &posterior(&o.evidence));
             // The frame being associated is recorded in `seen_with` only once its merges are
-            // done; the frame rings hold it already.
-            let seen_together = t.seen_with.binary_search(&other).is_ok()
-                || o.frames.iter().any(|f| t.has_frame(*f));
-            let agree = agreement(&post_t, &posterior(&o.evidence));
+            // done; the frame rings hold it already. Both tests are evaluated only when needed
+            // (this runs for every neighbour of every updated track).
+            let seen_together = || {
+                t.seen_with.binary_search(&other).is_ok()
+                    || o.frames.iter().any(|f| t.has_frame(*f))
+            };
+            let agree = || agreement(&post_t, &posterior(&o.evidence));
             // Seen in one frame and explained by two classes: two objects unless their
             // footprints (circles of their widths) overlap.
-            let reach = if seen_together && agree < OVERLAP_DISAGREE {
-                (self.cfg.overlap_merge * wider)
-                    .min(OVERLAP_TOUCH * 0.5 * (width + o.size()[1].max(0.0)))
-            } else {
-                self.cfg.overlap_merge * wider
-            };
-            let overlap = delta.norm() < reach;
+            let overlap = delta.norm() < self.cfg.overlap_merge * wider
+                && (delta.norm() < OVERLAP_TOUCH * 0.5 * (width + o.size()[1].max(0.0))
+                    || !seen_together()
+                    || agree() >= OVERLAP_DISAGREE);
             let piece = self.cfg.piece_merge > 0.0
                 && delta.norm() < self.cfg.piece_merge * longer
                 && t.size()[2].min(o.size()[2]) < PIECE_THIN_M
-                && !seen_together
-                && agree > PIECE_AGREE;
+                && !seen_together()
+                && agree() > PIECE_AGREE;
             if (overlap || same_class || piece)
                 && t.class_override
                     .is_none_or(|c| o.class_override.is_none_or(|d| c == d))
