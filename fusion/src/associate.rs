@@ -31,6 +31,7 @@ use cartomatic_proto::Observation;
 use nalgebra::{Matrix2, Matrix3, SMatrix, Vector2, Vector3};
 use rustc_hash::FxHashMap;
 use serde::{Deserialize, Serialize};
+use std::cell::OnceCell;
 use std::collections::{HashMap, VecDeque};
 
 /// The `[association]` table.
@@ -65,8 +66,8 @@ pub struct AssociationConfig {
     /// stand apart on the floor, so their centroids cannot be that close (a chair seen as two
     /// pieces, or split in two tracks by an early class mistake, is one chair). Two tracks
     /// seen in one frame that two classes explain must also have overlapping footprints
-    /// ([`OVERLAP_TOUCH`]): objects that touch. 0 turns it off. 0.8: in `cartomatic-demo` (3 robots, seeds 7 to
-    /// 10) 0.5 left 8 duplicate chairs and boxes and 0.8 one; two objects of the arena
+    /// ([`OVERLAP_TOUCH`]): objects that touch. 0 turns it off. 0.8: in `cartomatic-demo` (3
+    /// robots, seeds 7 to 10) 0.5 left 8 duplicate chairs and boxes and 0.8 one; two objects of the arena
     /// (footprint circles 0.3 m apart) are never that close, and neither are the red ball and
     /// the orange cylinder 0.3 m apart of the fusion tests (0.8 × 0.27 m).
     pub overlap_merge: f64,
@@ -884,17 +885,19 @@ impl Tracker {
             }
             let wider = width.max(o.size()[1].max(0.0));
             let longer = t.size()[0].max(o.size()[0]).max(0.0);
+            // The tests below run for every neighbour of every updated track: each is worked
+            // out only when a rule needs it, and once.
+            let post_o = OnceCell::new();
+            let post_o = || post_o.get_or_init(|| posterior(&o.evidence));
+            let agree = OnceCell::new();
+            let agree = || *agree.get_or_init(|| agreement(&post_t, post_o()));
+            // The frame being associated is recorded in `seen_with` only once its merges are
+            // done; the frame rings hold it already.
+            let shared_frame = || o.frames.iter().any(|f| t.has_frame(*f));
+            let seen_together = || t.seen_with.binary_search(&other).is_ok() || shared_frame();
             let same_class = self.cfg.same_class_merge > 0.0
                 && delta.norm() < self.cfg.same_class_merge * longer
-                && sure_of_one_class(&post_t, &posterior(&o.evidence));
-            // The frame being associated is recorded in `seen_with` only once its merges are
-            // done; the frame rings hold it already. Both tests are evaluated only when needed
-            // (this runs for every neighbour of every updated track).
-            let seen_together = || {
-                t.seen_with.binary_search(&other).is_ok()
-                    || o.frames.iter().any(|f| t.has_frame(*f))
-            };
-            let agree = || agreement(&post_t, &posterior(&o.evidence));
+                && sure_of_one_class(&post_t, post_o());
             // Seen in one frame and explained by two classes: two objects unless their
             // footprints (circles of their widths) overlap.
             let overlap = delta.norm() < self.cfg.overlap_merge * wider
@@ -918,7 +921,7 @@ impl Tracker {
                 continue;
             }
             // Seen as two objects in one frame: two objects.
-            if o.frames.iter().any(|f| t.has_frame(*f)) {
+            if shared_frame() {
                 continue;
             }
             let s = t.cov_xy() + o.cov_xy() + Matrix2::identity() * view;
@@ -932,9 +935,7 @@ impl Tracker {
             if t.class_override.is_none() && o.class_override.is_none() {
                 // ln (K Σ p q): 0 for uninformative posteriors, ln K for identical certain
                 // ones, very negative for disjoint ones.
-                let post_o = posterior(&o.evidence);
-                let overlap = agreement(&post_t, &post_o);
-                if (post_t.len() as f64 * overlap).ln() < -self.cfg.class_veto {
+                if (post_t.len() as f64 * agree()).ln() < -self.cfg.class_veto {
                     continue;
                 }
             } else if t.class_override.is_some()
