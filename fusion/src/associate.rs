@@ -22,8 +22,9 @@
 //! the updated one (within the gate of each other, compatible classes, never seen in one frame)
 //! merge into the older one, and so do pieces of one object that the gate keeps apart: two
 //! footprints over each other (`overlap_merge`), two tracks sure of one class
-//! (`same_class_merge`), and a face or a sliver never seen in one frame with the object it
-//! agrees with (`piece_merge`).
+//! (`same_class_merge`), a face or a sliver never seen in one frame with the object it
+//! agrees with (`piece_merge`), and two tracks of one class that one view of that class holds
+//! (`span_merge`).
 
 use crate::drift::{Drift, DriftConfig};
 use crate::fusion::{ClassVector, posterior};
@@ -95,6 +96,20 @@ pub struct AssociationConfig {
     /// --lockstep`, seeds 23–35), passive, the same frames: duplicates 5 → 3, true objects
     /// found 564 either way; active: duplicates 14 → 8, found 722 → 721.
     pub piece_merge: f64,
+    /// Two tracks sure of one class merge when one view, whose best candidate is that class
+    /// and a member of its set (its closed boundary, which bounds the view's size, takes the
+    /// view for one object of the class), has both within this share of its half-width (its
+    /// second PCA extent, the footprint's) of its centre and was not seen beside either: one
+    /// object, seen whole, over two pieces' tracks (a wheeled chair seen from 4–5 m as its
+    /// dark base and its seat, tracks 0.5 m apart, beyond `same_class_merge`, then whole,
+    /// 0.7–0.87 m wide, between them). Two touching objects of one class joined by the
+    /// segmentation make a view about twice an object's size, which the class's boundary
+    /// leaves out. 0 turns it off. 1.0 (the half-width itself): the hard arena's logs
+    /// (`cartomatic-demo --hard --robots 3 --objects 60 --duration 45 --background`, 82 runs:
+    /// seeds 23–40 active and 23–35 passive on the simulated clock, four real-time runs of
+    /// seeds 23–27) replayed through the fusion: duplicates 33 → 30 (seed 25's chair, passive
+    /// and in two real-time runs), nothing else changed.
+    pub span_merge: f64,
     /// Most tracks in all; an observation that would start one more is refused
     /// (`track_cap`). A CAROTTE arena holds tens of objects; the cap bounds memory (each track
     /// keeps `recent_observations` payloads) and the cost of each tick's object list.
@@ -136,6 +151,7 @@ impl Default for AssociationConfig {
             overlap_merge: 0.8,
             same_class_merge: 0.7,
             piece_merge: 1.0,
+            span_merge: 1.0,
             max_tracks: 10_000,
             max_tracks_per_robot: 1_000,
             tentative_expiry_s: 600,
@@ -170,6 +186,7 @@ impl AssociationConfig {
             ("overlap_merge", self.overlap_merge),
             ("same_class_merge", self.same_class_merge),
             ("piece_merge", self.piece_merge),
+            ("span_merge", self.span_merge),
         ] {
             if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
                 return err(name, v, "must be in [0, 1]");
@@ -769,7 +786,11 @@ impl Tracker {
         let mut absorbed = Vec::new();
         let mut survivor = id;
         if self.cfg.merge {
-            while let Some(other) = self.merge_candidate(survivor) {
+            let span = self.span_of(obs, obs_ll, z);
+            while let Some(other) = self
+                .merge_candidate(survivor)
+                .or_else(|| span.and_then(|s| self.span_candidate(survivor, &s, frame)))
+            {
                 let (keep, gone) = (survivor.min(other), survivor.max(other));
                 self.merge(keep, gone);
                 absorbed.push(gone);
@@ -951,6 +972,53 @@ impl Tracker {
         best.map(|(_, o)| o)
     }
 
+    /// What `obs` (placed at `z`) spans for [`AssociationConfig::span_merge`]: `None` unless
+    /// the rule is on and the view's best candidate is a member of its set.
+    fn span_of(&self, obs: &Observation, obs_ll: &ClassVector, z: Vector2<f64>) -> Option<Span> {
+        if self.cfg.span_merge <= 0.0 || !obs.candidates.first().is_some_and(|c| c.member) {
+            return None;
+        }
+        let class = best_class(&posterior(obs_ll))?.0;
+        let radius = self.cfg.span_merge * 0.5 * obs.size[1].max(0.0);
+        Some(Span {
+            xy: z,
+            radius,
+            class,
+        })
+    }
+
+    /// A track that the view `span`, which joined `id` in `frame`, spans with it (see
+    /// [`AssociationConfig::span_merge`]), if any: the nearest to the view's centre.
+    fn span_candidate(&self, id: u64, span: &Span, frame: (u32, u64)) -> Option<u64> {
+        let t = self.tracks.get(&id)?;
+        let sure = |evidence: &ClassVector| {
+            best_class(&posterior(evidence))
+                .is_some_and(|(c, p)| c == span.class && p > SAME_CLASS_SURE)
+        };
+        if (t.xy() - span.xy).norm() >= span.radius || !sure(&t.evidence) {
+            return None;
+        }
+        let mut best: Option<(f64, u64)> = None;
+        for other in self.neighbours(t.cell) {
+            let Some(o) = self.tracks.get(&other) else {
+                continue;
+            };
+            let d = (o.xy() - span.xy).norm();
+            // Seen in this frame beside the view: another object.
+            if other == id || d >= span.radius || o.has_frame(frame) {
+                continue;
+            }
+            if t.class_override
+                .is_none_or(|c| o.class_override.is_none_or(|e| c == e))
+                && sure(&o.evidence)
+                && best.is_none_or(|(b, _)| d < b)
+            {
+                best = Some((d, other));
+            }
+        }
+        best.map(|(_, o)| o)
+    }
+
     /// Merges track `gone` into `keep` (also the admin merge). Returns false if either is
     /// missing or they are the same.
     pub fn merge(&mut self, keep: u64, gone: u64) -> bool {
@@ -1057,16 +1125,26 @@ fn agreement(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(p, q)| p * q).sum()
 }
 
+/// A view's centre, reach and class for [`AssociationConfig::span_merge`].
+#[derive(Debug, Clone, Copy)]
+struct Span {
+    xy: Vector2<f64>,
+    radius: f64,
+    class: usize,
+}
+
+/// The most probable class of a posterior and its probability.
+fn best_class(p: &[f64]) -> Option<(usize, f64)> {
+    p.iter()
+        .copied()
+        .enumerate()
+        .max_by(|x, y| x.1.total_cmp(&y.1))
+}
+
 /// Both posteriors put more than [`SAME_CLASS_SURE`] on the same class.
 fn sure_of_one_class(a: &[f64], b: &[f64]) -> bool {
-    let best = |p: &[f64]| {
-        p.iter()
-            .copied()
-            .enumerate()
-            .max_by(|x, y| x.1.total_cmp(&y.1))
-    };
     matches!(
-        (best(a), best(b)),
+        (best_class(a), best_class(b)),
         (Some((i, p)), Some((j, q))) if i == j && p > SAME_CLASS_SURE && q > SAME_CLASS_SURE
     )
 }

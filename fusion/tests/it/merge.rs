@@ -20,6 +20,8 @@ struct Piece {
     class: &'static str,
     /// The frames that see it: `first..end`.
     frames: (u64, u64),
+    /// Whether the class is a member of the view's set (inside its closed boundary).
+    member: bool,
 }
 
 /// Frames 0.2 s apart, each seeing the pieces whose frames it is in; the map's objects
@@ -32,6 +34,11 @@ fn run(
     let mut cfg = CoreConfig::default();
     cfg.association.same_class_merge = same_class_merge;
     cfg.association.piece_merge = piece_merge;
+    run_with(pieces, cfg)
+}
+
+/// [`run`] with any configuration.
+fn run_with(pieces: &[Piece], cfg: CoreConfig) -> Vec<(Option<String>, [f64; 3])> {
     let mut world = World::new(cfg);
     let base = template();
     let end = pieces.iter().map(|p| p.frames.1).max().unwrap_or(0);
@@ -53,7 +60,7 @@ fn run(
             o.candidates = vec![Candidate {
                 class: p.class.into(),
                 score: 0.95,
-                member: true,
+                member: p.member,
             }];
             world.ingest(&o);
         }
@@ -70,6 +77,7 @@ const SEAT: Piece = Piece {
     size: [0.7, 0.45, 0.3],
     class: "black_chair",
     frames: (0, 20),
+    member: true,
 };
 
 /// The backrest, 0.38 m behind the seat's centre: beyond `overlap_merge` (0.8 × 0.45 m).
@@ -78,6 +86,7 @@ const BACKREST: Piece = Piece {
     size: [0.45, 0.2, 0.1],
     class: "black_chair",
     frames: (0, 20),
+    member: true,
 };
 
 /// `pieces` with the rules `on` (`same_class_merge`, `piece_merge`) are one object of their
@@ -125,12 +134,14 @@ const BOX: Piece = Piece {
     size: [0.55, 0.3, 0.3],
     class: "white_box",
     frames: (0, 10),
+    member: true,
 };
 const FACE: Piece = Piece {
     xy: [3.0, 2.5],
     size: [0.4, 0.3, 0.05],
     class: "white_box",
     frames: (10, 20),
+    member: true,
 };
 
 #[test]
@@ -169,6 +180,7 @@ const WHEELED: Piece = Piece {
     size: [1.1, 0.7, 0.6],
     class: "wheeled_chair",
     frames: (0, 20),
+    member: true,
 };
 
 #[test]
@@ -181,6 +193,7 @@ fn a_plant_touching_a_chair_stays_apart_and_a_piece_taken_for_another_chair_join
         size: [0.6, 0.33, 0.28],
         class: "plant",
         frames: (0, 20),
+        member: true,
     };
     let two = run(&[WHEELED, plant], 0.7, 1.0);
     assert_eq!(two.len(), 2, "a plant 0.53 m from a wheeled chair: {two:?}");
@@ -198,7 +211,91 @@ fn a_plant_touching_a_chair_stays_apart_and_a_piece_taken_for_another_chair_join
         size: [0.45, 0.3, 0.15],
         class: "black_chair",
         frames: (0, 20),
+        member: true,
     };
     let one = run(&[WHEELED, piece], 0.7, 1.0);
     assert_eq!(one.len(), 1, "a piece 0.14 m off: {one:?}");
+}
+
+/// A wheeled chair seen from 4–5 m as two pieces in the same 40 frames, its dark base and its
+/// seat (the hard arena's seed 25, real time): their tracks, 0.52 m apart, are beyond
+/// `same_class_merge` (0.7 × 0.69 m) and `overlap_merge` (0.8 × 0.53 m).
+const BASE: Piece = Piece {
+    xy: [3.0, 1.74],
+    size: [0.5, 0.34, 0.13],
+    class: "wheeled_chair",
+    frames: (0, 40),
+    member: true,
+};
+const CHAIR_SEAT: Piece = Piece {
+    xy: [3.0, 2.26],
+    size: [0.69, 0.53, 0.4],
+    class: "wheeled_chair",
+    frames: (0, 40),
+    member: true,
+};
+
+fn with_span(span_merge: f64) -> CoreConfig {
+    let mut cfg = CoreConfig::default();
+    cfg.association.span_merge = span_merge;
+    cfg
+}
+
+#[test]
+fn a_whole_view_over_two_pieces_of_its_class_makes_them_one() {
+    // Then two whole views, 0.8 m wide, between the pieces: one chair.
+    let whole = Piece {
+        xy: [3.0, 2.0],
+        size: [1.1, 0.8, 0.6],
+        frames: (40, 42),
+        ..BASE
+    };
+    let one = run_with(&[BASE, CHAIR_SEAT, whole], with_span(1.0));
+    assert_eq!(one.len(), 1, "{one:?}");
+    assert_eq!(one[0].0.as_deref(), Some("wheeled_chair"));
+    let y = one[0].1[1];
+    assert!(y > 1.74 && y < 2.26, "between the pieces: {y}");
+    let two = run_with(&[BASE, CHAIR_SEAT, whole], with_span(0.0));
+    assert_eq!(two.len(), 2, "the rule off: {two:?}");
+}
+
+#[test]
+fn a_view_over_two_chairs_that_its_class_leaves_out_keeps_them_two() {
+    // Two wheeled chairs side by side, 0.8 m apart, seen in the same 40 frames; then the
+    // segmentation joins them in two views 1.5 m wide.
+    let left = Piece {
+        xy: [3.0, 1.6],
+        size: [1.1, 0.7, 0.6],
+        ..BASE
+    };
+    let right = Piece {
+        xy: [3.0, 2.4],
+        ..left
+    };
+    let joined = Piece {
+        xy: [3.0, 2.0],
+        size: [1.55, 1.5, 1.1],
+        frames: (40, 42),
+        member: false,
+        ..left
+    };
+    let chairs = |o: &[(Option<String>, [f64; 3])]| {
+        o.iter()
+            .filter(|(c, _)| c.as_deref() == Some("wheeled_chair"))
+            .count()
+    };
+    let two = run_with(&[left, right, joined], with_span(1.0));
+    assert_eq!(
+        chairs(&two),
+        2,
+        "a view outside the class's boundary: {two:?}"
+    );
+    // The same view, were its class to take it for one chair, would make them one: the
+    // boundary is what keeps them apart.
+    let member = Piece {
+        member: true,
+        ..joined
+    };
+    let one = run_with(&[left, right, member], with_span(1.0));
+    assert_eq!(chairs(&one), 1, "{one:?}");
 }
