@@ -365,11 +365,13 @@ async fn a_long_outage_is_recorded_as_lost_and_not_asked_for_again() {
         ..
     } = scenario("long-outage");
     let port = free_port();
-    // The agent starts with no server: its observations wait in a cache of 10.
+    // The agent starts with no server: its observations wait in a cache of 3 (small, so that
+    // the outage overflows it even on a loaded machine, whose agent processes few of the
+    // outage's 30 frames: 10 went unfilled once, with other jobs running).
     let mut cfg = AgentConfig::new("r1");
     cfg.rate_hz = 10.0;
     cfg.max_frames = Some(80);
-    cfg.cache_samples = 10;
+    cfg.cache_samples = 3;
     cfg.status_period = Duration::from_millis(500);
     let source = Source::Sim {
         sim: Box::new(sim.clone()),
