@@ -706,6 +706,24 @@ pub fn server_config(sim: &Simulation, http: &str, log_dir: &Path, model: &Path)
     cfg
 }
 
+/// The server configuration of a run of `opts` on `sim` ([`server_config`], and what the
+/// run's options change in it); `cartomatic-replay` replays a run's log with it.
+pub fn run_config(opts: &DemoOptions, sim: &Simulation, model_file: &Path) -> ServerConfig {
+    let mut config = server_config(sim, &opts.http, &opts.log_dir, model_file);
+    if opts.floorplan && opts.relocalise && relocalise_of(sim).is_some() {
+        // The agents put their poses right against the walls, in absolute terms; the server's
+        // relative filter, with the raw drift's σ as its prior, would move the corrected views
+        // by more than what is left of their drift (hard arena, seeds 23–27 on the simulated
+        // clock: median position error 0.08–0.15 m with it, 0.08–0.09 m without).
+        config.association.drift.enabled = false;
+    }
+    if opts.lockstep {
+        // The look requests go out when the conductor says, once a simulated second.
+        config.look.period_s = 0.0;
+    }
+    config
+}
+
 /// A Zenoh configuration: peer mode, multicast scouting off, these endpoints.
 pub fn zenoh_config(
     listen: &[String],
@@ -952,21 +970,10 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
         opts.zenoh_port
     };
     let endpoint = format!("tcp/127.0.0.1:{port}");
-    let mut config = server_config(&sim, &opts.http, &opts.log_dir, &model_file);
+    let config = run_config(&opts, &sim, &model_file);
     let relocalise = (opts.floorplan && opts.relocalise)
         .then(|| relocalise_of(&sim))
         .flatten();
-    if relocalise.is_some() {
-        // The agents put their poses right against the walls, in absolute terms; the server's
-        // relative filter, with the raw drift's σ as its prior, would move the corrected views
-        // by more than what is left of their drift (hard arena, seeds 23–27 on the simulated
-        // clock: median position error 0.08–0.15 m with it, 0.08–0.09 m without).
-        config.association.drift.enabled = false;
-    }
-    if opts.lockstep {
-        // The look requests go out when the conductor says, once a simulated second.
-        config.look.period_s = 0.0;
-    }
     let server = app::start(ServeOptions {
         config,
         zenoh: zenoh_config(std::slice::from_ref(&endpoint), &[], None)?,

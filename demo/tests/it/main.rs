@@ -6,6 +6,7 @@ mod background;
 mod explore;
 mod heartbeats;
 mod loadgen;
+mod replay;
 mod secure;
 mod timeline;
 mod training;
