@@ -96,6 +96,17 @@ pub struct AssociationConfig {
     /// --lockstep`, seeds 23–35), passive, the same frames: duplicates 5 → 3, true objects
     /// found 564 either way; active: duplicates 14 → 8, found 722 → 721.
     pub piece_merge: f64,
+    /// `piece_merge`'s reach, as a share of the longer one's length, for two faces: both
+    /// tracks thinner than [`PIECE_THIN_M`], each over at least [`FACE_VIEWS`] views. Two faces
+    /// of one box seen from opposite sides lie about its depth apart, plus what the
+    /// localisation drifted between the two views (on the hard arena, faces 0.33–0.4 m long
+    /// 0.35–0.37 m apart, beyond `piece_merge`'s 1.0). A track's first views measure its
+    /// thickness badly: the arcs of two touching cylinders, each seen once or twice, look as
+    /// thin as faces. 0 (or less than `piece_merge`): `piece_merge`'s reach. 1.3: the hard
+    /// arena's logs replayed through the fusion (`cartomatic-replay`, the 82 runs of
+    /// `span_merge`), duplicates 30 → 25 and nothing else changed (1.2 the same, 1.5 24); on
+    /// five runs of seeds never looked at before (41–45, active, simulated clock), no change.
+    pub face_merge: f64,
     /// Two tracks sure of one class merge when one view, whose best candidate is that class
     /// and a member of its set (its closed boundary, which bounds the view's size, takes the
     /// view for one object of the class), has both within this share of its half-width (its
@@ -107,8 +118,8 @@ pub struct AssociationConfig {
     /// leaves out. 0 turns it off. 1.0 (the half-width itself): the hard arena's logs
     /// (`cartomatic-demo --hard --robots 3 --objects 60 --duration 45 --background`, 82 runs:
     /// seeds 23–40 active and 23–35 passive on the simulated clock, four real-time runs of
-    /// seeds 23–27) replayed through the fusion: duplicates 33 → 30 (seed 25's chair, passive
-    /// and in two real-time runs), nothing else changed.
+    /// seeds 23–27) replayed through the fusion (`cartomatic-replay`): duplicates 33 → 30
+    /// (seed 25's chair, passive and in two real-time runs), nothing else changed.
     pub span_merge: f64,
     /// Most tracks in all; an observation that would start one more is refused
     /// (`track_cap`). A CAROTTE arena holds tens of objects; the cap bounds memory (each track
@@ -151,6 +162,7 @@ impl Default for AssociationConfig {
             overlap_merge: 0.8,
             same_class_merge: 0.7,
             piece_merge: 1.0,
+            face_merge: 1.3,
             span_merge: 1.0,
             max_tracks: 10_000,
             max_tracks_per_robot: 1_000,
@@ -191,6 +203,9 @@ impl AssociationConfig {
             if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
                 return err(name, v, "must be in [0, 1]");
             }
+        }
+        if !(self.face_merge.is_finite() && (0.0..=2.0).contains(&self.face_merge)) {
+            return err("face_merge", self.face_merge, "must be in [0, 2]");
         }
         for (name, v) in [
             ("wall_margin_m", self.wall_margin_m),
@@ -281,6 +296,10 @@ pub const OVERLAP_TOUCH: f64 = 0.9;
 /// two fans, 0.18–0.2 m thick as seen) are left to the other rules: on the hard arena, active,
 /// seeds 28–35, the rule without this condition took three such pairs for one object.
 pub const PIECE_THIN_M: f64 = 0.08;
+
+/// The views each of two faces must have for [`AssociationConfig::face_merge`]'s reach: its
+/// mean thickness is then measured, not guessed from a view or two.
+pub const FACE_VIEWS: u64 = 4;
 
 /// A recent observation of a track, kept as its validated JSON (the bytes the robot sent,
 /// shared with the log): one buffer instead of a decoded `Observation`'s dozen allocations.
@@ -925,8 +944,15 @@ impl Tracker {
                 && (delta.norm() < OVERLAP_TOUCH * 0.5 * (width + o.size()[1].max(0.0))
                     || !seen_together()
                     || agree() >= OVERLAP_DISAGREE);
+            let faces = t.size()[2].max(o.size()[2]) < PIECE_THIN_M
+                && t.observations.min(o.observations) >= FACE_VIEWS;
+            let reach = if faces {
+                self.cfg.piece_merge.max(self.cfg.face_merge)
+            } else {
+                self.cfg.piece_merge
+            };
             let piece = self.cfg.piece_merge > 0.0
-                && delta.norm() < self.cfg.piece_merge * longer
+                && delta.norm() < reach * longer
                 && t.size()[2].min(o.size()[2]) < PIECE_THIN_M
                 && !seen_together()
                 && agree() > PIECE_AGREE;

@@ -299,3 +299,50 @@ fn a_view_over_two_chairs_that_its_class_leaves_out_keeps_them_two() {
     let one = run_with(&[left, right, member], with_span(1.0));
     assert_eq!(chairs(&one), 1, "{one:?}");
 }
+
+/// A white box's two opposite faces, each seen in ten frames, never together, 0.5 m apart:
+/// its depth and what the localisation drifted between the two views, beyond the association's
+/// gate and `piece_merge`'s reach (1.0 × 0.4 m).
+const FRONT: Piece = Piece {
+    xy: [3.0, 2.0],
+    size: [0.4, 0.28, 0.03],
+    class: "white_box",
+    frames: (0, 10),
+    member: true,
+};
+const BACK: Piece = Piece {
+    xy: [3.0, 2.5],
+    frames: (10, 20),
+    ..FRONT
+};
+
+fn with_faces(face_merge: f64) -> CoreConfig {
+    let mut cfg = CoreConfig::default();
+    cfg.association.face_merge = face_merge;
+    cfg
+}
+
+#[test]
+fn two_faces_of_one_box_from_opposite_sides_are_the_box() {
+    let one = run_with(&[FRONT, BACK], with_faces(1.3));
+    assert_eq!(one.len(), 1, "{one:?}");
+    assert_eq!(one[0].0.as_deref(), Some("white_box"));
+    let y = one[0].1[1];
+    assert!(y > 2.0 && y < 2.5, "between the faces: {y}");
+    let two = run_with(&[FRONT, BACK], with_faces(0.0));
+    assert_eq!(two.len(), 2, "the rule off: {two:?}");
+    // Seen in three views each, two thin tracks may be the first arcs of two touching
+    // cylinders: their thickness is not measured yet, and they stay two.
+    let arcs = [
+        Piece {
+            frames: (0, 3),
+            ..FRONT
+        },
+        Piece {
+            frames: (3, 6),
+            ..BACK
+        },
+    ];
+    let two = run_with(&arcs, with_faces(1.3));
+    assert_eq!(two.len(), 2, "three views each: {two:?}");
+}
