@@ -27,7 +27,7 @@
 //! (`span_merge`).
 
 use crate::drift::{Drift, DriftConfig};
-use crate::fusion::{ClassVector, posterior};
+use crate::fusion::{ClassVector, log_sum_exp, posterior};
 use cartomatic_proto::Observation;
 use nalgebra::{Matrix2, Matrix3, SMatrix, Vector2, Vector3};
 use rustc_hash::FxHashMap;
@@ -999,12 +999,14 @@ impl Tracker {
     }
 
     /// What `obs` (placed at `z`) spans for [`AssociationConfig::span_merge`]: `None` unless
-    /// the rule is on and the view's best candidate is a member of its set.
+    /// the rule is on and the view's best candidate is a member of its set. Its class is the
+    /// best of its likelihoods (the posterior's best, without working the posterior out: this
+    /// runs for every observation).
     fn span_of(&self, obs: &Observation, obs_ll: &ClassVector, z: Vector2<f64>) -> Option<Span> {
         if self.cfg.span_merge <= 0.0 || !obs.candidates.first().is_some_and(|c| c.member) {
             return None;
         }
-        let class = best_class(&posterior(obs_ll))?.0;
+        let class = best_class(obs_ll)?.0;
         let radius = self.cfg.span_merge * 0.5 * obs.size[1].max(0.0);
         Some(Span {
             xy: z,
@@ -1014,32 +1016,46 @@ impl Tracker {
     }
 
     /// A track that the view `span`, which joined `id` in `frame`, spans with it (see
-    /// [`AssociationConfig::span_merge`]), if any: the nearest to the view's centre.
+    /// [`AssociationConfig::span_merge`]), if any: the nearest to the view's centre. Only the
+    /// cells under the view's disc are read, in place (this runs for most observations).
     fn span_candidate(&self, id: u64, span: &Span, frame: (u32, u64)) -> Option<u64> {
         let t = self.tracks.get(&id)?;
         let sure = |evidence: &ClassVector| {
-            best_class(&posterior(evidence))
-                .is_some_and(|(c, p)| c == span.class && p > SAME_CLASS_SURE)
+            best_class(evidence).is_some_and(|(c, l)| {
+                c == span.class && (l - log_sum_exp(evidence)).exp() > SAME_CLASS_SURE
+            })
         };
-        if (t.xy() - span.xy).norm() >= span.radius || !sure(&t.evidence) {
+        if (t.xy() - span.xy).norm() >= span.radius {
             return None;
         }
+        // Worked out only once another track lies within the view (rarely).
+        let t_sure = OnceCell::new();
         let mut best: Option<(f64, u64)> = None;
-        for other in self.neighbours(t.cell) {
-            let Some(o) = self.tracks.get(&other) else {
-                continue;
-            };
-            let d = (o.xy() - span.xy).norm();
-            // Seen in this frame beside the view: another object.
-            if other == id || d >= span.radius || o.has_frame(frame) {
-                continue;
-            }
-            if t.class_override
-                .is_none_or(|c| o.class_override.is_none_or(|e| c == e))
-                && sure(&o.evidence)
-                && best.is_none_or(|(b, _)| d < b)
-            {
-                best = Some((d, other));
+        let r = span.radius;
+        let (lo, hi) = (
+            self.cell_of(span.xy.x - r, span.xy.y - r),
+            self.cell_of(span.xy.x + r, span.xy.y + r),
+        );
+        for cx in lo.0..=hi.0 {
+            for cy in lo.1..=hi.1 {
+                for &other in self.grid.get(&(cx, cy)).into_iter().flatten() {
+                    let Some(o) = self.tracks.get(&other) else {
+                        continue;
+                    };
+                    let d = (o.xy() - span.xy).norm();
+                    // Seen in this frame beside the view: another object.
+                    if other == id || d >= span.radius || o.has_frame(frame) {
+                        continue;
+                    }
+                    if t.class_override
+                        .is_none_or(|c| o.class_override.is_none_or(|e| c == e))
+                        && *t_sure.get_or_init(|| sure(&t.evidence))
+                        && sure(&o.evidence)
+                        && best.is_none_or(|(b, k)| (d, other) < (b, k))
+                    {
+                        best = Some((d, other));
+                    }
+                }
             }
         }
         best.map(|(_, o)| o)
@@ -1159,7 +1175,7 @@ struct Span {
     class: usize,
 }
 
-/// The most probable class of a posterior and its probability.
+/// The best class of a posterior or of log-likelihoods, and its value.
 fn best_class(p: &[f64]) -> Option<(usize, f64)> {
     p.iter()
         .copied()
