@@ -352,6 +352,16 @@ pub fn relocalise_of(sim: &Simulation) -> Option<(RelocaliseConfig, Vec<Wall>)> 
     Some((config, sim.arena.floor_plan()))
 }
 
+/// [`relocalise_of`] for a run of `opts`: only with the floor plan and `relocalise`.
+pub fn run_relocalise(
+    opts: &DemoOptions,
+    sim: &Simulation,
+) -> Option<(RelocaliseConfig, Vec<Wall>)> {
+    (opts.floorplan && opts.relocalise)
+        .then(|| relocalise_of(sim))
+        .flatten()
+}
+
 /// The nearest true object to `xy` and its distance.
 pub fn nearest(truth: &[TruthObject], xy: [f64; 2]) -> Option<(usize, f64)> {
     truth
@@ -710,7 +720,7 @@ pub fn server_config(sim: &Simulation, http: &str, log_dir: &Path, model: &Path)
 /// run's options change in it); `cartomatic-replay` replays a run's log with it.
 pub fn run_config(opts: &DemoOptions, sim: &Simulation, model_file: &Path) -> ServerConfig {
     let mut config = server_config(sim, &opts.http, &opts.log_dir, model_file);
-    if opts.floorplan && opts.relocalise && relocalise_of(sim).is_some() {
+    if run_relocalise(opts, sim).is_some() {
         // The agents put their poses right against the walls, in absolute terms; the server's
         // relative filter, with the raw drift's σ as its prior, would move the corrected views
         // by more than what is left of their drift (hard arena, seeds 23–27 on the simulated
@@ -971,9 +981,7 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
     };
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let config = run_config(&opts, &sim, &model_file);
-    let relocalise = (opts.floorplan && opts.relocalise)
-        .then(|| relocalise_of(&sim))
-        .flatten();
+    let relocalise = run_relocalise(&opts, &sim);
     let server = app::start(ServeOptions {
         config,
         zenoh: zenoh_config(std::slice::from_ref(&endpoint), &[], None)?,

@@ -908,7 +908,8 @@ impl Tracker {
     /// A track that has converged onto `id`, if any (the nearest by Mahalanobis distance).
     fn merge_candidate(&self, id: u64) -> Option<u64> {
         let t = self.tracks.get(&id)?;
-        let width = t.size()[1].max(0.0);
+        let t_size = t.size();
+        let width = t_size[1].max(0.0);
         let view = (self.cfg.view_factor * width).powi(2) + self.cfg.min_sigma_m.powi(2);
         let post_t = posterior(&t.evidence);
         let mut best: Option<(f64, u64)> = None;
@@ -923,8 +924,9 @@ impl Tracker {
             if delta.norm() > self.cfg.max_gate_radius_m {
                 continue;
             }
-            let wider = width.max(o.size()[1].max(0.0));
-            let longer = t.size()[0].max(o.size()[0]).max(0.0);
+            let o_size = o.size();
+            let wider = width.max(o_size[1].max(0.0));
+            let longer = t_size[0].max(o_size[0]).max(0.0);
             // The tests below run for every neighbour of every updated track: each is worked
             // out only when a rule needs it, and once.
             let post_o = OnceCell::new();
@@ -941,10 +943,10 @@ impl Tracker {
             // Seen in one frame and explained by two classes: two objects unless their
             // footprints (circles of their widths) overlap.
             let overlap = delta.norm() < self.cfg.overlap_merge * wider
-                && (delta.norm() < OVERLAP_TOUCH * 0.5 * (width + o.size()[1].max(0.0))
+                && (delta.norm() < OVERLAP_TOUCH * 0.5 * (width + o_size[1].max(0.0))
                     || !seen_together()
                     || agree() >= OVERLAP_DISAGREE);
-            let faces = t.size()[2].max(o.size()[2]) < PIECE_THIN_M
+            let faces = t_size[2].max(o_size[2]) < PIECE_THIN_M
                 && t.observations.min(o.observations) >= FACE_VIEWS;
             let reach = if faces {
                 self.cfg.piece_merge.max(self.cfg.face_merge)
@@ -953,7 +955,7 @@ impl Tracker {
             };
             let piece = self.cfg.piece_merge > 0.0
                 && delta.norm() < reach * longer
-                && t.size()[2].min(o.size()[2]) < PIECE_THIN_M
+                && t_size[2].min(o_size[2]) < PIECE_THIN_M
                 && !seen_together()
                 && agree() > PIECE_AGREE;
             if (overlap || same_class || piece)

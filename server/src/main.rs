@@ -5,12 +5,11 @@
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use cartomatic_fusion::world::ObjectFilter;
 use cartomatic_server::app::{self, ServeOptions};
 use cartomatic_server::config::ServerConfig;
-use cartomatic_server::log::log_files;
-use cartomatic_server::replay::replay_files;
+use cartomatic_server::replay::{log_paths, replay_files};
 use cartomatic_zenoh::ZenohArgs;
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
@@ -189,16 +188,7 @@ fn replay(a: ReplayArgs) -> Result<()> {
     }
     cfg.fusion.models.extend(a.model);
     cfg.validate()?;
-    let mut files = Vec::new();
-    for f in &a.files {
-        if f.is_dir() {
-            files.extend(log_files(f).with_context(|| format!("listing {}", f.display()))?);
-        } else if f.exists() {
-            files.push(f.clone());
-        } else {
-            bail!("{}: no such file or folder", f.display());
-        }
-    }
+    let files = log_paths(&a.files)?;
     let mut world = app::world_of(&cfg)?;
     let bar = indicatif::ProgressBar::new(files.len() as u64);
     bar.set_style(
@@ -214,16 +204,7 @@ fn replay(a: ReplayArgs) -> Result<()> {
         eprintln!("skipped {}: {}", u.path.display(), u.error);
     }
     let objects = world.objects(&ObjectFilter::default());
-    eprintln!(
-        "{} files ({} truncated, {} unreadable), {} observations, {} admin actions, {} bad records → {} objects",
-        report.files.len(),
-        report.truncated.len(),
-        report.unreadable.len(),
-        report.observations,
-        report.admin_actions,
-        report.bad_records,
-        objects.len()
-    );
+    eprintln!("{} → {} objects", report.summary(), objects.len());
     match a.format {
         Format::Json => {
             println!(

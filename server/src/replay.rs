@@ -37,6 +37,38 @@ pub struct ReplayReport {
     pub unreadable: Vec<Unreadable>,
 }
 
+impl ReplayReport {
+    /// One line for the operator: files (truncated, unreadable), records applied, bad records.
+    pub fn summary(&self) -> String {
+        format!(
+            "{} files ({} truncated, {} unreadable), {} observations, {} admin actions, {} bad records",
+            self.files.len(),
+            self.truncated.len(),
+            self.unreadable.len(),
+            self.observations,
+            self.admin_actions,
+            self.bad_records
+        )
+    }
+}
+
+/// The log files that `paths` name, as `server replay` takes them: files as given, folders'
+/// `*.mcap` in name order ([`log_files`]). A path that does not exist is an error
+/// ([`LogError::Missing`]), not an empty replay.
+pub fn log_paths(paths: &[PathBuf]) -> Result<Vec<PathBuf>, LogError> {
+    let mut files = Vec::new();
+    for f in paths {
+        if f.is_dir() {
+            files.extend(log_files(f)?);
+        } else if f.exists() {
+            files.push(f.clone());
+        } else {
+            return Err(LogError::Missing(f.clone()));
+        }
+    }
+    Ok(files)
+}
+
 /// A log file that could not be read at all.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 pub struct Unreadable {

@@ -84,10 +84,12 @@ fn set(cfg: &ServerConfig, assignment: &str) -> Result<ServerConfig> {
 
 fn main() -> Result<()> {
     let a = Args::parse();
-    // The settings are checked before the model is loaded (or trained, on first use).
+    // The settings and the logs are checked before the model is loaded (or trained, on first
+    // use).
     for s in &a.set {
         set(&ServerConfig::default(), s)?;
     }
+    let files = cartomatic_server::replay::log_paths(&a.logs)?;
     let opts = DemoOptions {
         robots: a.robots,
         objects: a.objects,
@@ -115,23 +117,11 @@ fn main() -> Result<()> {
     if opts.floorplan {
         world.set_walls(sim.arena.floor_plan());
     }
-    let mut files = Vec::new();
-    for f in &a.logs {
-        if f.is_dir() {
-            files.extend(
-                cartomatic_server::log::log_files(f)
-                    .with_context(|| format!("listing {}", f.display()))?,
-            );
-        } else if f.exists() {
-            files.push(f.clone());
-        } else {
-            bail!("{}: no such file or folder", f.display());
-        }
-    }
     let report = cartomatic_server::replay::replay_files(&mut world, &files, |_, _| {});
     for u in &report.unreadable {
         eprintln!("skipped {}: {}", u.path.display(), u.error);
     }
+    eprintln!("{}", report.summary());
     let objects = world.objects(&Default::default());
     if let Some(path) = &a.map_out {
         let json = serde_json::to_vec_pretty(&objects)?;

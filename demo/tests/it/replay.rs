@@ -27,6 +27,16 @@ fn replay(opts: &DemoOptions, extra: &[&str]) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
+/// The replay binary run with `args` fails, saying `what`.
+fn fails_with(args: &[&std::ffi::OsStr], what: &str) {
+    let out = Command::new(env!("CARGO_BIN_EXE_cartomatic-replay"))
+        .args(args)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && stderr.contains(what), "{stderr}");
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_replayed_log_gives_the_runs_map_and_a_changed_setting_changes_it() {
     let (opts, dir) = crate::small_demo("replay", 30.0);
@@ -53,17 +63,14 @@ async fn a_replayed_log_gives_the_runs_map_and_a_changed_setting_changes_it() {
         apart["objects"].as_u64().unwrap() > live.objects as u64,
         "{apart} against {live:?}"
     );
-    // A setting that is not one is refused, clearly.
-    let out = Command::new(env!("CARGO_BIN_EXE_cartomatic-replay"))
-        .args(["--set", "association.no_such_key=1"])
-        .arg(&opts.log_dir)
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    assert!(
-        String::from_utf8_lossy(&out.stderr).contains("no setting association.no_such_key"),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    // A setting that is not one is refused, clearly; so is a log that does not exist.
+    let no_key: [&std::ffi::OsStr; 3] = [
+        "--set".as_ref(),
+        "association.no_such_key=1".as_ref(),
+        opts.log_dir.as_ref(),
+    ];
+    fails_with(&no_key, "no setting association.no_such_key");
+    let missing = dir.join("no-such-log");
+    fails_with(&[missing.as_ref()], "no such file or folder");
     std::fs::remove_dir_all(&dir).ok();
 }

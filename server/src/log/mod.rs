@@ -83,6 +83,9 @@ pub enum LogError {
         #[source]
         source: McapError,
     },
+    /// A log file or folder named to replay does not exist.
+    #[error("{}: no such file or folder", .0.display())]
+    Missing(PathBuf),
     /// The file does not start with the MCAP magic: it is not an MCAP file at all.
     #[error("{}: not an MCAP file", .0.display())]
     NotMcap(PathBuf),
