@@ -16,6 +16,11 @@ use std::collections::{BTreeMap, BTreeSet};
 /// Duplicate window per robot (frames) unless configured.
 pub const DEFAULT_DEDUP_WINDOW: u64 = 16_384;
 
+/// A robot's pose nearer a wall's surface than this (m) is off by its localisation's error
+/// (a robot's body is about that wide), and [`World::set_walls`]' line-of-sight check does not
+/// trust it against that wall.
+pub const SIGHT_CLEAR_M: f64 = 0.2;
+
 /// What happened to one observation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Ingested {
@@ -25,7 +30,8 @@ pub enum Ingested {
     Duplicate,
     /// Older than its robot's duplicate window.
     Stale,
-    /// On a wall of the floor plan ([`World::set_walls`]).
+    /// On a wall of the floor plan, or behind one as seen from its robot
+    /// ([`World::set_walls`]).
     OnWall,
     /// A frame number further ahead of its run than any camera goes
     /// ([`crate::dedup::Seen::Jump`]).
@@ -253,7 +259,7 @@ impl World {
     }
 
     /// The floor plan's walls: observations within `[association].wall_margin_m` of a wall's
-    /// surface are refused ([`Ingested::OnWall`]). Set before replaying a log, as the live
+    /// surface, or behind a wall as seen from their robot, are refused ([`Ingested::OnWall`]). Set before replaying a log, as the live
     /// server does, so that a replay decides the same.
     pub fn set_walls(&mut self, walls: Vec<crate::floorplan::Wall>) {
         self.walls = walls;
@@ -319,13 +325,25 @@ impl World {
         self.grid.as_ref()
     }
 
-    /// Whether `xy` lies within the wall margin of a wall's surface (the floor plan's) or of a
-    /// wall of the occupancy map.
-    fn on_wall(&self, xy: [f64; 2]) -> bool {
+    /// Whether `xy`, seen from `from` (the robot's position), lies within the wall margin of a
+    /// wall's surface (the floor plan's) or of a wall of the occupancy map, or behind a wall of
+    /// the floor plan: no camera sees through a wall, so what is placed beyond one is a piece
+    /// of it. An agent places an object behind its visible side
+    /// (`cartomatic_perception::placement::visible_centre`), and a piece of a wall's corner,
+    /// concave as seen from the room, went behind the arena's outer wall: 0.18 m beyond it, past
+    /// the margin (the hard arena's seed 36, active, simulated clock). Objects seen through a
+    /// door are seen through its gap. A robot whose pose lies within [`SIGHT_CLEAR_M`] of a
+    /// wall is not where its pose says (its body is that wide), and its line of sight is not
+    /// checked against that wall.
+    fn on_wall(&self, xy: [f64; 2], from: [f64; 2]) -> bool {
         let margin = self.cfg.association.wall_margin_m;
+        let surface = |p: [f64; 2], w: &crate::floorplan::Wall| {
+            crate::floorplan::distance_to_centreline(p, w) - w.thickness / 2.0
+        };
         (margin > 0.0
             && self.walls.iter().any(|w| {
-                crate::floorplan::distance_to_centreline(xy, w) - w.thickness / 2.0 < margin
+                surface(xy, w) < margin
+                    || (surface(from, w) > SIGHT_CLEAR_M && crate::look::crosses(w, from, xy))
             }))
             || self.grid.as_ref().is_some_and(|g| g.contains(xy))
     }
@@ -390,7 +408,8 @@ impl World {
             }
             Seen::Jump => return Ingested::FrameJump,
         }
-        if self.on_wall([obs.position[0], obs.position[1]]) {
+        let from = obs.robot_pose.position;
+        if self.on_wall([obs.position[0], obs.position[1]], [from[0], from[1]]) {
             self.counts.on_wall += 1;
             return Ingested::OnWall;
         }

@@ -55,14 +55,17 @@ fn centre(c: &mut Criterion) {
     let mut perception = Perception::new(PerceptionConfig::default());
     let frames: Vec<_> = scenes
         .iter()
-        .map(|(_, cloud)| (cloud, perception.process(cloud, &FloorMode::Auto).objects))
+        .map(|(_, cloud)| {
+            let r = perception.process(cloud, &FloorMode::Auto);
+            (cloud, r.floor.plane.map(|p| p.normal), r.objects)
+        })
         .collect();
     group.bench_function("visible_centre", |b| {
         b.iter(|| {
-            for (cloud, objects) in &frames {
+            for (cloud, up, objects) in &frames {
                 for o in objects {
                     std::hint::black_box(cartomatic_perception::placement::visible_centre(
-                        cloud, &o.indices, o.centroid,
+                        cloud, &o.indices, o.centroid, *up,
                     ));
                 }
             }
@@ -70,7 +73,7 @@ fn centre(c: &mut Criterion) {
     });
     group.bench_function("features", |b| {
         b.iter(|| {
-            for (cloud, objects) in &frames {
+            for (cloud, _, objects) in &frames {
                 for o in objects {
                     std::hint::black_box(cartomatic_perception::features::extract(
                         cloud, &o.indices,

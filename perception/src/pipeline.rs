@@ -131,6 +131,7 @@ impl Perception {
                 &mut self.base_scratch,
             );
         }
+        let up = floor.plane.as_ref().map(|p| p.normal);
         let objects = segments
             .into_iter()
             .filter_map(|indices| {
@@ -139,7 +140,9 @@ impl Perception {
                 let centroid = [f.centroid.x, f.centroid.y, f.centroid.z];
                 Some(DetectedObject {
                     point_count: f.point_count,
-                    centre: Some(crate::placement::visible_centre(cloud, &indices, centroid)),
+                    centre: Some(crate::placement::visible_centre(
+                        cloud, &indices, centroid, up,
+                    )),
                     centroid,
                     axes: [0, 1, 2].map(|k| [a[(0, k)], a[(1, k)], a[(2, k)]]),
                     features: f.features,

@@ -43,13 +43,23 @@ pub fn map_from_robot(x: f64, y: f64, yaw: f64) -> Isometry3<f64> {
 /// stretch them.
 const EXTENT_QUANTILE: f64 = 0.02;
 
+/// The share of an object's points in front of what [`visible_centre`] takes for its front:
+/// the depth noise (σ = 1.4·10⁻³ z², 1.3 cm at 3 m) puts the nearest 2 % of a surface's points
+/// about two σ in front of it, while the nearest tenth of a curved front (a cylinder's, a
+/// ball's) lies within half a percent of its radius behind its nearest point. Measured on the
+/// hard arena's frames rendered from the true poses (seeds 23–25, 3 robots, a frame a second
+/// for 45 s, 1,533 objects): median distance from the centre to the object's footprint centre
+/// 8.1 cm with the 2 % quantile, 7.7 with 5 %, 7.3 with 10 %, 7.1 with 15 %, 7.3 with 20 %
+/// (a fan seen whole then moved behind its centre).
+const FRONT_QUANTILE: f64 = 0.1;
+
 /// Most points [`visible_centre`] looks at: an evenly spaced sample of larger objects (the
 /// 2 % quantile of 2,048 points is within a few tenths of a percent of all points'), which
 /// keeps it at an eighth of the cost of the object's features (`perception` bench `centre`).
 const CENTRE_SAMPLE: usize = 2048;
 
 /// Where the centre of an object is, from its visible side: `centroid` (camera frame) pushed
-/// back along the line of sight.
+/// back along the line of sight, on the floor's plane.
 ///
 /// A camera sees the front of an object, so the centroid of its points lies in front of the
 /// object's centre: by π/4 of the radius for a cylinder, by half the depth for a box seen face
@@ -59,19 +69,45 @@ const CENTRE_SAMPLE: usize = 2048;
 /// their centroid (§3.3); this is our choice, measured in the demo's position errors
 /// (`BENCHMARKS.md`).
 ///
-/// In the camera's x–z plane (across and along the optical axis), with `u` the direction of
-/// the centroid: the object's front is its nearest point along `u`, its width `w` its extent
-/// across `u` (both between the 2 % and 98 % quantiles), and its centre is taken `w / 2`
-/// behind its front, as for an object as deep as it is wide: exact for a cylinder and a box
-/// seen on a corner. The shift is between 0 and `w / 2`, so the result never moves in front of
-/// the centroid nor further back than a footprint as deep as wide allows.
-pub fn visible_centre(cloud: &crate::PointCloud, indices: &[u32], centroid: [f64; 3]) -> [f64; 3] {
-    let (cx, cz) = (centroid[0], centroid[2]);
-    let norm = cx.hypot(cz);
+/// With `up`, the floor's unit normal in the camera frame (pointing up), the points are
+/// measured in the floor's plane: with `u` the horizontal direction of the centroid from the
+/// camera, the object's front is its nearest point along `u` (the 10 % quantile,
+/// [`FRONT_QUANTILE`]), its width `w` its horizontal extent across `u` (between the 2 % and
+/// 98 % quantiles), and its centre is taken
+/// `w / 2` behind its front, as for an object as deep as it is wide: exact for a cylinder and
+/// a box seen on a corner. The shift is between 0 and `w / 2` and horizontal, so the result
+/// never moves in front of the centroid nor further back than a footprint as deep as wide
+/// allows, and keeps the centroid's height. Without `up` (no floor found), the same in the
+/// camera's x–z plane (across and along the optical axis).
+///
+/// Why on the floor's plane: the robots' cameras look down 15°, and in the camera's x–z plane
+/// an object's height leaks into its depth (a point 0.5 m above another is 0.13 m nearer
+/// along the optical axis), so its front came out nearer than it is. On the hard arena's
+/// frames rendered from the true poses (seeds 23–25, 3 robots, a frame a second for 45 s,
+/// 1,533 objects), the centres came out 3–9 cm in front of the objects' footprint centres
+/// (median along the line of sight: cylinders −6.5 cm, chairs −5 to −8 cm, boxes −7 to −9 cm;
+/// all −6.5 cm), and 9.9 cm from them (median). On the floor's plane: −4.2 cm and 8.1 cm;
+/// with the front as [`FRONT_QUANTILE`] too, −2.5 cm and 7.3 cm.
+pub fn visible_centre(
+    cloud: &crate::PointCloud,
+    indices: &[u32],
+    centroid: [f64; 3],
+    up: Option<[f64; 3]>,
+) -> [f64; 3] {
+    let c = nalgebra::Vector3::from(centroid);
+    // The horizontal direction `u` of the centroid and the horizontal `v` across it (the
+    // camera's x–z plane without a floor: `up` is then the camera's y, which points down).
+    let n = up
+        .map(nalgebra::Vector3::from)
+        .filter(|n| n.iter().all(|x| x.is_finite()) && (n.norm() - 1.0).abs() < 1e-3)
+        .unwrap_or_else(|| nalgebra::Vector3::new(0.0, -1.0, 0.0));
+    let flat = c - n * c.dot(&n);
+    let norm = flat.norm();
     if norm < 1e-6 || indices.len() < 3 {
         return centroid;
     }
-    let (ux, uz) = (cx / norm, cz / norm);
+    let u = flat / norm;
+    let v = n.cross(&u);
     // Quantiles of a few thousand points are as good as of all: every `stride`-th point.
     let stride = indices.len().div_ceil(CENTRE_SAMPLE).max(1);
     let mut along = Vec::with_capacity(CENTRE_SAMPLE.min(indices.len()));
@@ -83,9 +119,9 @@ pub fn visible_centre(cloud: &crate::PointCloud, indices: &[u32], centroid: [f64
         if !crate::cloud::is_finite(p) {
             continue;
         }
-        let (x, z) = (f64::from(p[0]), f64::from(p[2]));
-        along.push(x * ux + z * uz);
-        across.push(x * uz - z * ux);
+        let p = nalgebra::Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+        along.push(p.dot(&u));
+        across.push(p.dot(&v));
     }
     if along.len() < 3 {
         return centroid;
@@ -94,10 +130,11 @@ pub fn visible_centre(cloud: &crate::PointCloud, indices: &[u32], centroid: [f64
         let k = ((v.len() - 1) as f64 * f).round() as usize;
         *v.select_nth_unstable_by(k, f64::total_cmp).1
     };
-    let front = q(&mut along, EXTENT_QUANTILE);
+    let front = q(&mut along, FRONT_QUANTILE);
     let width = q(&mut across, 1.0 - EXTENT_QUANTILE) - q(&mut across, EXTENT_QUANTILE);
     let shift = (front + width / 2.0 - norm).clamp(0.0, width / 2.0);
-    [cx + shift * ux, centroid[1], cz + shift * uz]
+    let out = c + u * shift;
+    [out.x, out.y, out.z]
 }
 
 /// The placed object: `map` position, covariance (m²), size (m) and principal axes in `map`.
@@ -292,7 +329,7 @@ mod tests {
         // The centroid of the visible half is π/4 · r in front of the axis (evenly sampled
         // across, as a camera does).
         assert!((2.0 - centroid[2] - 0.2 * std::f64::consts::FRAC_PI_4).abs() < 0.01);
-        let c = visible_centre(&cloud, &indices, centroid);
+        let c = visible_centre(&cloud, &indices, centroid, None);
         assert!((c[2] - 2.0).abs() < 0.015, "{c:?}");
         assert!(
             c[0].abs() < 1e-3 && (c[1] - centroid[1]).abs() < 1e-12,
@@ -307,12 +344,55 @@ mod tests {
             &shifted,
             &indices,
             [centroid[0] + 1.0, centroid[1], centroid[2]],
+            None,
         );
         let (dx, dz) = (off[0] - (centroid[0] + 1.0), off[2] - centroid[2]);
         assert!(
             dx > 0.0 && dz > 0.0 && (dx / dz - 1.0 / centroid[2]).abs() < 0.01,
             "{off:?}"
         );
+    }
+
+    #[test]
+    fn a_camera_looking_down_places_a_tall_object_on_the_floor_plane() {
+        // An upright cylinder 1 m tall whose axis stands 2 m ahead, seen by a camera pitched
+        // 15° down (as the robots' are): level frame x across, y down, z ahead.
+        let (r, depth, tilt) = (0.2f64, 2.0f64, 15f64.to_radians());
+        let (ys, zs) = (
+            nalgebra::Vector3::new(0.0, tilt.cos(), -tilt.sin()),
+            nalgebra::Vector3::new(0.0, tilt.sin(), tilt.cos()),
+        );
+        let to_camera = |p: nalgebra::Vector3<f64>| [p.x, p.dot(&ys), p.dot(&zs)];
+        let mut xyz = Vec::new();
+        for i in 0..=200 {
+            let u = r * (f64::from(i) / 100.0 - 1.0);
+            for j in 0..50 {
+                let p = nalgebra::Vector3::new(
+                    u,
+                    f64::from(j) * 0.02 - 0.5,
+                    depth - (r * r - u * u).max(0.0).sqrt(),
+                );
+                xyz.push(to_camera(p).map(|v| v as f32));
+            }
+        }
+        let n = xyz.len();
+        let cloud = crate::PointCloud::unorganized(xyz, vec![[200, 30, 30]; n]);
+        let indices: Vec<u32> = (0..n as u32).collect();
+        let f = crate::features::extract(&cloud, &indices).unwrap_or_else(|| panic!("features"));
+        let centroid = [f.centroid.x, f.centroid.y, f.centroid.z];
+        let up = to_camera(nalgebra::Vector3::new(0.0, -1.0, 0.0));
+        // Back in the level frame: how far ahead the centre is placed.
+        let forward = nalgebra::Vector3::from(to_camera(nalgebra::Vector3::new(0.0, 0.0, 1.0)));
+        let ahead = |c: [f64; 3]| nalgebra::Vector3::from(c).dot(&forward);
+        let level = visible_centre(&cloud, &indices, centroid, Some(up));
+        assert!((ahead(level) - depth).abs() < 0.01, "{}", ahead(level));
+        // In the camera's x–z plane, the cylinder's height leaks into its depth: its top is
+        // nearer along the optical axis, and the centre comes out in front of the axis.
+        let tilted = visible_centre(&cloud, &indices, centroid, None);
+        assert!(ahead(tilted) < depth - 0.05, "{}", ahead(tilted));
+        // The height is kept.
+        let height = |c: [f64; 3]| nalgebra::Vector3::from(c).dot(&nalgebra::Vector3::from(up));
+        assert!((height(level) - height(centroid)).abs() < 1e-9);
     }
 
     #[test]
@@ -326,15 +406,15 @@ mod tests {
                 .collect(),
             vec![[200, 30, 30]; 2500],
         );
-        let c = visible_centre(&cloud, &o.indices, [0.0, 0.1, 2.0]);
+        let c = visible_centre(&cloud, &o.indices, [0.0, 0.1, 2.0], None);
         let w = 0.392 * (1.0 - 2.0 * EXTENT_QUANTILE);
         assert!((c[2] - 2.0 - w / 2.0).abs() < 0.01, "{c:?}");
         assert_eq!(
-            visible_centre(&cloud, &[3], [0.0, 0.0, 2.0]),
+            visible_centre(&cloud, &[3], [0.0, 0.0, 2.0], None),
             [0.0, 0.0, 2.0]
         );
         assert_eq!(
-            visible_centre(&cloud, &[], [0.1, 0.0, 2.0]),
+            visible_centre(&cloud, &[], [0.1, 0.0, 2.0], None),
             [0.1, 0.0, 2.0]
         );
     }

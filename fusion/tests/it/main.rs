@@ -8,3 +8,4 @@ mod drift;
 mod explore;
 mod merge;
 mod validate;
+mod walls;
