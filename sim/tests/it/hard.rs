@@ -121,21 +121,25 @@ fn a_robot_that_knows_the_floor_plan_corrects_its_drift_with_the_walls_it_sees()
     );
 }
 
-/// Over the hard arena's frames (`seeds`, 3 robots, one frame a second for 45 s): objects cut
-/// into several segments in one frame (each extra segment whose points are mostly that object's
-/// counts once), and segments that join two objects (the second holds over a fifth of it).
-fn splits_and_joins(
+/// Each frame of the hard arena's `seeds` (3 robots, one frame a second for 45 s, rendered
+/// from the true poses) through the perception of `pc`: the simulation, the frame, and its
+/// objects, each with the ground-truth ids of its points by count, most first (ties by id).
+fn hard_frames(
     seeds: &[u64],
-    footprint: &cartomatic_perception::segment::footprint::FootprintConfig,
-) -> (usize, usize) {
+    pc: &cartomatic_perception::pipeline::PerceptionConfig,
+    mut each: impl FnMut(
+        &Simulation,
+        &cartomatic_sim::SimFrame,
+        Vec<(
+            cartomatic_perception::pipeline::DetectedObject,
+            Vec<(u32, usize)>,
+        )>,
+    ),
+) {
     use cartomatic_perception::floor::FloorMode;
     use cartomatic_perception::pipeline::Perception;
-    use std::collections::HashMap;
     let cfg = SimConfig::hard(3);
-    let mut pc = cfg.perception();
-    pc.segmentation.footprint = footprint.clone();
     let floor = FloorMode::Calibrated(cfg.extrinsic().robot_from_camera());
-    let (mut splits, mut joins) = (0, 0);
     for &seed in seeds {
         let sim = Simulation::new(seed, &cfg);
         let mut perception = Perception::new(pc.clone());
@@ -143,31 +147,53 @@ fn splits_and_joins(
         for r in 0..3 {
             for t in 0..45 {
                 let frame = sim.frame_with(&mut renderer, r, t as f32);
-                let labels = frame.cloud.labels.as_ref().unwrap();
-                let mut segments_of: HashMap<u32, usize> = HashMap::new();
-                for o in perception.process(&frame.cloud, &floor).objects {
-                    let mut count: HashMap<u32, usize> = HashMap::new();
-                    for &i in &o.indices {
-                        *count.entry(labels[i as usize]).or_default() += 1;
-                    }
-                    let mut count: Vec<(u32, usize)> = count.into_iter().collect();
-                    count.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
-                    let (owner, _) = count[0];
-                    if owner == 0 {
-                        continue;
-                    }
-                    *segments_of.entry(owner).or_default() += 1;
-                    if count
-                        .get(1)
-                        .is_some_and(|&(l, n)| l != 0 && 5 * n > o.indices.len())
-                    {
-                        joins += 1;
-                    }
-                }
-                splits += segments_of.values().map(|n| n - 1).sum::<usize>();
+                let labels = frame.cloud.labels.clone().unwrap_or_default();
+                let objects = perception
+                    .process(&frame.cloud, &floor)
+                    .objects
+                    .into_iter()
+                    .map(|o| {
+                        let mut count = std::collections::HashMap::<u32, usize>::new();
+                        for &i in &o.indices {
+                            *count.entry(labels[i as usize]).or_default() += 1;
+                        }
+                        let mut count: Vec<(u32, usize)> = count.into_iter().collect();
+                        count.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+                        (o, count)
+                    })
+                    .collect();
+                each(&sim, &frame, objects);
             }
         }
     }
+}
+
+/// Over the hard arena's frames (`seeds`, 3 robots, one frame a second for 45 s): objects cut
+/// into several segments in one frame (each extra segment whose points are mostly that object's
+/// counts once), and segments that join two objects (the second holds over a fifth of it).
+fn splits_and_joins(
+    seeds: &[u64],
+    footprint: &cartomatic_perception::segment::footprint::FootprintConfig,
+) -> (usize, usize) {
+    let mut pc = SimConfig::hard(3).perception();
+    pc.segmentation.footprint = footprint.clone();
+    let (mut splits, mut joins) = (0, 0);
+    hard_frames(seeds, &pc, |_, _, objects| {
+        let mut segments_of = std::collections::HashMap::<u32, usize>::new();
+        for (o, count) in objects {
+            let Some(&(owner, _)) = count.first().filter(|c| c.0 != 0) else {
+                continue;
+            };
+            *segments_of.entry(owner).or_default() += 1;
+            if count
+                .get(1)
+                .is_some_and(|&(l, n)| l != 0 && 5 * n > o.indices.len())
+            {
+                joins += 1;
+            }
+        }
+        splits += segments_of.values().map(|n| n - 1).sum::<usize>();
+    });
     (splits, joins)
 }
 
@@ -203,4 +229,59 @@ fn parts_of_one_colour_join_their_object_and_touching_objects_stay_apart() {
         2 * split <= split_04,
         "{split} pieces against {split_04} without the part stage"
     );
+}
+
+/// Objects are placed at their centre from the side a camera sees
+/// (`cartomatic_perception::placement::visible_centre`): over the hard arena's frames rendered
+/// from the true poses (seeds 23–25, 3 robots, a frame a second for 45 s), each segment that is
+/// mostly one object's, placed with the true pose, lies near that object's footprint centre,
+/// and not in front of it along the line of sight (the robots' cameras look 15° down: measured
+/// in the camera's x–z plane instead of the floor's, the object's height came out as depth).
+#[test]
+fn objects_are_placed_at_their_centre_from_the_side_a_camera_sees() {
+    let (mut centre, mut centroid, mut along) = (Vec::new(), Vec::new(), Vec::new());
+    let pc = SimConfig::hard(3).perception();
+    hard_frames(&[23, 24, 25], &pc, |sim, frame, objects| {
+        let map_from_camera: nalgebra::Isometry3<f64> =
+            nalgebra::convert(sim.map_from_camera(&frame.true_pose));
+        let camera = map_from_camera.translation.vector.xy();
+        for (o, count) in objects {
+            let Some(&(id, n)) = count.first() else {
+                continue;
+            };
+            let Some(truth) = sim.arena.objects.iter().find(|t| t.id == id) else {
+                continue;
+            };
+            if 5 * n < 4 * o.indices.len() {
+                continue;
+            }
+            let t = nalgebra::Vector2::new(f64::from(truth.xy[0]), f64::from(truth.xy[1]));
+            let sight = (t - camera).normalize();
+            let off = |c: [f64; 3]| (map_from_camera * nalgebra::Point3::from(c)).coords.xy() - t;
+            let e = off(o.centre.unwrap_or(o.centroid));
+            centre.push(e.norm());
+            along.push(e.dot(&sight));
+            centroid.push(off(o.centroid).norm());
+        }
+    });
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let n = centre.len();
+    let (centre, centroid, along) = (
+        median(&mut centre),
+        median(&mut centroid),
+        median(&mut along),
+    );
+    eprintln!(
+        "{n} objects: median distance to the footprint centre {centre:.4} m (centroid {centroid:.4} \
+         m), median along the line of sight {along:+.4} m"
+    );
+    assert!(n > 1000, "{n}");
+    assert!(
+        centre < 0.08 && centre < 0.8 * centroid,
+        "{centre} against {centroid}"
+    );
+    assert!(along > -0.035, "{along}");
 }
