@@ -88,3 +88,40 @@ fn in_the_hard_arena_the_active_fleet_sees_nine_tenths_of_the_objects_in_45_s() 
         assert!(long >= 54, "seed {seed}: {long} of 60 within 45 s");
     }
 }
+
+/// The hard arena (`SimConfig::hard`) on 60 arenas (seeds 23-82) over 45 s, to tell designs
+/// apart where the short runs and the touching clusters make the exploration the limit: objects
+/// brought into view, active against passive, and the arenas where the active fleet sees fewer
+/// than 90 % of them (seed 45: 33 of its 60 objects stand behind a wall with two doors). About
+/// a minute; run with `cargo nextest run -p cartomatic-demo explore --run-ignored only
+/// --no-capture`.
+#[test]
+#[ignore = "a minute of runs, for comparing designs"]
+fn on_sixty_hard_arenas_the_active_fleet_sees_more_of_the_objects() {
+    use cartomatic_sim::{SimConfig, Simulation};
+    let (mut passive, mut active, mut short) = (0, 0, Vec::new());
+    for seed in 23..83 {
+        let found = |on: bool| {
+            run(Simulation::new(seed, &SimConfig::hard(3)), 45.0, on)
+                .found_at
+                .iter()
+                .flatten()
+                .count()
+        };
+        let (p, a) = (found(false), found(true));
+        passive += p;
+        active += a;
+        if a < 54 {
+            short.push(seed);
+        }
+    }
+    eprintln!(
+        "60 hard arenas, objects in view within 45 s: passive {passive}, active {active} of 3600; \
+         active under 90 % on {} arenas: {short:?}",
+        short.len()
+    );
+    assert!(
+        active > passive,
+        "active {active} against passive {passive}"
+    );
+}
