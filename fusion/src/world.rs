@@ -259,8 +259,8 @@ impl World {
     }
 
     /// The floor plan's walls: observations within `[association].wall_margin_m` of a wall's
-    /// surface, or behind a wall as seen from their robot, are refused ([`Ingested::OnWall`]). Set before replaying a log, as the live
-    /// server does, so that a replay decides the same.
+    /// surface, or behind a wall as seen from their robot, are refused ([`Ingested::OnWall`]).
+    /// Set before replaying a log, as the live server does, so that a replay decides the same.
     pub fn set_walls(&mut self, walls: Vec<crate::floorplan::Wall>) {
         self.walls = walls;
     }
@@ -343,7 +343,7 @@ impl World {
         (margin > 0.0
             && self.walls.iter().any(|w| {
                 surface(xy, w) < margin
-                    || (surface(from, w) > SIGHT_CLEAR_M && crate::look::crosses(w, from, xy))
+                    || (crate::look::crosses(w, from, xy) && surface(from, w) > SIGHT_CLEAR_M)
             }))
             || self.grid.as_ref().is_some_and(|g| g.contains(xy))
     }

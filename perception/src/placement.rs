@@ -73,9 +73,8 @@ const CENTRE_SAMPLE: usize = 2048;
 /// measured in the floor's plane: with `u` the horizontal direction of the centroid from the
 /// camera, the object's front is its nearest point along `u` (the 10 % quantile,
 /// [`FRONT_QUANTILE`]), its width `w` its horizontal extent across `u` (between the 2 % and
-/// 98 % quantiles), and its centre is taken
-/// `w / 2` behind its front, as for an object as deep as it is wide: exact for a cylinder and
-/// a box seen on a corner. The shift is between 0 and `w / 2` and horizontal, so the result
+/// 98 % quantiles), and its centre is taken `w / 2` behind its front, as for an object as deep
+/// as it is wide: exact for a cylinder and a box seen on a corner. The shift is between 0 and `w / 2` and horizontal, so the result
 /// never moves in front of the centroid nor further back than a footprint as deep as wide
 /// allows, and keeps the centroid's height. Without `up` (no floor found), the same in the
 /// camera's x–z plane (across and along the optical axis).

@@ -147,7 +147,7 @@ fn hard_frames(
         for r in 0..3 {
             for t in 0..45 {
                 let frame = sim.frame_with(&mut renderer, r, t as f32);
-                let labels = frame.cloud.labels.clone().unwrap_or_default();
+                let labels = frame.cloud.labels.as_deref().unwrap_or(&[]);
                 let objects = perception
                     .process(&frame.cloud, &floor)
                     .objects
