@@ -156,11 +156,19 @@ pub struct Placed {
 /// noise at the centroid's depth, σ_l a tenth of it, both at least `min_sigma_m`) rotated into
 /// `map`, plus the localisation: `σ_xy²` on both horizontal axes and the heading error's lever
 /// arm, `(r·σ_yaw)²` across the line of sight from the robot (r its horizontal distance).
+///
+/// `pose_covariance`, when the pose was corrected ([`crate::relocalise::Relocaliser`]): the
+/// correction's own covariance over `(x, y, yaw)` (m², rad²), carried to the object through
+/// `∂p/∂(x, y, yaw) = [I₂ | (−dᵧ, dₓ)]` (d from the robot to the object) and added to the
+/// above. A robot that has seen only walls along its way knows its position along them no
+/// better than the drift's prior; its views then say so, and the server's gate and fused
+/// position weigh them accordingly.
 pub fn place(
     object: &DetectedObject,
     map_from_robot: &Isometry3<f64>,
     robot_from_camera: &Isometry3<f64>,
     config: &PlacementConfig,
+    pose_covariance: Option<&Matrix3<f64>>,
 ) -> Placed {
     let map_from_camera = map_from_robot * robot_from_camera;
     let c = Point3::from(object.centre.unwrap_or(object.centroid));
@@ -181,6 +189,14 @@ pub fn place(
         let across = Vector3::new(-d.y / range, d.x / range, 0.0);
         let lever = range * config.localisation_yaw_sigma_deg.to_radians();
         cov += across * across.transpose() * (lever * lever);
+    }
+    if let Some(pc) = pose_covariance {
+        // Rows x, y of ∂p/∂(x, y, yaw); z does not move with a planar pose.
+        let j = Matrix3::new(1.0, 0.0, -d.y, 0.0, 1.0, d.x, 0.0, 0.0, 0.0);
+        let add = j * pc * j.transpose();
+        if add.iter().all(|v| v.is_finite()) {
+            cov += add;
+        }
     }
     let axes = object.axes.map(|a| {
         let v = r * Vector3::from(a);
@@ -418,17 +434,22 @@ mod tests {
         );
     }
 
-    #[test]
-    fn the_covariance_is_symmetric_positive_and_grows_with_range() {
-        let rc = Extrinsic {
+    /// The robots' camera: 0.35 m up, 15° down.
+    fn robot_camera() -> Isometry3<f64> {
+        Extrinsic {
             xyz: [0.0, 0.0, 0.35],
             rpy: [0.0, 0.26, 0.0],
         }
-        .robot_from_camera();
+        .robot_from_camera()
+    }
+
+    #[test]
+    fn the_covariance_is_symmetric_positive_and_grows_with_range() {
+        let rc = robot_camera();
         let m = map_from_robot(2.0, 1.0, 0.3);
         let c = PlacementConfig::default();
-        let near = place(&object_at(1.0), &m, &rc, &c);
-        let far = place(&object_at(4.0), &m, &rc, &c);
+        let near = place(&object_at(1.0), &m, &rc, &c, None);
+        let far = place(&object_at(4.0), &m, &rc, &c, None);
         for p in [&near, &far] {
             let cov = nalgebra::Matrix3::from_fn(|i, j| p.covariance[i][j]);
             assert!((cov - cov.transpose()).norm() < 1e-12);
@@ -448,5 +469,29 @@ mod tests {
             "{:?}",
             near.size
         );
+    }
+
+    #[test]
+    fn a_pose_known_badly_along_a_corridor_widens_the_view_along_it() {
+        // A robot at the origin looking along x, its correction known to 0.2 m along x and
+        // 1 cm across (it has seen only the corridor's side walls), and to 2° in heading.
+        let rc = robot_camera();
+        let m = map_from_robot(0.0, 0.0, 0.0);
+        let c = PlacementConfig::default();
+        let o = object_at(3.0);
+        let plain = place(&o, &m, &rc, &c, None);
+        let sh = 2f64.to_radians();
+        let pc = Matrix3::from_diagonal(&Vector3::new(0.04, 1e-4, sh * sh));
+        let wide = place(&o, &m, &rc, &c, Some(&pc));
+        assert_eq!(plain.position, wide.position);
+        let r = plain.position[0].hypot(plain.position[1]);
+        // Along the line of sight: the pose's 0.2 m. Across it: 1 cm and the 2° lever arm.
+        let dx = wide.covariance[0][0] - plain.covariance[0][0];
+        let dy = wide.covariance[1][1] - plain.covariance[1][1];
+        assert!((dx - 0.04).abs() < 0.002, "{dx}");
+        assert!((dy - (1e-4 + (r * sh).powi(2))).abs() < 0.002, "{dy}");
+        assert_eq!(wide.covariance[2][2], plain.covariance[2][2]);
+        let cov = Matrix3::from_fn(|i, j| wide.covariance[i][j]);
+        assert!(cov.symmetric_eigenvalues().iter().all(|&e| e > 0.0));
     }
 }

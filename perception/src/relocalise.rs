@@ -50,6 +50,19 @@ pub struct RelocaliseConfig {
     pub effective_points: f64,
     /// Least wall points for a frame to measure anything.
     pub min_points: usize,
+    /// Least extent along a face of the central 80 % of the points matched to it for the face
+    /// to be used (m).
+    /// What the floor plan does not have (an object too far or too sparse to be segmented, a
+    /// chair's legs 5 m away) leaves a small patch of points in the height band; near a face
+    /// across the robot's path it is matched to it and, being the only measure of that
+    /// direction, moves the whole pose along it: on the hard arena (seed 36), a yellow chair
+    /// 5 m off and 0.6 m before the far wall moved a robot 0.55 m along a corridor with σ 3 cm.
+    /// Such leftovers are parts of objects (a chair's legs, a box's edge), narrower than 0.5 m.
+    /// On the hard arena's frames (seeds 23–45, 3 robots, 5 Hz for 45 s, 15,594 frames) the
+    /// poses the correction's own covariance does not cover (χ²₃ 99 %) fall from 251 to 121;
+    /// as many poses stay more than 0.25 m off (268 against 261), but more of them within
+    /// their covariance, which their views carry to the server (`placement::place`).
+    pub min_face_span_m: f64,
     /// Height band above the floor of the points used (m): above the floor's noise and below
     /// the top of the walls.
     pub min_height_m: f64,
@@ -69,6 +82,7 @@ impl Default for RelocaliseConfig {
             point_sigma_m: 0.03,
             effective_points: 40.0,
             min_points: 100,
+            min_face_span_m: 0.5,
             min_height_m: 0.15,
             max_height_m: 1.0,
             stride: 4,
@@ -115,6 +129,13 @@ impl RelocaliseConfig {
                 key: "max_height_m",
                 value: self.max_height_m,
                 rule: "must be finite and above min_height_m",
+            });
+        }
+        if !(self.min_face_span_m.is_finite() && self.min_face_span_m >= 0.0) {
+            return Err(RelocaliseConfigError {
+                key: "min_face_span_m",
+                value: self.min_face_span_m,
+                rule: "must be a finite number ≥ 0",
             });
         }
         if self.stride == 0 {
@@ -203,6 +224,12 @@ impl Relocaliser {
         self.mean.into()
     }
 
+    /// The covariance of [`Relocaliser::correction`] (m², rad²): how well the walls seen so
+    /// far fix each axis, the drift's prior where they have not.
+    pub fn covariance(&self) -> Matrix3<f64> {
+        self.cov
+    }
+
     /// The corrected pose `[x, y, yaw]` of a reported one.
     pub fn apply(&self, pose: [f64; 3]) -> [f64; 3] {
         [
@@ -226,17 +253,25 @@ impl Relocaliser {
         let mut x = prior_mean;
         let mut used = 0;
         let mut info = prior_info;
+        // Per face: where along it its points lie, so that a face is used only when the
+        // central 80 % of them span `min_face_span_m` (a few points of the next wall in its
+        // corner do not stretch a patch).
+        let mut matches: Vec<(usize, f64, Vector3<f64>)> = Vec::with_capacity(points.len());
+        let mut along: Vec<Vec<f64>> = vec![Vec::new(); self.faces.len()];
+        let mut wide = vec![false; self.faces.len()];
         for _ in 0..5 {
             let (rot_c, rot_s) = (x.z.cos(), x.z.sin());
             let origin = o + Vector2::new(x.x, x.y);
             let mut h = Matrix3::zeros();
             let mut g = Vector3::zeros();
             used = 0;
+            matches.clear();
+            along.iter_mut().for_each(Vec::clear);
             for p in points {
                 let rel = Vector2::new(p[0] - o.x, p[1] - o.y);
                 let q = origin
                     + Vector2::new(rot_c * rel.x - rot_s * rel.y, rot_s * rel.x + rot_c * rel.y);
-                let Some((normal, r)) = self.nearest_face(q, origin) else {
+                let Some((face, normal, r, s)) = self.nearest_face(q, origin) else {
                     continue;
                 };
                 // ∂q/∂(tx, ty) = I, ∂q/∂ψ = J (q − origin), J the quarter turn.
@@ -246,6 +281,16 @@ impl Relocaliser {
                     normal.y,
                     normal.dot(&Vector2::new(-lever.y, lever.x)),
                 );
+                along[face].push(s);
+                matches.push((face, r, jac));
+            }
+            for (w, s) in wide.iter_mut().zip(&mut along) {
+                *w = central_span(s) >= c.min_face_span_m;
+            }
+            for &(face, r, jac) in &matches {
+                if !wide[face] {
+                    continue;
+                }
                 let w = if r.abs() <= huber {
                     1.0
                 } else {
@@ -334,11 +379,16 @@ impl Relocaliser {
     }
 
     /// The nearest face to `q` seen from `origin` (the face on the robot's side of its wall)
-    /// within the gate, with its normal pointing to the robot and `q`'s signed distance to it.
-    fn nearest_face(&self, q: Vector2<f64>, origin: Vector2<f64>) -> Option<(Vector2<f64>, f64)> {
+    /// within the gate: its index, its normal pointing to the robot, `q`'s signed distance to
+    /// it and `q`'s position along it.
+    fn nearest_face(
+        &self,
+        q: Vector2<f64>,
+        origin: Vector2<f64>,
+    ) -> Option<(usize, Vector2<f64>, f64, f64)> {
         let gate = self.config.gate_m;
-        let mut best: Option<(Vector2<f64>, f64)> = None;
-        for f in &self.faces {
+        let mut best: Option<(usize, Vector2<f64>, f64, f64)> = None;
+        for (k, f) in self.faces.iter().enumerate() {
             let s = (q - f.a).dot(&f.along);
             if s < -gate || s > f.length + gate {
                 continue;
@@ -346,8 +396,8 @@ impl Relocaliser {
             let side = (origin - f.a).dot(&f.normal);
             let normal = if side >= 0.0 { f.normal } else { -f.normal };
             let r = (q - f.a).dot(&normal) - f.half_thickness;
-            if r.abs() < gate && best.is_none_or(|(_, b)| r.abs() < b.abs()) {
-                best = Some((normal, r));
+            if r.abs() < gate && best.is_none_or(|(_, _, b, _)| r.abs() < b.abs()) {
+                best = Some((k, normal, r, s));
             }
         }
         best
@@ -363,6 +413,18 @@ impl Relocaliser {
         }
         self.stamp_s = Some(self.stamp_s.map_or(stamp_s, |t| t.max(stamp_s)));
     }
+}
+
+/// The extent of the central 80 % of `s` (0 for fewer than 2 values); reorders `s`.
+fn central_span(s: &mut [f64]) -> f64 {
+    let n = s.len();
+    if n < 2 {
+        return 0.0;
+    }
+    let (lo, hi) = (n / 10, n - 1 - n / 10);
+    let (_, &mut a, _) = s.select_nth_unstable_by(lo, f64::total_cmp);
+    let (_, &mut b, _) = s.select_nth_unstable_by(hi, f64::total_cmp);
+    b - a
 }
 
 fn stationary(c: &RelocaliseConfig) -> Matrix3<f64> {
@@ -491,6 +553,38 @@ mod tests {
     }
 
     #[test]
+    fn a_patch_of_clutter_before_a_wall_across_the_way_does_not_move_the_pose_along_it() {
+        // Looking down the room (−x) along the south wall, which fixes y and the heading. The
+        // only points near a face across the way are a 0.3 m patch 0.35 m before the west
+        // wall: a chair too far off to be segmented (hard arena, seed 36).
+        let truth = [4.0, 1.0, std::f64::consts::PI];
+        let drift = [-0.2, 0.0, 0.0];
+        let reported = [truth[0] + drift[0], truth[1], truth[2]];
+        let clutter: Vec<[f64; 2]> = (0..30).map(|i| [0.4, 1.0 + 0.01 * i as f64]).collect();
+        let pts: Vec<[f64; 2]> = frame(truth, drift, &clutter)
+            .into_iter()
+            .filter(|p| p[1] < 0.3 || (p[0] > 0.0 && p[0] < 1.0 && p[1] > 0.5))
+            .collect();
+        let fix_with = |min_face_span_m: f64| {
+            let cfg = RelocaliseConfig {
+                min_face_span_m,
+                ..RelocaliseConfig::default()
+            };
+            let mut r = Relocaliser::new(cfg, &room());
+            r.correct(0.0, reported, &pts)
+        };
+        let fix = fix_with(RelocaliseConfig::default().min_face_span_m);
+        assert!(fix.correction[0].abs() < 0.02, "{fix:?}");
+        assert!(fix.sigma[0] > 0.1, "x is as unknown as before: {fix:?}");
+        assert!(fix.sigma[1] < 0.03, "the south wall fixes y: {fix:?}");
+        // Taken for the west wall, the patch would move the pose 0.15 m the wrong way, sure of
+        // it to a centimetre.
+        let fooled = fix_with(0.0);
+        assert!(fooled.correction[0] < -0.1, "{fooled:?}");
+        assert!(fooled.sigma[0] < 0.03, "{fooled:?}");
+    }
+
+    #[test]
     fn points_off_every_wall_and_too_few_points_change_nothing() {
         let truth = [3.0, 1.5, 0.7];
         let drift = [0.1, 0.0, 0.0];
@@ -550,6 +644,13 @@ mod tests {
                     ..d()
                 },
                 "max_height_m",
+            ),
+            (
+                RelocaliseConfig {
+                    min_face_span_m: -0.1,
+                    ..d()
+                },
+                "min_face_span_m",
             ),
             (RelocaliseConfig { stride: 0, ..d() }, "stride"),
         ];

@@ -704,13 +704,13 @@ impl FrameProcessor {
     ) -> Vec<(Observation, Vec<u32>, [[f64; 3]; 3])> {
         let result = self.perception.process(cloud, &self.floor);
         // The wall points put the pose right before anything is placed with it.
-        let pose = match self.relocaliser.as_mut() {
+        let (pose, pose_cov) = match self.relocaliser.as_mut() {
             Some(r) => {
                 let walls = r.wall_points(cloud, &result.objects, &self.robot_from_camera, pose);
                 r.correct(stamp_ns as f64 * 1e-9, pose, &walls);
-                r.apply(pose)
+                (r.apply(pose), Some(r.covariance()))
             }
-            None => pose,
+            None => (pose, None),
         };
         let m = map_from_robot(pose[0], pose[1], pose[2]);
         let ctx = FrameContext {
@@ -743,7 +743,13 @@ impl FrameProcessor {
                 self.background_rejected += 1;
                 continue;
             }
-            let placed = place(&o, &m, &self.robot_from_camera, &self.placement);
+            let placed = place(
+                &o,
+                &m,
+                &self.robot_from_camera,
+                &self.placement,
+                pose_cov.as_ref(),
+            );
             let obs = observation(
                 &ctx,
                 out.len() as u32,

@@ -1,7 +1,7 @@
 //! Issue #19, item 2: the harder arena. Sixty objects fit, most of them in touching clusters,
 //! and the reported poses drift like a SLAM's: σ 0.15 m per axis and 3° in heading, slowly.
 
-use cartomatic_sim::{SimConfig, Simulation};
+use cartomatic_sim::{DRIFT_SIGMA_PER_AMPLITUDE, SimConfig, Simulation};
 
 #[test]
 fn the_hard_arena_has_touching_clusters_and_a_slam_like_drift() {
@@ -119,6 +119,146 @@ fn a_robot_that_knows_the_floor_plan_corrects_its_drift_with_the_walls_it_sees()
         corrected.1 < 0.5 * reported.1,
         "{reported:?} → {corrected:?}"
     );
+}
+
+/// A robot's rendered frames and their objects: `(t, frame, objects)` at `hz` for `duration_s`.
+fn robot_frames(
+    sim: &Simulation,
+    robot: usize,
+    hz: f32,
+    duration_s: f32,
+) -> Vec<(
+    f32,
+    cartomatic_sim::SimFrame,
+    Vec<cartomatic_perception::DetectedObject>,
+)> {
+    use cartomatic_perception::{FloorMode, Perception};
+    let rc = sim.config.extrinsic().robot_from_camera();
+    let mut perception = Perception::new(sim.config.perception());
+    let mut renderer = cartomatic_sim::Renderer::default();
+    (0..)
+        .map(|k| k as f32 / hz)
+        .take_while(|&t| t <= duration_s)
+        .map(|t| {
+            let f = sim.frame_with(&mut renderer, robot, t);
+            let result = perception.process(&f.cloud, &FloorMode::Calibrated(rc));
+            (t, f, result.objects)
+        })
+        .collect()
+}
+
+/// Frames of `frames` whose pose, corrected by a relocaliser of `config` (with the arena's
+/// drift as its prior), is more than 0.25 m off the true pose, and those of them that the
+/// correction's covariance does not cover (χ²₃ 99 %).
+fn poses_off(
+    sim: &Simulation,
+    frames: &[(
+        f32,
+        cartomatic_sim::SimFrame,
+        Vec<cartomatic_perception::DetectedObject>,
+    )],
+    config: cartomatic_perception::relocalise::RelocaliseConfig,
+) -> (usize, usize) {
+    use cartomatic_perception::relocalise::{RelocaliseConfig, Relocaliser};
+    let robot = &sim.config.robot;
+    let rc = sim.config.extrinsic().robot_from_camera();
+    let mut r = Relocaliser::new(
+        RelocaliseConfig {
+            position_sigma_m: f64::from(robot.position_drift_m * DRIFT_SIGMA_PER_AMPLITUDE),
+            heading_sigma_deg: f64::from(robot.heading_drift_rad * DRIFT_SIGMA_PER_AMPLITUDE)
+                .to_degrees(),
+            ..config
+        },
+        &sim.arena.floor_plan(),
+    );
+    let (mut far, mut unseen) = (0, 0);
+    for (t, f, objects) in frames {
+        let p = f.reported_pose;
+        let pose = [f64::from(p.x), f64::from(p.y), f64::from(p.yaw)];
+        let walls = r.wall_points(&f.cloud, objects, &rc, pose);
+        r.correct(f64::from(*t), pose, &walls);
+        let c = r.apply(pose);
+        let e = nalgebra::Vector3::new(
+            c[0] - f64::from(f.true_pose.x),
+            c[1] - f64::from(f.true_pose.y),
+            (c[2] - f64::from(f.true_pose.yaw) + std::f64::consts::PI)
+                .rem_euclid(std::f64::consts::TAU)
+                - std::f64::consts::PI,
+        );
+        if e.xy().norm() > 0.25 {
+            far += 1;
+            let m2 = r
+                .covariance()
+                .try_inverse()
+                .map_or(f64::INFINITY, |i| (e.transpose() * i * e)[0]);
+            if m2 > 11.34 {
+                unseen += 1;
+            }
+        }
+    }
+    (far, unseen)
+}
+
+/// What the floor plan does not have does not relocalise a robot. Hard arena, seed 36: robot r2
+/// drives down a corridor along the south wall, looking along it; 5 m off, a yellow chair too
+/// far to be segmented stands 0.6 m before the far wall. Taken for that wall, its few points
+/// moved the pose 0.55 m along the corridor with σ 3 cm, and every object r2 saw for the next
+/// 10 s landed as far off. A face is now used only when what it matched spans
+/// `min_face_span_m`; the pose then keeps the drift along the corridor, and its covariance
+/// says so (the views' covariance carries it to the server: `placement::place`).
+#[test]
+fn clutter_before_a_wall_across_the_way_does_not_relocalise_a_robot_along_it() {
+    use cartomatic_perception::relocalise::RelocaliseConfig;
+    let mut cfg = SimConfig::hard(3);
+    cfg.arena.objects = 60;
+    let sim = Simulation::new(36, &cfg);
+    let frames = robot_frames(&sim, 1, 5.0, 9.8);
+    assert_eq!(frames.len(), 50);
+    let (far, unseen) = poses_off(&sim, &frames, RelocaliseConfig::default());
+    eprintln!("frames more than 0.25 m off: {far} ({unseen} beyond the covariance) of 50");
+    assert!(far <= 2 && unseen == 0, "{far}, {unseen}");
+    // Every face used: the chair moves the pose, and the correction is sure of it.
+    let every_face = RelocaliseConfig {
+        min_face_span_m: 0.0,
+        ..RelocaliseConfig::default()
+    };
+    let (far0, unseen0) = poses_off(&sim, &frames, every_face);
+    eprintln!("with every face used: {far0} ({unseen0})");
+    assert!(far0 >= 15 && unseen0 >= 15, "{far0}, {unseen0}");
+}
+
+/// The relocaliser on 23 hard arenas (seeds 23–45, 3 robots, 5 Hz for 45 s: 15,594 frames),
+/// with `min_face_span_m` at its default and at 0 (every face used): the frames more than
+/// 0.25 m off, and those beyond the correction's covariance. About 10 minutes; for comparing
+/// designs (`BENCHMARKS.md`), not a gate.
+#[test]
+#[ignore = "23 arenas' frames: about 10 minutes"]
+fn on_twenty_three_hard_arenas_the_relocaliser_knows_when_it_is_off() {
+    use cartomatic_perception::relocalise::RelocaliseConfig;
+    let mut cfg = SimConfig::hard(3);
+    cfg.arena.objects = 60;
+    let (mut n, mut with, mut without) = (0, (0, 0), (0, 0));
+    for seed in 23..=45 {
+        let sim = Simulation::new(seed, &cfg);
+        for robot in 0..3 {
+            let frames = robot_frames(&sim, robot, 5.0, 45.0);
+            n += frames.len();
+            let a = poses_off(&sim, &frames, RelocaliseConfig::default());
+            let every_face = RelocaliseConfig {
+                min_face_span_m: 0.0,
+                ..RelocaliseConfig::default()
+            };
+            let b = poses_off(&sim, &frames, every_face);
+            with = (with.0 + a.0, with.1 + a.1);
+            without = (without.0 + b.0, without.1 + b.1);
+        }
+    }
+    eprintln!(
+        "{n} frames; more than 0.25 m off (of them beyond the covariance): {} ({}), with every \
+         face used {} ({})",
+        with.0, with.1, without.0, without.1
+    );
+    assert!(with.1 < without.1, "{with:?} against {without:?}");
 }
 
 /// Each frame of the hard arena's `seeds` (3 robots, one frame a second for 45 s, rendered
