@@ -58,10 +58,11 @@ pub struct RelocaliseConfig {
     /// direction, moves the whole pose along it: on the hard arena (seed 36), a yellow chair
     /// 5 m off and 0.6 m before the far wall moved a robot 0.55 m along a corridor with σ 3 cm.
     /// Such leftovers are parts of objects (a chair's legs, a box's edge), narrower than 0.5 m.
-    /// On the hard arena's frames (seeds 23–45, 3 robots, 5 Hz for 45 s, 15,594 frames) the
-    /// poses the correction's own covariance does not cover (χ²₃ 99 %) fall from 251 to 121;
-    /// as many poses stay more than 0.25 m off (268 against 261), but more of them within
-    /// their covariance, which their views carry to the server (`placement::place`).
+    /// On the hard arena's frames (seeds 23–45, 3 robots, 5 Hz for 45 s, 15,594 frames), as
+    /// many poses stay more than 0.25 m off (268 against 261 with every face used), but those
+    /// of them beyond the correction's own covariance (χ²₃ 99 %) fall from 106 to 39: the rest
+    /// the correction knows of, and its views carry it to the server (`placement::place`;
+    /// `sim/tests/it/hard.rs`, `on_twenty_three_hard_arenas_the_relocaliser_knows_when_it_is_off`).
     pub min_face_span_m: f64,
     /// Height band above the floor of the points used (m): above the floor's noise and below
     /// the top of the walls.
