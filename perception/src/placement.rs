@@ -74,10 +74,10 @@ const CENTRE_SAMPLE: usize = 2048;
 /// camera, the object's front is its nearest point along `u` (the 10 % quantile,
 /// [`FRONT_QUANTILE`]), its width `w` its horizontal extent across `u` (between the 2 % and
 /// 98 % quantiles), and its centre is taken `w / 2` behind its front, as for an object as deep
-/// as it is wide: exact for a cylinder and a box seen on a corner. The shift is between 0 and `w / 2` and horizontal, so the result
-/// never moves in front of the centroid nor further back than a footprint as deep as wide
-/// allows, and keeps the centroid's height. Without `up` (no floor found), the same in the
-/// camera's x–z plane (across and along the optical axis).
+/// as it is wide: exact for a cylinder and a box seen on a corner. The shift is between 0 and
+/// `w / 2` and horizontal, so the result never moves in front of the centroid nor further back
+/// than a footprint as deep as wide allows, and keeps the centroid's height. Without `up` (no
+/// floor found), the same in the camera's x–z plane (across and along the optical axis).
 ///
 /// Why on the floor's plane: the robots' cameras look down 15°, and in the camera's x–z plane
 /// an object's height leaks into its depth (a point 0.5 m above another is 0.13 m nearer
@@ -154,15 +154,15 @@ pub struct Placed {
 ///
 /// Covariance: the camera-frame centroid noise `diag(σ_l², σ_l², σ_z²)` (σ_z from the depth
 /// noise at the centroid's depth, σ_l a tenth of it, both at least `min_sigma_m`) rotated into
-/// `map`, plus the localisation: `σ_xy²` on both horizontal axes and the heading error's lever
-/// arm, `(r·σ_yaw)²` across the line of sight from the robot (r its horizontal distance).
+/// `map`, plus the pose's error carried to the object through `∂p/∂(x, y, yaw) =
+/// [I₂ | (−dᵧ, dₓ)]` (d from the robot to the object): `σ_xy²` on both horizontal axes and the
+/// heading's lever arm, `(r·σ_yaw)²` across the line of sight (r the horizontal distance).
 ///
 /// `pose_covariance`, when the pose was corrected ([`crate::relocalise::Relocaliser`]): the
-/// correction's own covariance over `(x, y, yaw)` (m², rad²), carried to the object through
-/// `∂p/∂(x, y, yaw) = [I₂ | (−dᵧ, dₓ)]` (d from the robot to the object) and added to the
-/// above. A robot that has seen only walls along its way knows its position along them no
-/// better than the drift's prior; its views then say so, and the server's gate and fused
-/// position weigh them accordingly.
+/// correction's own covariance over `(x, y, yaw)` (m², rad²), added to the localisation's
+/// before it is carried. A robot that has seen only walls along its way knows its position
+/// along them no better than the drift's prior; its views then say so, and the server's gate
+/// and fused position weigh them accordingly.
 pub fn place(
     object: &DetectedObject,
     map_from_robot: &Isometry3<f64>,
@@ -180,24 +180,16 @@ pub fn place(
     let cam_cov = Matrix3::from_diagonal(&Vector3::new(sl * sl, sl * sl, sz * sz));
     let mut cov = r.matrix() * cam_cov * r.matrix().transpose();
     let s2 = config.localisation_sigma_m * config.localisation_sigma_m;
-    cov[(0, 0)] += s2;
-    cov[(1, 1)] += s2;
+    let yaw = config.localisation_yaw_sigma_deg.to_radians();
+    let mut pose = Matrix3::from_diagonal(&Vector3::new(s2, s2, yaw * yaw));
+    if let Some(pc) = pose_covariance.filter(|pc| pc.iter().all(|v| v.is_finite())) {
+        pose += pc;
+    }
+    // Rows x, y of ∂p/∂(x, y, yaw); z does not move with a planar pose.
     let robot = map_from_robot.translation.vector;
-    let d = Vector3::new(p.x - robot.x, p.y - robot.y, 0.0);
-    let range = d.norm();
-    if range > 1e-9 {
-        let across = Vector3::new(-d.y / range, d.x / range, 0.0);
-        let lever = range * config.localisation_yaw_sigma_deg.to_radians();
-        cov += across * across.transpose() * (lever * lever);
-    }
-    if let Some(pc) = pose_covariance {
-        // Rows x, y of ∂p/∂(x, y, yaw); z does not move with a planar pose.
-        let j = Matrix3::new(1.0, 0.0, -d.y, 0.0, 1.0, d.x, 0.0, 0.0, 0.0);
-        let add = j * pc * j.transpose();
-        if add.iter().all(|v| v.is_finite()) {
-            cov += add;
-        }
-    }
+    let (dx, dy) = (p.x - robot.x, p.y - robot.y);
+    let j = Matrix3::new(1.0, 0.0, -dy, 0.0, 1.0, dx, 0.0, 0.0, 0.0);
+    cov += j * pose * j.transpose();
     let axes = object.axes.map(|a| {
         let v = r * Vector3::from(a);
         [v.x, v.y, v.z]

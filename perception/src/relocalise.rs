@@ -160,6 +160,19 @@ struct Face {
     half_thickness: f64,
 }
 
+/// [`Relocaliser::correct`]'s buffers, kept from frame to frame. Per face: where along it its
+/// points lie, so that a face is used only when the central 80 % of them span
+/// `min_face_span_m` (a few points of the next wall in its corner do not stretch a patch).
+#[derive(Debug, Clone, Default)]
+struct Scratch {
+    /// Each matched point: its face, its distance to it, its Jacobian.
+    matches: Vec<(usize, f64, Vector3<f64>)>,
+    /// Per face, its points' positions along it.
+    along: Vec<Vec<f64>>,
+    /// Per face, whether they span `min_face_span_m`.
+    wide: Vec<bool>,
+}
+
 /// What one frame's wall points said.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct Fix {
@@ -180,6 +193,7 @@ pub struct Relocaliser {
     cov: Matrix3<f64>,
     stamp_s: Option<f64>,
     object_mask: Vec<bool>,
+    scratch: Scratch,
     /// Frames with enough wall points to measure.
     pub frames_fixed: u64,
     /// Frames without.
@@ -215,6 +229,7 @@ impl Relocaliser {
             cov,
             stamp_s: None,
             object_mask: Vec::new(),
+            scratch: Scratch::default(),
             frames_fixed: 0,
             frames_unfixed: 0,
         }
@@ -248,18 +263,20 @@ impl Relocaliser {
         let o = Vector2::new(pose[0], pose[1]);
         let prior_mean = self.mean;
         let prior_info = self.cov.try_inverse().unwrap_or_else(Matrix3::identity);
+        let mut scratch = std::mem::take(&mut self.scratch);
+        scratch.along.resize_with(self.faces.len(), Vec::new);
+        scratch.wide.resize(self.faces.len(), false);
+        let Scratch {
+            matches,
+            along,
+            wide,
+        } = &mut scratch;
         let c = &self.config;
         let w_point = 1.0 / (c.point_sigma_m * c.point_sigma_m);
         let huber = 2.0 * c.point_sigma_m;
         let mut x = prior_mean;
         let mut used = 0;
         let mut info = prior_info;
-        // Per face: where along it its points lie, so that a face is used only when the
-        // central 80 % of them span `min_face_span_m` (a few points of the next wall in its
-        // corner do not stretch a patch).
-        let mut matches: Vec<(usize, f64, Vector3<f64>)> = Vec::with_capacity(points.len());
-        let mut along: Vec<Vec<f64>> = vec![Vec::new(); self.faces.len()];
-        let mut wide = vec![false; self.faces.len()];
         for _ in 0..5 {
             let (rot_c, rot_s) = (x.z.cos(), x.z.sin());
             let origin = o + Vector2::new(x.x, x.y);
@@ -285,10 +302,10 @@ impl Relocaliser {
                 along[face].push(s);
                 matches.push((face, r, jac));
             }
-            for (w, s) in wide.iter_mut().zip(&mut along) {
+            for (w, s) in wide.iter_mut().zip(along.iter_mut()) {
                 *w = central_span(s) >= c.min_face_span_m;
             }
-            for &(face, r, jac) in &matches {
+            for &(face, r, jac) in matches.iter() {
                 if !wide[face] {
                     continue;
                 }
@@ -326,6 +343,7 @@ impl Relocaliser {
         } else {
             self.frames_unfixed += 1;
         }
+        self.scratch = scratch;
         Fix {
             points: used,
             correction: self.mean.into(),

@@ -63,44 +63,23 @@ fn the_hard_arena_has_touching_clusters_and_a_slam_like_drift() {
 /// corrected pose is a fraction of the reported one's error off the true pose.
 #[test]
 fn a_robot_that_knows_the_floor_plan_corrects_its_drift_with_the_walls_it_sees() {
-    use cartomatic_perception::relocalise::{RelocaliseConfig, Relocaliser};
-    use cartomatic_perception::{FloorMode, Perception};
-    let cfg = SimConfig::hard(3);
-    let sim = Simulation::new(23, &cfg);
-    let rc = cfg.extrinsic().robot_from_camera();
-    let mut perception = Perception::new(cfg.perception());
-    let mut relocaliser = Relocaliser::new(RelocaliseConfig::default(), &sim.arena.floor_plan());
-    let mut renderer = cartomatic_sim::Renderer::default();
+    use cartomatic_perception::relocalise::RelocaliseConfig;
+    let sim = Simulation::new(23, &SimConfig::hard(3));
     let (mut reported, mut corrected) = ((0.0, 0.0), (0.0, 0.0));
     let (mut n, mut fixed) = (0.0, 0);
     for r in 0..3 {
-        for k in 0..60 {
-            let t = k as f32 * 0.5;
-            let f = sim.frame_with(&mut renderer, r, t);
-            let p = f.reported_pose;
-            let pose = [f64::from(p.x), f64::from(p.y), f64::from(p.yaw)];
-            let result = perception.process(&f.cloud, &FloorMode::Calibrated(rc));
-            let walls = relocaliser.wall_points(&f.cloud, &result.objects, &rc, pose);
-            relocaliser.correct(f64::from(t), pose, &walls);
-            let c = relocaliser.apply(pose);
-            let truth = f.true_pose;
-            let err = |q: [f64; 3]| {
-                let dyaw = (q[2] - f64::from(truth.yaw) + std::f64::consts::PI)
-                    .rem_euclid(std::f64::consts::TAU)
-                    - std::f64::consts::PI;
-                (
-                    (q[0] - f64::from(truth.x)).hypot(q[1] - f64::from(truth.y)),
-                    dyaw.abs().to_degrees(),
-                )
-            };
-            let (a, b) = (err(pose), err(c));
+        let frames = robot_frames(&sim, r, 2.0, 29.5);
+        let (poses, frames_fixed) = relocalised(&sim, &frames, RelocaliseConfig::default());
+        for p in &poses {
+            let err = |e: &nalgebra::Vector3<f64>| (e.xy().norm(), e.z.abs().to_degrees());
+            let (a, b) = (err(&p.reported), err(&p.corrected));
             reported = (reported.0 + a.0, reported.1 + a.1);
             corrected = (corrected.0 + b.0, corrected.1 + b.1);
             n += 1.0;
         }
-        fixed += relocaliser.frames_fixed;
-        relocaliser = Relocaliser::new(RelocaliseConfig::default(), &sim.arena.floor_plan());
+        fixed += frames_fixed;
     }
+    assert_eq!(n, 180.0);
     let (reported, corrected) = (
         (reported.0 / n, reported.1 / n),
         (corrected.0 / n, corrected.1 / n),
@@ -121,17 +100,15 @@ fn a_robot_that_knows_the_floor_plan_corrects_its_drift_with_the_walls_it_sees()
     );
 }
 
-/// A robot's rendered frames and their objects: `(t, frame, objects)` at `hz` for `duration_s`.
-fn robot_frames(
-    sim: &Simulation,
-    robot: usize,
-    hz: f32,
-    duration_s: f32,
-) -> Vec<(
+/// A robot's rendered frame at time `t` (s) and its objects.
+type RobotFrame = (
     f32,
     cartomatic_sim::SimFrame,
     Vec<cartomatic_perception::DetectedObject>,
-)> {
+);
+
+/// A robot's rendered frames and their objects at `hz` for `duration_s`.
+fn robot_frames(sim: &Simulation, robot: usize, hz: f32, duration_s: f32) -> Vec<RobotFrame> {
     use cartomatic_perception::{FloorMode, Perception};
     let rc = sim.config.extrinsic().robot_from_camera();
     let mut perception = Perception::new(sim.config.perception());
@@ -147,18 +124,21 @@ fn robot_frames(
         .collect()
 }
 
-/// Frames of `frames` whose pose, corrected by a relocaliser of `config` (with the arena's
-/// drift as its prior), is more than 0.25 m off the true pose, and those of them that the
-/// correction's covariance does not cover (χ²₃ 99 %).
-fn poses_off(
+/// One frame's pose through the relocaliser: the reported and the corrected pose's errors
+/// (x, y in m, yaw in rad, against the true pose) and the correction's covariance.
+struct Relocalised {
+    reported: nalgebra::Vector3<f64>,
+    corrected: nalgebra::Vector3<f64>,
+    covariance: nalgebra::Matrix3<f64>,
+}
+
+/// Each of `frames` through a relocaliser of `config` with the arena's drift as its prior
+/// (the demo's agents' settings), and how many frames saw enough of the walls.
+fn relocalised(
     sim: &Simulation,
-    frames: &[(
-        f32,
-        cartomatic_sim::SimFrame,
-        Vec<cartomatic_perception::DetectedObject>,
-    )],
+    frames: &[RobotFrame],
     config: cartomatic_perception::relocalise::RelocaliseConfig,
-) -> (usize, usize) {
+) -> (Vec<Relocalised>, u64) {
     use cartomatic_perception::relocalise::{RelocaliseConfig, Relocaliser};
     let robot = &sim.config.robot;
     let rc = sim.config.extrinsic().robot_from_camera();
@@ -171,32 +151,56 @@ fn poses_off(
         },
         &sim.arena.floor_plan(),
     );
-    let (mut far, mut unseen) = (0, 0);
-    for (t, f, objects) in frames {
-        let p = f.reported_pose;
-        let pose = [f64::from(p.x), f64::from(p.y), f64::from(p.yaw)];
-        let walls = r.wall_points(&f.cloud, objects, &rc, pose);
-        r.correct(f64::from(*t), pose, &walls);
-        let c = r.apply(pose);
-        let e = nalgebra::Vector3::new(
-            c[0] - f64::from(f.true_pose.x),
-            c[1] - f64::from(f.true_pose.y),
-            (c[2] - f64::from(f.true_pose.yaw) + std::f64::consts::PI)
-                .rem_euclid(std::f64::consts::TAU)
-                - std::f64::consts::PI,
-        );
-        if e.xy().norm() > 0.25 {
-            far += 1;
-            let m2 = r
-                .covariance()
-                .try_inverse()
-                .map_or(f64::INFINITY, |i| (e.transpose() * i * e)[0]);
-            if m2 > 11.34 {
-                unseen += 1;
+    let poses = frames
+        .iter()
+        .map(|(t, f, objects)| {
+            let p = f.reported_pose;
+            let pose = [f64::from(p.x), f64::from(p.y), f64::from(p.yaw)];
+            let walls = r.wall_points(&f.cloud, objects, &rc, pose);
+            r.correct(f64::from(*t), pose, &walls);
+            let error = |q: [f64; 3]| {
+                nalgebra::Vector3::new(
+                    q[0] - f64::from(f.true_pose.x),
+                    q[1] - f64::from(f.true_pose.y),
+                    (q[2] - f64::from(f.true_pose.yaw) + std::f64::consts::PI)
+                        .rem_euclid(std::f64::consts::TAU)
+                        - std::f64::consts::PI,
+                )
+            };
+            Relocalised {
+                reported: error(pose),
+                corrected: error(r.apply(pose)),
+                covariance: r.covariance(),
             }
-        }
-    }
-    (far, unseen)
+        })
+        .collect();
+    (poses, r.frames_fixed)
+}
+
+/// Frames of `frames` whose pose, corrected by a relocaliser of `config` ([`relocalised`]),
+/// is more than 0.25 m off the true pose, and those of them that the correction's covariance
+/// does not cover (χ²₃ 99 %).
+fn poses_off(
+    sim: &Simulation,
+    frames: &[RobotFrame],
+    config: cartomatic_perception::relocalise::RelocaliseConfig,
+) -> (usize, usize) {
+    let (poses, _) = relocalised(sim, frames, config);
+    let far: Vec<_> = poses
+        .iter()
+        .filter(|p| p.corrected.xy().norm() > 0.25)
+        .collect();
+    let unseen = far
+        .iter()
+        .filter(|p| {
+            let e = p.corrected;
+            p.covariance
+                .try_inverse()
+                .map_or(f64::INFINITY, |i| (e.transpose() * i * e)[0])
+                > 11.34
+        })
+        .count();
+    (far.len(), unseen)
 }
 
 /// What the floor plan does not have does not relocalise a robot. Hard arena, seed 36: robot r2
