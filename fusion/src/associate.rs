@@ -15,7 +15,9 @@
 //! ([`crate::fusion::class_affinity`]); a track whose posterior makes the observation's set
 //! `e^class_veto` times less likely than a new object does is not a candidate, which keeps close
 //! objects of different classes apart. At most one observation per track from one frame: two
-//! objects of the same frame are two objects. With no candidate a new track starts.
+//! objects of the same frame are two objects; a later view of the frame that a track explains
+//! better than the earlier view that took it takes it back, when that lowers the two views'
+//! summed cost (`swap_in_frame`). With no candidate a new track starts.
 //!
 //! A uniform grid of `cell_m` ≥ `max_gate_radius_m` indexes the tracks, so an observation
 //! looks at 9 cells whatever the map size. After each update, tracks that have converged onto
@@ -121,6 +123,24 @@ pub struct AssociationConfig {
     /// seeds 23–27) replayed through the fusion (`cartomatic-replay`): duplicates 33 → 30
     /// (seed 25's chair, passive and in two real-time runs), nothing else changed.
     pub span_merge: f64,
+    /// Two views of one frame are two objects, so a track takes one view a frame, and views
+    /// are associated in the order they arrive. With this on, a later view of the frame that
+    /// the track explains better takes it back when the two views' costs, summed, fall (each
+    /// view's other choice: its best free track, or a new one at the gate's cost): the earlier
+    /// view leaves the track and is associated again without it. On the hard arena in real
+    /// time (seed 25, robot r3 with its pose 0.4 m off), a near view of a yellow chair, whose
+    /// class counts for little ([`crate::fusion::FusionConfig::near_weight`]), took the red
+    /// ball's track at cost 1.6, against 2.7 for the chair's own; the ball's view of that
+    /// frame (cost −2.8 on its track) then began a second ball. Greedy association in arrival
+    /// order is the approximation; this is one step of the joint assignment of a frame's
+    /// views (global nearest neighbour). Off with `[association.drift]` on (the drift
+    /// filter's state moved with the earlier view) or without `recent_observations` (the
+    /// earlier view is associated again from its JSON). On: the hard arena's logs replayed
+    /// (`cartomatic-replay`; seeds 23–45 active on the simulated clock and five real-time
+    /// runs of seeds 23–27, 28 runs): 1,556 true objects found against 1,548, 1,538 right
+    /// against 1,528, duplicates (5) and false objects (1) the same; seed 25's second ball
+    /// gone, one chair split on seed 24.
+    pub swap_in_frame: bool,
     /// Most tracks in all; an observation that would start one more is refused
     /// (`track_cap`). A CAROTTE arena holds tens of objects; the cap bounds memory (each track
     /// keeps `recent_observations` payloads) and the cost of each tick's object list.
@@ -164,6 +184,7 @@ impl Default for AssociationConfig {
             piece_merge: 1.0,
             face_merge: 1.3,
             span_merge: 1.0,
+            swap_in_frame: true,
             max_tracks: 10_000,
             max_tracks_per_robot: 1_000,
             tentative_expiry_s: 600,
@@ -358,6 +379,22 @@ pub struct Track {
     by_robot: Vec<ByRobot>,
 }
 
+/// What a view added to a track, to take it out again (`swap_in_frame`).
+#[derive(Debug, Clone)]
+struct LastView {
+    track: u64,
+    /// Its association cost on the track (`d² − 2a`).
+    cost: f64,
+    key: (u64, u64, u32),
+    json: bytes::Bytes,
+    ll: ClassVector,
+    info_r: Matrix3<f64>,
+    x: Vector3<f64>,
+    size: [f64; 3],
+    z: Vector2<f64>,
+    r_xy: Matrix2<f64>,
+}
+
 /// One robot's part of a track (see `Track::by_robot`).
 #[derive(Debug, Clone)]
 struct ByRobot {
@@ -470,7 +507,27 @@ pub struct Association {
     pub created: bool,
     /// Tracks absorbed by merges this step.
     pub absorbed: Vec<u64>,
+    /// Earlier views of the frame that this one took a track from (`swap_in_frame`), each
+    /// associated again: where they went.
+    pub moved: Vec<Moved>,
 }
+
+/// An earlier view of a frame that left its track for a later one (`swap_in_frame`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Moved {
+    /// The view.
+    pub observation: Observation,
+    /// The track it joined instead (after merges: the surviving one).
+    pub track: u64,
+    /// True when it started that track.
+    pub created: bool,
+    /// Tracks absorbed by merges on its way.
+    pub absorbed: Vec<u64>,
+}
+
+/// Longest chain of views handed back by one view (`swap_in_frame`): each hand-back lowers
+/// the frame's summed cost, so chains end; this bounds one observation's work.
+const MAX_SWAP_DEPTH: usize = 4;
 
 /// Most bytes of recent observations a track keeps (beyond the newest one):
 /// [`AssociationConfig::recent_observations`] payloads of a typical 1–2 KiB fit.
@@ -496,6 +553,10 @@ pub struct Tracker {
     /// ([`Track`]'s `seen_with`). An agent publishes a frame's objects together, so they
     /// arrive one after the other; one entry per run, reused, costs no allocation per frame.
     frame_tracks: FxHashMap<u32, (u64, Vec<u64>)>,
+    /// Per agent run: its latest frame and what each of that frame's views added to its
+    /// track, while a later view of the frame may take the track back (`swap_in_frame`).
+    /// Reused like `frame_tracks`: no allocation per view.
+    frame_views: FxHashMap<u32, (u64, Vec<LastView>)>,
 }
 
 impl Tracker {
@@ -513,6 +574,7 @@ impl Tracker {
             next_id: 1,
             merges: 0,
             frame_tracks: FxHashMap::default(),
+            frame_views: FxHashMap::default(),
         }
     }
 
@@ -638,9 +700,59 @@ impl Tracker {
         obs_ll: &ClassVector,
         may_create: bool,
     ) -> Option<Association> {
-        let a = self.associate_ref(obs, obs_ll, may_create)?;
+        self.associate_depth(obs, json, obs_ll, may_create, 0)
+    }
+
+    /// [`Tracker::associate`], `depth` views deep in a chain of views handed back.
+    fn associate_depth(
+        &mut self,
+        obs: &Observation,
+        json: bytes::Bytes,
+        obs_ll: &ClassVector,
+        may_create: bool,
+        depth: usize,
+    ) -> Option<Association> {
+        let swap = depth < MAX_SWAP_DEPTH && may_create;
+        let (mut a, back) = self.associate_ref(obs, &json, obs_ll, may_create, swap)?;
+        self.push_recent(a.track, obs, json);
+        // The view this one took its track from, associated again (the track now holds this
+        // frame, so it goes elsewhere).
+        if let Some(back) = back
+            && let Ok(earlier) = serde_json::from_slice::<Observation>(&back.json)
+            && let Some(b) =
+                self.associate_depth(&earlier, back.json.clone(), &back.ll, may_create, depth + 1)
+        {
+            if b.absorbed.contains(&a.track)
+                || b.moved.iter().any(|m| m.absorbed.contains(&a.track))
+            {
+                a.track = self.survivor_of(a.track, &b);
+            }
+            a.moved.push(Moved {
+                observation: earlier,
+                track: b.track,
+                created: b.created,
+                absorbed: b.absorbed,
+            });
+            a.moved.extend(b.moved);
+        }
+        Some(a)
+    }
+
+    /// Where `track`, absorbed on `b`'s way, went: the track of the step that absorbed it.
+    fn survivor_of(&self, track: u64, b: &Association) -> u64 {
+        if b.absorbed.contains(&track) {
+            return b.track;
+        }
+        b.moved
+            .iter()
+            .find(|m| m.absorbed.contains(&track))
+            .map_or(track, |m| m.track)
+    }
+
+    /// Keeps `obs` (its JSON) among `track`'s recent observations.
+    fn push_recent(&mut self, track: u64, obs: &Observation, json: bytes::Bytes) {
         if self.cfg.recent_observations > 0
-            && let Some(t) = self.tracks.get_mut(&a.track)
+            && let Some(t) = self.tracks.get_mut(&track)
         {
             if t.recent.len() >= self.cfg.recent_observations {
                 t.recent.pop_front();
@@ -658,7 +770,111 @@ impl Tracker {
                 }
             }
         }
-        Some(a)
+    }
+
+    /// `d² − 2a` of a view at `z` (floor-plane covariance `r_xy`, log-likelihoods `obs_ll`)
+    /// on track `t`; `None` outside the gate or under the class veto.
+    fn cost_on(
+        &self,
+        t: &Track,
+        z: Vector2<f64>,
+        r_xy: &Matrix2<f64>,
+        obs_ll: &ClassVector,
+    ) -> Option<f64> {
+        let delta = z - t.xy();
+        if delta.norm() > self.cfg.max_gate_radius_m {
+            return None;
+        }
+        let s_inv = (t.cov_xy() + r_xy).try_inverse()?;
+        let d2 = (delta.transpose() * s_inv * delta)[(0, 0)];
+        if d2 > self.cfg.gate_chi2 {
+            return None;
+        }
+        let a = match t.class_override {
+            Some(_) => 0.0,
+            None => crate::fusion::class_affinity(&t.evidence, obs_ll),
+        };
+        if a < -self.cfg.class_veto {
+            return None;
+        }
+        Some(d2 - 2.0 * a)
+    }
+
+    /// The cheapest track near `z` that `frame` has not fed yet, with its cost.
+    fn best_free(
+        &self,
+        z: Vector2<f64>,
+        r_xy: &Matrix2<f64>,
+        frame: (u32, u64),
+        obs_ll: &ClassVector,
+    ) -> Option<(f64, u64)> {
+        let mut best: Option<(f64, u64)> = None;
+        for id in self.neighbours(self.cell_of(z.x, z.y)) {
+            let Some(t) = self.tracks.get(&id) else {
+                continue;
+            };
+            if t.has_frame(frame) {
+                continue;
+            }
+            if let Some(cost) = self.cost_on(t, z, r_xy, obs_ll)
+                && best.is_none_or(|(c, _)| cost < c)
+            {
+                best = Some((cost, id));
+            }
+        }
+        best
+    }
+
+    /// What `frame`'s view added to track `id`, if it may still be taken back.
+    fn view_in_frame(&self, (run, seq): (u32, u64), id: u64) -> Option<&LastView> {
+        let (s, views) = self.frame_views.get(&run)?;
+        if *s != seq {
+            return None;
+        }
+        views.iter().find(|l| l.track == id)
+    }
+
+    /// Remembers what a view of `frame` added to its track (`swap_in_frame`).
+    fn note_view(&mut self, (run, seq): (u32, u64), view: LastView) {
+        let entry = self.frame_views.entry(run).or_insert((seq, Vec::new()));
+        if seq < entry.0 {
+            return;
+        }
+        if seq > entry.0 {
+            entry.0 = seq;
+            entry.1.clear();
+        }
+        entry.1.retain(|l| l.track != view.track);
+        entry.1.push(view);
+    }
+
+    /// Takes `frame`'s view out of track `id` (`swap_in_frame`); `None` (nothing changed)
+    /// unless the view is known and the track is still well defined without it.
+    fn take_back(&mut self, frame: (u32, u64), id: u64) -> Option<LastView> {
+        let l = self.view_in_frame(frame, id)?;
+        let t = self.tracks.get(&id)?;
+        let info = t.info - l.info_r;
+        if t.observations < 2 || info.cholesky().is_none() {
+            return None;
+        }
+        let views = &mut self.frame_views.get_mut(&frame.0)?.1;
+        let k = views.iter().position(|l| l.track == id)?;
+        let l = views.swap_remove(k);
+        let t = self.tracks.get_mut(&id)?;
+        t.info = info;
+        t.info_mean -= l.info_r * l.x;
+        t.refresh();
+        for k in 0..3 {
+            t.size_sum[k] -= l.size[k];
+        }
+        t.observations -= 1;
+        for (e, v) in t.evidence.iter_mut().zip(l.ll.iter()) {
+            *e -= v;
+        }
+        t.recent.retain(|r| r.key != l.key);
+        let old_cell = t.cell;
+        self.move_in_grid(id, old_cell);
+        Some(l)
     }
 
     /// Whether tracks keep recent observations (`[association].recent_observations` > 0).
@@ -666,12 +882,17 @@ impl Tracker {
         self.cfg.recent_observations > 0
     }
 
+    /// The association itself; also the earlier view of this frame it took the track from,
+    /// if `swap` allows one (`swap_in_frame`), for the caller to associate again.
     fn associate_ref(
         &mut self,
         obs: &Observation,
+        json: &bytes::Bytes,
         obs_ll: &ClassVector,
         may_create: bool,
-    ) -> Option<Association> {
+        swap: bool,
+    ) -> Option<(Association, Option<LastView>)> {
+        let swap = swap && self.swaps();
         let robot = self.robot(&obs.robot_id, obs.session);
         let frame = (robot, obs.frame_seq);
         let mut r = self.effective_cov(obs);
@@ -697,39 +918,46 @@ impl Tracker {
         let z = x.xy();
         let cell = self.cell_of(z.x, z.y);
         let mut best: Option<(f64, u64)> = None;
+        // The cheapest track an earlier view of this frame took (and may hand back).
+        let mut taken: Option<(f64, u64)> = None;
         for id in self.neighbours(cell) {
             let Some(t) = self.tracks.get(&id) else {
                 continue;
             };
-            if t.has_frame(frame) {
+            let in_frame = t.has_frame(frame);
+            if in_frame && !(swap && self.view_in_frame(frame, id).is_some()) {
                 continue;
             }
-            let delta = z - t.xy();
-            if delta.norm() > self.cfg.max_gate_radius_m {
-                continue;
-            }
-            let Some(s_inv) = (t.cov_xy() + r_xy).try_inverse() else {
+            let Some(cost) = self.cost_on(t, z, &r_xy, obs_ll) else {
                 continue;
             };
-            let d2 = (delta.transpose() * s_inv * delta)[(0, 0)];
-            if d2 > self.cfg.gate_chi2 {
-                continue;
-            }
-            let a = match t.class_override {
-                Some(_) => 0.0,
-                None => crate::fusion::class_affinity(&t.evidence, obs_ll),
-            };
-            if a < -self.cfg.class_veto {
-                continue;
-            }
-            let cost = d2 - 2.0 * a;
-            if best.is_none_or(|(c, _)| cost < c) {
-                best = Some((cost, id));
+            let slot = if in_frame { &mut taken } else { &mut best };
+            if slot.is_none_or(|(c, _)| cost < c) {
+                *slot = Some((cost, id));
             }
         }
-        let (id, created) = match best {
-            Some((_, id)) => (id, false),
-            None if may_create => (self.create(cell, obs_ll.len()), true),
+        // Each view's other choice costs its best free track, or a new one at the gate.
+        let mut back = None;
+        if let Some((cost, id)) = taken {
+            let alone = best.map_or(self.cfg.gate_chi2, |b| b.0);
+            let earlier = self.view_in_frame(frame, id);
+            if let Some(l) = earlier
+                && cost < alone
+            {
+                let elsewhere = self
+                    .best_free(l.z, &l.r_xy, frame, &l.ll)
+                    .map_or(self.cfg.gate_chi2, |b| b.0);
+                if cost + elsewhere < l.cost + alone
+                    && let Some(l) = self.take_back(frame, id)
+                {
+                    back = Some(l);
+                    best = Some((cost, id));
+                }
+            }
+        }
+        let (id, created, cost) = match best {
+            Some((cost, id)) => (id, false, cost),
+            None if may_create => (self.create(cell, obs_ll.len()), true, self.cfg.gate_chi2),
             None => return None,
         };
         if drift
@@ -754,22 +982,41 @@ impl Tracker {
         }
         let info_r = information(&r, self.cfg.min_sigma_m.powi(2));
         let old_cell;
+        let last;
         {
             let Some(t) = self.tracks.get_mut(&id) else {
-                return Some(Association {
-                    track: id,
-                    created,
-                    absorbed: Vec::new(),
-                });
+                return Some((
+                    Association {
+                        track: id,
+                        created,
+                        absorbed: Vec::new(),
+                        moved: Vec::new(),
+                    },
+                    back,
+                ));
             };
             // The update is refused where it would leave the information matrix not positive
             // definite (it cannot with a positive-definite `info_r`; this guards the rest).
             let info = t.info + info_r;
-            if info.cholesky().is_some() {
+            let fused = info.cholesky().is_some();
+            if fused {
                 t.info = info;
                 t.info_mean += info_r * x;
                 t.refresh();
             }
+            // What this view added, while a later view of its frame may take the track back.
+            last = (swap && fused && !created && !json.is_empty()).then(|| LastView {
+                track: id,
+                cost,
+                key: (obs.stamp_ns, obs.frame_seq, obs.object_index),
+                json: json.clone(),
+                ll: *obs_ll,
+                info_r,
+                x,
+                size: obs.size,
+                z,
+                r_xy,
+            });
             for k in 0..3 {
                 t.size_sum[k] += obs.size[k];
             }
@@ -801,6 +1048,9 @@ impl Tracker {
             }
             old_cell = t.cell;
         }
+        if let Some(view) = last {
+            self.note_view(frame, view);
+        }
         self.move_in_grid(id, old_cell);
         let mut absorbed = Vec::new();
         let mut survivor = id;
@@ -817,11 +1067,21 @@ impl Tracker {
             }
         }
         self.seen_in_frame(frame, survivor);
-        Some(Association {
-            track: survivor,
-            created,
-            absorbed,
-        })
+        Some((
+            Association {
+                track: survivor,
+                created,
+                absorbed,
+                moved: Vec::new(),
+            },
+            back,
+        ))
+    }
+
+    /// Whether a later view of a frame may take a track back from an earlier one
+    /// (`swap_in_frame`; not with the drift filter, whose state moved with the earlier view).
+    fn swaps(&self) -> bool {
+        self.cfg.swap_in_frame && !self.cfg.drift.enabled
     }
 
     /// Records that `id` was seen in `frame`, and so with every track seen in it before.
@@ -1133,6 +1393,10 @@ impl Tracker {
                     u.add_seen_with(keep);
                 }
             }
+        }
+        // A merged track is no longer what its views of the frame joined.
+        for (_, views) in self.frame_views.values_mut() {
+            views.retain(|l| l.track != keep && l.track != gone);
         }
         for (_, ids) in self.frame_tracks.values_mut() {
             if let Some(k) = ids.iter().position(|&x| x == gone) {

@@ -452,28 +452,38 @@ impl World {
         }
         let (sweep, robot_now) = (r.observations.is_multiple_of(EXPIRY_EVERY), r.last_seen_ns);
         self.counts.fused += 1;
-        self.counts.merges += a.absorbed.len() as u64;
-        if !self.names.contains_key(&a.track) {
-            self.name(a.track, obs);
+        self.joined(a.track, a.created, a.absorbed, obs);
+        // Earlier views of this frame that left their track for this one (`swap_in_frame`).
+        for m in a.moved {
+            self.joined(m.track, m.created, m.absorbed, &m.observation);
         }
-        if a.created {
-            self.solo.insert(a.track, obs.robot_id.clone());
-            self.solo_tracks
-                .entry(obs.robot_id.clone())
-                .or_default()
-                .insert(a.track);
-        }
-        self.dirty.insert(a.track);
-        for gone in a.absorbed {
-            self.dirty.remove(&gone);
-            let id = self.forget(gone);
-            self.removed.push(id);
-        }
-        self.unsolo_if_shared(a.track);
         if sweep {
             self.expire(&obs.robot_id, robot_now);
         }
         Ingested::Fused(a.track)
+    }
+
+    /// The map's side of `obs` joining `track` (started it if `created`), whose merges
+    /// absorbed `absorbed`.
+    fn joined(&mut self, track: u64, created: bool, absorbed: Vec<u64>, obs: &Observation) {
+        self.counts.merges += absorbed.len() as u64;
+        if !self.names.contains_key(&track) {
+            self.name(track, obs);
+        }
+        if created {
+            self.solo.insert(track, obs.robot_id.clone());
+            self.solo_tracks
+                .entry(obs.robot_id.clone())
+                .or_default()
+                .insert(track);
+        }
+        self.dirty.insert(track);
+        for gone in absorbed {
+            self.dirty.remove(&gone);
+            let id = self.forget(gone);
+            self.removed.push(id);
+        }
+        self.unsolo_if_shared(track);
     }
 
     /// Gives track `track`, started by `obs`, its id ([`first_observation_id`]).

@@ -6,6 +6,7 @@ mod confirm;
 mod covariance;
 mod drift;
 mod explore;
+mod frame;
 mod merge;
 mod validate;
 mod walls;
