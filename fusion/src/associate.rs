@@ -391,7 +391,6 @@ struct LastView {
     info_r: Matrix3<f64>,
     x: Vector3<f64>,
     size: [f64; 3],
-    z: Vector2<f64>,
     r_xy: Matrix2<f64>,
 }
 
@@ -523,6 +522,18 @@ pub struct Moved {
     pub created: bool,
     /// Tracks absorbed by merges on its way.
     pub absorbed: Vec<u64>,
+}
+
+/// Where `track` is after `b`: the track of the step of `b` whose merges absorbed it, or
+/// itself.
+fn survivor_of(track: u64, b: &Association) -> u64 {
+    if b.absorbed.contains(&track) {
+        return b.track;
+    }
+    b.moved
+        .iter()
+        .find(|m| m.absorbed.contains(&track))
+        .map_or(track, |m| m.track)
 }
 
 /// Longest chain of views handed back by one view (`swap_in_frame`): each hand-back lowers
@@ -717,16 +728,11 @@ impl Tracker {
         self.push_recent(a.track, obs, json);
         // The view this one took its track from, associated again (the track now holds this
         // frame, so it goes elsewhere).
-        if let Some(back) = back
-            && let Ok(earlier) = serde_json::from_slice::<Observation>(&back.json)
+        if let Some((back, earlier)) = back
             && let Some(b) =
                 self.associate_depth(&earlier, back.json.clone(), &back.ll, may_create, depth + 1)
         {
-            if b.absorbed.contains(&a.track)
-                || b.moved.iter().any(|m| m.absorbed.contains(&a.track))
-            {
-                a.track = self.survivor_of(a.track, &b);
-            }
+            a.track = survivor_of(a.track, &b);
             a.moved.push(Moved {
                 observation: earlier,
                 track: b.track,
@@ -736,17 +742,6 @@ impl Tracker {
             a.moved.extend(b.moved);
         }
         Some(a)
-    }
-
-    /// Where `track`, absorbed on `b`'s way, went: the track of the step that absorbed it.
-    fn survivor_of(&self, track: u64, b: &Association) -> u64 {
-        if b.absorbed.contains(&track) {
-            return b.track;
-        }
-        b.moved
-            .iter()
-            .find(|m| m.absorbed.contains(&track))
-            .map_or(track, |m| m.track)
     }
 
     /// Keeps `obs` (its JSON) among `track`'s recent observations.
@@ -825,6 +820,28 @@ impl Tracker {
         best
     }
 
+    /// The cheapest track, with its cost, that an earlier view of `frame` joined and may hand
+    /// back (`swap_in_frame`): only the frame's own views are read.
+    fn cheapest_taken(
+        &self,
+        (run, seq): (u32, u64),
+        z: Vector2<f64>,
+        r_xy: &Matrix2<f64>,
+        obs_ll: &ClassVector,
+    ) -> Option<(f64, u64)> {
+        let (s, views) = self.frame_views.get(&run)?;
+        if *s != seq {
+            return None;
+        }
+        views
+            .iter()
+            .filter_map(|l| {
+                let t = self.tracks.get(&l.track)?;
+                Some((self.cost_on(t, z, r_xy, obs_ll)?, l.track))
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+    }
+
     /// What `frame`'s view added to track `id`, if it may still be taken back.
     fn view_in_frame(&self, (run, seq): (u32, u64), id: u64) -> Option<&LastView> {
         let (s, views) = self.frame_views.get(&run)?;
@@ -883,7 +900,8 @@ impl Tracker {
     }
 
     /// The association itself; also the earlier view of this frame it took the track from,
-    /// if `swap` allows one (`swap_in_frame`), for the caller to associate again.
+    /// if `swap` allows one (`swap_in_frame`), with that view decoded, for the caller to
+    /// associate again.
     fn associate_ref(
         &mut self,
         obs: &Observation,
@@ -891,7 +909,7 @@ impl Tracker {
         obs_ll: &ClassVector,
         may_create: bool,
         swap: bool,
-    ) -> Option<(Association, Option<LastView>)> {
+    ) -> Option<(Association, Option<(LastView, Observation)>)> {
         let swap = swap && self.swaps();
         let robot = self.robot(&obs.robot_id, obs.session);
         let frame = (robot, obs.frame_seq);
@@ -917,40 +935,23 @@ impl Tracker {
         let r_xy = r.fixed_view::<2, 2>(0, 0).into_owned();
         let z = x.xy();
         let cell = self.cell_of(z.x, z.y);
-        let mut best: Option<(f64, u64)> = None;
-        // The cheapest track an earlier view of this frame took (and may hand back).
-        let mut taken: Option<(f64, u64)> = None;
-        for id in self.neighbours(cell) {
-            let Some(t) = self.tracks.get(&id) else {
-                continue;
-            };
-            let in_frame = t.has_frame(frame);
-            if in_frame && !(swap && self.view_in_frame(frame, id).is_some()) {
-                continue;
-            }
-            let Some(cost) = self.cost_on(t, z, &r_xy, obs_ll) else {
-                continue;
-            };
-            let slot = if in_frame { &mut taken } else { &mut best };
-            if slot.is_none_or(|(c, _)| cost < c) {
-                *slot = Some((cost, id));
-            }
-        }
+        let mut best = self.best_free(z, &r_xy, frame, obs_ll);
         // Each view's other choice costs its best free track, or a new one at the gate.
         let mut back = None;
-        if let Some((cost, id)) = taken {
+        if swap && let Some((cost, id)) = self.cheapest_taken(frame, z, &r_xy, obs_ll) {
             let alone = best.map_or(self.cfg.gate_chi2, |b| b.0);
-            let earlier = self.view_in_frame(frame, id);
-            if let Some(l) = earlier
+            if let Some(l) = self.view_in_frame(frame, id)
                 && cost < alone
             {
                 let elsewhere = self
-                    .best_free(l.z, &l.r_xy, frame, &l.ll)
+                    .best_free(l.x.xy(), &l.r_xy, frame, &l.ll)
                     .map_or(self.cfg.gate_chi2, |b| b.0);
+                // Decoded before it leaves the track, so that it cannot be lost.
                 if cost + elsewhere < l.cost + alone
+                    && let Ok(earlier) = serde_json::from_slice::<Observation>(&l.json)
                     && let Some(l) = self.take_back(frame, id)
                 {
-                    back = Some(l);
+                    back = Some((l, earlier));
                     best = Some((cost, id));
                 }
             }
@@ -1014,7 +1015,6 @@ impl Tracker {
                 info_r,
                 x,
                 size: obs.size,
-                z,
                 r_xy,
             });
             for k in 0..3 {
